@@ -1,0 +1,183 @@
+"""Glue between ``scripts/train.py`` (rl-zoo style flags) and the tuning library, plus a worker.
+
+``train.py`` calls :func:`add_optimize_args` on its parser, then either
+:func:`replay_from_args` (``--trial-id``: hyperparameters of a stored trial, then a normal
+training run) or :func:`optimize_from_args` (``-optimize``: run the sweep, write the report).
+
+The bare sweep worker for any ``TrainFn`` is :mod:`sb3_foraging.tuning.worker`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+from dataclasses import dataclass
+from typing import Any, Mapping, Optional
+
+import optuna
+
+from sb3_foraging.tuning.objective import OBJECTIVES, TrainFn, make_objective
+from sb3_foraging.tuning.report import replay_trial, write_report
+from sb3_foraging.tuning.space import DEFAULT_RPPO_SPACE, RppoSearchSpace
+from sb3_foraging.tuning.study import (
+    PRUNERS,
+    SAMPLERS,
+    create_study,
+    describe_storage,
+    make_pruner,
+    make_sampler,
+    make_storage,
+    run_study,
+)
+
+__all__ = ["add_optimize_args", "optimize_from_args", "replay_from_args", "OptimizeResult",
+           "default_study_name"]
+
+DEFAULT_N_EVALUATIONS = 10
+
+
+def add_optimize_args(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """Add the zoo's hyperparameter-optimisation flags (skipping any the parser already has)."""
+    have = set(parser._option_string_actions)  # noqa: SLF001 - argparse has no public lookup
+
+    def add(*flags: str, **kwargs: Any) -> None:
+        flags = tuple(f for f in flags if f not in have)
+        if flags:
+            parser.add_argument(*flags, **kwargs)
+
+    add("-optimize", "--optimize-hyperparameters", action="store_true", default=False,
+        dest="optimize_hyperparameters", help="Run an Optuna hyperparameter sweep")
+    add("--n-trials", type=int, default=20, help="Trials this worker runs (default 20)")
+    add("--max-total-trials", type=int, default=None,
+        help="Cap on trials of the study across all workers (complete + pruned + running)")
+    add("--n-jobs", type=int, default=1, help="Parallel trials in this process (threads)")
+    add("--sampler", type=str, default="tpe", choices=list(SAMPLERS), help="Optuna sampler")
+    add("--pruner", type=str, default="median", choices=list(PRUNERS), help="Optuna pruner")
+    add("--n-startup-trials", type=int, default=10,
+        help="Random trials before TPE/CMA-ES, and trials before the median pruner acts")
+    add("--n-evaluations", type=int, default=None,
+        help=f"Evaluations per trial, evenly spaced over its budget (default {DEFAULT_N_EVALUATIONS})")
+    add("--objective", type=str, default="cross_sr", choices=list(OBJECTIVES),
+        help="What a trial maximises: population Cross-SR on test scores, or mean return")
+    add("--storage", type=str, default=None,
+        help="Study storage: none = in-memory, PATH.log = journal file, or a database URL "
+             "(sqlite:///study.db, postgresql://user:pw@host:5432/db)")
+    add("--study-name", type=str, default=None,
+        help="Study name (default '<algo>_<env>' when a storage is given)")
+    add("--trial-id", type=int, default=None,
+        help="Train with the hyperparameters of this trial number of the stored study")
+    add("--optimization-log-path", type=str, default=None,
+        help="Per-trial folders (trial_<n>/) for the training runs of a sweep")
+    add("--no-optim-plots", action="store_true", default=False,
+        help="Do not write the optimisation plots")
+    return parser
+
+
+def default_study_name(args: argparse.Namespace) -> Optional[str]:
+    """``--study-name``, else ``<algo>_<env>`` for a persistent storage (so reruns resume)."""
+    name = getattr(args, "study_name", None)
+    if name:
+        return name
+    if getattr(args, "storage", None):
+        return f"{getattr(args, 'algo', 'rppo')}_{getattr(args, 'env', 'env')}"
+    return None
+
+
+def _safe(name: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_.+" else "_" for c in name)
+
+
+@dataclass
+class OptimizeResult:
+    """What a sweep left behind."""
+
+    study: optuna.Study
+    log_dir: str
+    report: dict
+    best_hyperparams: Optional[dict]
+    interrupted: bool = False
+
+
+def _validate(args: argparse.Namespace) -> None:
+    """Fail on bad flag values before a storage is opened or a trial is started."""
+    make_sampler(getattr(args, "sampler", "tpe"), getattr(args, "n_startup_trials", 10))
+    make_pruner(getattr(args, "pruner", "median"), getattr(args, "n_startup_trials", 10))
+    for name in ("n_trials", "n_jobs", "n_evaluations", "max_total_trials"):
+        value = getattr(args, name, None)
+        if value is not None and int(value) < 1:
+            raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {value!r}")
+    if getattr(args, "objective", "cross_sr") not in OBJECTIVES:
+        raise ValueError(f"--objective must be one of {OBJECTIVES}, got {args.objective!r}")
+
+
+def optimize_from_args(args: argparse.Namespace, train_fn: TrainFn,
+                       base_hyperparams: Mapping[str, Any] | None,
+                       log_dir: Optional[str] = None,
+                       space: RppoSearchSpace = DEFAULT_RPPO_SPACE,
+                       verbose: int = 1) -> OptimizeResult:
+    """Run the sweep the flags describe and write the report (also after Ctrl-C).
+
+    ``base_hyperparams`` is the env's entry of ``hyperparams/rppo.yml`` as loaded (before
+    ``lin_`` / ``policy_kwargs`` preprocessing); ``train_fn(hyperparams, reporter)`` trains one
+    trial (see :mod:`sb3_foraging.tuning.objective`). The report goes to ``log_dir``, by default
+    ``<-f>/<algo>/<env>_optuna_<study name>/``.
+    """
+    _validate(args)
+    algo, env_id = getattr(args, "algo", "rppo"), getattr(args, "env", "ScoreG-v0")
+    n_evaluations = getattr(args, "n_evaluations", None) or DEFAULT_N_EVALUATIONS
+    study_name = default_study_name(args)
+    if log_dir is None:
+        tag = study_name or time.strftime("%Y%m%d-%H%M%S")
+        log_dir = os.path.join(getattr(args, "log_folder", None) or "logs", algo,
+                               f"{_safe(env_id)}_optuna_{_safe(tag)}")
+    objective = make_objective(base_hyperparams, train_fn, n_evaluations,
+                               objective=getattr(args, "objective", "cross_sr"), space=space,
+                               optimization_log_path=getattr(args, "optimization_log_path", None))
+    study = create_study(getattr(args, "storage", None), study_name, getattr(args, "sampler", "tpe"),
+                         getattr(args, "pruner", "median"), getattr(args, "n_startup_trials", 10),
+                         n_evaluations, getattr(args, "seed", None))
+    if verbose:
+        print(f"Optuna study '{study.study_name}' on {describe_storage(getattr(args, 'storage', None))}: "
+              f"sampler {getattr(args, 'sampler', 'tpe')}, pruner {getattr(args, 'pruner', 'median')}, "
+              f"{n_evaluations} evaluations per trial, "
+              f"report in {log_dir}")
+    interrupted = False
+    try:
+        run_study(objective, n_trials=getattr(args, "n_trials", None),
+                  n_jobs=getattr(args, "n_jobs", 1) or 1, n_evaluations=n_evaluations,
+                  max_total_trials=getattr(args, "max_total_trials", None), study=study)
+    except KeyboardInterrupt:
+        interrupted = True
+        print("Interrupted: writing the report of the trials so far")
+    report = write_report(study, log_dir, env_id, base_hyperparams, space,
+                          plots=not getattr(args, "no_optim_plots", False))
+    best = None
+    try:
+        best_trial = study.best_trial
+    except ValueError:
+        best_trial = None
+    if best_trial is not None:
+        best = replay_trial(best_trial, base_hyperparams, space=space)
+        if verbose:
+            print(f"Best trial {best_trial.number}: value {best_trial.value:.4g}, "
+                  f"params {best_trial.params}\nBest hyperparameters: {report['best_hyperparams']}")
+    elif verbose:
+        print("No trial completed")
+    return OptimizeResult(study, log_dir, report, best, interrupted)
+
+
+def replay_from_args(args: argparse.Namespace, base_hyperparams: Mapping[str, Any] | None,
+                     space: RppoSearchSpace = DEFAULT_RPPO_SPACE) -> dict:
+    """``--trial-id N``: trial N's hyperparameters of the stored study merged over the base."""
+    storage = getattr(args, "storage", None)
+    if not storage:
+        raise ValueError("--trial-id needs --storage (and --study-name) of a stored study")
+    storage_obj = make_storage(storage, heartbeat_interval=None)
+    study_name = default_study_name(args)
+    names = [s.study_name for s in optuna.get_all_study_summaries(storage_obj)]
+    if study_name not in names:
+        raise ValueError(f"study {study_name!r} not found in {describe_storage(storage)!r} "
+                         f"(studies there: {names})")
+    study = optuna.load_study(study_name=study_name, storage=storage_obj)
+    return replay_trial(study, base_hyperparams, trial_id=args.trial_id, space=space)

@@ -1,0 +1,167 @@
+"""Optuna objective around a population training run, with evaluation-time pruning.
+
+The training code is plugged in through a small protocol so this module never imports it::
+
+    TrainFn = Callable[[dict, TrialReporter], float | None]
+
+``train_fn(hyperparams, reporter)`` trains a population with the YAML-level ``hyperparams``
+(see :mod:`sb3_foraging.tuning.space`), calls ``reporter.report(value, step)`` after each
+evaluation (``reporter.due(step, total)`` says when one is scheduled) and returns the final
+objective: the population's Cross-SR on held-out test scores (``reporter.objective ==
+"cross_sr"``) or its mean return (``"mean_return"``). ``report`` raises
+``optuna.TrialPruned`` when the pruner stops the trial; ``train_fn`` must let it propagate.
+
+Intermediate values are reported at the *evaluation index* (0, 1, ..., n_evaluations - 1), as
+the zoo does: every trial has the same ``n_timesteps`` budget and evaluates at the same budget
+fractions, so the pruner compares like with like even when trials sample different rollout
+or turn lengths (their exact env-step counts differ).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from typing import Any, Callable, Mapping, Optional
+
+import optuna
+
+from sb3_foraging.tuning.space import DEFAULT_RPPO_SPACE, RppoSearchSpace, sample_rppo_params
+
+__all__ = ["OBJECTIVES", "TrainFn", "TrialReporter", "make_objective", "evaluation_steps"]
+
+#: Objective names: population Cross-SR on held-out test scores, or mean episode return.
+OBJECTIVES = ("cross_sr", "mean_return")
+
+
+def evaluation_steps(total_timesteps: int, n_evaluations: int) -> list[int]:
+    """``n_evaluations`` evenly spaced evaluation points over the budget, the last at the end."""
+    total, n = int(total_timesteps), int(n_evaluations)
+    if total < 1:
+        raise ValueError(f"total_timesteps must be >= 1, got {total_timesteps!r}")
+    if n < 1:
+        raise ValueError(f"n_evaluations must be >= 1, got {n_evaluations!r}")
+    return [max(1, (total * (k + 1)) // n) for k in range(n)]
+
+
+class TrialReporter:
+    """What a training run sees of its trial: report intermediate values, get pruned.
+
+    Attributes: ``trial`` (the Optuna trial), ``n_evaluations``, ``objective``, ``number``
+    (trial number), ``log_dir`` (per-trial folder under ``--optimization-log-path``, or None),
+    ``history`` (list of ``(index, step, value)`` reported so far).
+    """
+
+    def __init__(self, trial: optuna.Trial, n_evaluations: int, objective: str = "cross_sr",
+                 log_dir: Optional[str] = None) -> None:
+        if int(n_evaluations) < 1:
+            raise ValueError(f"n_evaluations must be >= 1, got {n_evaluations!r}")
+        if objective not in OBJECTIVES:
+            raise ValueError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
+        self.trial = trial
+        self.n_evaluations = int(n_evaluations)
+        self.objective = objective
+        self.log_dir = log_dir
+        self.history: list[tuple[int, Optional[int], float]] = []
+
+    @property
+    def number(self) -> int:
+        return self.trial.number
+
+    @property
+    def last_value(self) -> Optional[float]:
+        return self.history[-1][2] if self.history else None
+
+    def evaluation_steps(self, total_timesteps: int) -> list[int]:
+        """Env-step points (over this trial's budget) at which to evaluate and report."""
+        return evaluation_steps(total_timesteps, self.n_evaluations)
+
+    def _index_for(self, step: Optional[int], total_timesteps: Optional[int]) -> int:
+        if step is None or total_timesteps is None:
+            return len(self.history)
+        points = self.evaluation_steps(total_timesteps)
+        crossed = sum(1 for p in points if step >= p)
+        return max(crossed - 1, 0)
+
+    def due(self, step: int, total_timesteps: int) -> bool:
+        """True when ``step`` has reached the next evaluation point not yet reported."""
+        points = self.evaluation_steps(total_timesteps)
+        done = self.history[-1][0] + 1 if self.history else 0
+        return done < len(points) and step >= points[done]
+
+    def report(self, value: float, step: Optional[int] = None,
+               total_timesteps: Optional[int] = None) -> None:
+        """Report one evaluation; raise ``optuna.TrialPruned`` if the pruner says stop.
+
+        With ``step`` and ``total_timesteps`` the index is that of the latest evaluation point
+        reached (several points crossed by one long turn count as one report); otherwise the
+        index is the number of reports so far. A non-finite value (a diverged run) prunes.
+        """
+        value = float(value)
+        index = self._index_for(step, total_timesteps)
+        if self.history and index <= self.history[-1][0]:
+            index = self.history[-1][0] + 1  # never report the same index twice
+        if not math.isfinite(value):
+            self.trial.set_user_attr("pruned_reason", f"non-finite value {value} at evaluation {index}")
+            raise optuna.TrialPruned(f"trial {self.number}: non-finite objective {value}")
+        self.history.append((index, None if step is None else int(step), value))
+        self.trial.report(value, index)
+        if step is not None:
+            self.trial.set_user_attr("last_eval_step", int(step))
+        if self.trial.should_prune():
+            raise optuna.TrialPruned(f"trial {self.number} pruned at evaluation {index} (value {value:.4g})")
+
+
+TrainFn = Callable[[dict, TrialReporter], Optional[float]]
+
+
+def make_objective(
+    base_hyperparams: Mapping[str, Any] | None,
+    train_fn: TrainFn,
+    n_evaluations: int,
+    objective: str = "cross_sr",
+    space: RppoSearchSpace = DEFAULT_RPPO_SPACE,
+    sample_fn: Callable[..., dict] = sample_rppo_params,
+    optimization_log_path: Optional[str] = None,
+) -> Callable[[optuna.Trial], float]:
+    """Build ``objective(trial) -> float`` (maximised): sample, train, return the final value.
+
+    ``train_fn`` may return None to mean "the last reported value". A non-finite final value
+    prunes the trial. Derived hyperparameters (batch size, turn length, learning rate string)
+    are stored as user attributes so ``trials.csv`` shows what was actually trained.
+    """
+    if objective not in OBJECTIVES:
+        raise ValueError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
+    if int(n_evaluations) < 1:
+        raise ValueError(f"n_evaluations must be >= 1, got {n_evaluations!r}")
+    if not callable(train_fn):
+        raise ValueError(f"train_fn must be callable, got {type(train_fn).__name__}")
+    base = dict(base_hyperparams or {})
+
+    def _objective(trial: optuna.Trial) -> float:
+        hyperparams = sample_fn(trial, base, space) if space is not None else sample_fn(trial, base)
+        for key in ("learning_rate", "batch_size", "turn_timesteps"):
+            if key in hyperparams:
+                trial.set_user_attr(key, hyperparams[key])
+        log_dir = None
+        if optimization_log_path:
+            log_dir = os.path.join(optimization_log_path, f"trial_{trial.number}")
+            os.makedirs(log_dir, exist_ok=True)
+        reporter = TrialReporter(trial, n_evaluations, objective, log_dir)
+        try:
+            value = train_fn(hyperparams, reporter)
+        except optuna.TrialPruned:
+            raise
+        except Exception as exc:  # record why, for trials.csv and run_study's all-failed check
+            trial.set_user_attr("fail_reason", f"{type(exc).__name__}: {exc}"[:500])
+            raise
+        if value is None:
+            value = reporter.last_value
+            if value is None:
+                raise ValueError(f"train_fn returned None and reported nothing in trial {trial.number}")
+        value = float(value)
+        if not math.isfinite(value):
+            trial.set_user_attr("pruned_reason", f"non-finite final value {value}")
+            raise optuna.TrialPruned(f"trial {trial.number}: non-finite final objective {value}")
+        return value
+
+    return _objective

@@ -1,0 +1,236 @@
+"""Optuna search space for RecurrentPPO populations (rl-zoo ``sample_*_params`` convention).
+
+``sample_rppo_params(trial, base_hyperparams)`` returns a *YAML-level* hyperparameter dict: the
+same shape as one entry of ``hyperparams/rppo.yml`` (``lin_<x>`` learning-rate strings, a
+``policy_kwargs`` string in the zoo's ``dict(...)`` form or a dict), so the training CLI
+preprocesses a sampled trial exactly like a hand-written YAML entry and the best trial can be
+pasted back into the YAML file.
+
+Design choices (why):
+- ``batch_size`` is sampled as a number of minibatches per rollout (``n_envs * n_steps //
+  n_minibatches``), so it is always valid for whatever ``n_steps`` was drawn and the sampler
+  never sees a dynamic categorical range.
+- The turn length is sampled as a number of rollouts per turn (``turn_timesteps = k * n_envs *
+  n_steps``), the driver's natural unit (default one rollout).
+- ``policy_kwargs`` is merged, never replaced: keys the YAML set (``value_grad_to_lstm``,
+  ``optimizer_kwargs``, ``net_arch``, ``activation_fn=nn.ReLU``...) survive. A string is merged
+  at the syntax level (``ast``), so expressions such as ``nn.ReLU`` are kept verbatim and never
+  evaluated here.
+- Rounded values (4 significant digits) are what is trained *and* what is written to the
+  best-hyperparameters block, so a pasted block replays the trial exactly.
+"""
+
+from __future__ import annotations
+
+import ast
+import copy
+from dataclasses import dataclass, field
+from typing import Any, Mapping, Sequence
+
+import optuna
+
+__all__ = [
+    "RppoSearchSpace",
+    "DEFAULT_RPPO_SPACE",
+    "SAMPLED_POLICY_KWARGS",
+    "TURN_KEY",
+    "sample_rppo_params",
+    "merge_policy_kwargs",
+    "parse_policy_kwargs",
+    "format_policy_kwargs",
+]
+
+#: Top-level hyperparameter key holding the turn length (env steps per agent turn).
+TURN_KEY = "turn_timesteps"
+#: ``policy_kwargs`` keys this space sets; every other key of the YAML is kept.
+SAMPLED_POLICY_KWARGS = ("lstm_hidden_size", "action_ent_coef", "message_ent_coef")
+
+
+@dataclass(frozen=True)
+class RppoSearchSpace:
+    """Ranges and choices of the RecurrentPPO population search space.
+
+    Continuous ranges are ``(low, high)`` sampled log-uniformly; the others are categorical
+    choices. A one-element tuple holds that hyperparameter fixed.
+    """
+
+    learning_rate: tuple[float, float] = (1e-5, 3e-3)
+    lr_schedule: tuple[str, ...] = ("constant", "linear")
+    n_steps: tuple[int, ...] = (8, 16, 32, 64, 128)
+    n_minibatches: tuple[int, ...] = (1, 2, 4, 8)
+    n_epochs: tuple[int, ...] = (1, 2, 4, 8, 10)
+    clip_range: tuple[float, ...] = (0.05, 0.1, 0.2, 0.3)
+    gamma: tuple[float, ...] = (0.9, 0.95, 0.98, 0.99, 0.995, 0.999)
+    gae_lambda: tuple[float, ...] = (0.8, 0.9, 0.92, 0.95, 0.98, 1.0)
+    action_ent_coef: tuple[float, float] = (1e-4, 1e-1)
+    message_ent_coef: tuple[float, float] = (1e-5, 5e-2)
+    lstm_hidden_size: tuple[int, ...] = (64, 128, 256)
+    turn_rollouts: tuple[int, ...] = (1, 2, 4, 8)
+    #: ``n_envs`` assumed when the YAML entry has none (the zoo's default).
+    default_n_envs: int = 1
+    extra: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        for name in ("learning_rate", "action_ent_coef", "message_ent_coef"):
+            low, high = getattr(self, name)
+            if not 0 < low <= high:
+                raise ValueError(f"search space {name} must be 0 < low <= high, got {(low, high)}")
+        for name in ("lr_schedule", "n_steps", "n_minibatches", "n_epochs", "clip_range",
+                     "gamma", "gae_lambda", "lstm_hidden_size", "turn_rollouts"):
+            if len(getattr(self, name)) == 0:
+                raise ValueError(f"search space {name} has no choices")
+        bad = set(self.lr_schedule) - {"constant", "linear"}
+        if bad:
+            raise ValueError(f"lr_schedule choices must be 'constant'/'linear', got {sorted(bad)}")
+
+
+DEFAULT_RPPO_SPACE = RppoSearchSpace()
+
+
+def _r(x: float) -> float:
+    """Round to 4 significant digits: what is trained is what the YAML block shows."""
+    return float(f"{x:.4g}")
+
+
+def _log_float(trial: optuna.Trial, name: str, bounds: tuple[float, float]) -> float:
+    low, high = bounds
+    if low == high:
+        return float(low)
+    return trial.suggest_float(name, low, high, log=True)
+
+
+def _categorical(trial: optuna.Trial, name: str, choices: Sequence[Any]) -> Any:
+    return trial.suggest_categorical(name, list(choices))
+
+
+def sample_rppo_params(
+    trial: optuna.Trial,
+    base_hyperparams: Mapping[str, Any] | None = None,
+    space: RppoSearchSpace = DEFAULT_RPPO_SPACE,
+) -> dict[str, Any]:
+    """Sample RecurrentPPO-population hyperparameters and merge them over ``base_hyperparams``.
+
+    ``base_hyperparams`` is one YAML entry as loaded (not preprocessed): its keys are kept unless
+    this space sets them; ``policy_kwargs`` is merged key by key (see :func:`merge_policy_kwargs`).
+    Returns a new dict; the input is not modified. Works with ``optuna.trial.FixedTrial`` to
+    replay stored parameters.
+    """
+    base = dict(copy.deepcopy(dict(base_hyperparams or {})))
+    n_envs = base.get("n_envs", space.default_n_envs)
+    if not isinstance(n_envs, int) or isinstance(n_envs, bool) or n_envs < 1:
+        raise ValueError(f"n_envs must be a positive int, got {n_envs!r}")
+
+    lr = _r(_log_float(trial, "learning_rate", space.learning_rate))
+    schedule = _categorical(trial, "lr_schedule", space.lr_schedule)
+    n_steps = int(_categorical(trial, "n_steps", space.n_steps))
+    n_minibatches = int(_categorical(trial, "n_minibatches", space.n_minibatches))
+    n_epochs = int(_categorical(trial, "n_epochs", space.n_epochs))
+    clip_range = float(_categorical(trial, "clip_range", space.clip_range))
+    gamma = float(_categorical(trial, "gamma", space.gamma))
+    gae_lambda = float(_categorical(trial, "gae_lambda", space.gae_lambda))
+    action_ent = _r(_log_float(trial, "action_ent_coef", space.action_ent_coef))
+    message_ent = _r(_log_float(trial, "message_ent_coef", space.message_ent_coef))
+    lstm_hidden = int(_categorical(trial, "lstm_hidden_size", space.lstm_hidden_size))
+    turn_rollouts = int(_categorical(trial, "turn_rollouts", space.turn_rollouts))
+
+    rollout = n_envs * n_steps
+    # Never exceed the rollout; floor division keeps every minibatch full when it divides.
+    batch_size = max(1, rollout // max(1, n_minibatches))
+
+    sampled: dict[str, Any] = {
+        "learning_rate": f"lin_{lr:.4g}" if schedule == "linear" else lr,
+        "n_steps": n_steps,
+        "batch_size": batch_size,
+        "n_epochs": n_epochs,
+        "clip_range": clip_range,
+        "gamma": gamma,
+        "gae_lambda": gae_lambda,
+        TURN_KEY: turn_rollouts * rollout,
+    }
+    sampled.update(dict(space.extra))
+    base.update(sampled)
+    base["policy_kwargs"] = merge_policy_kwargs(
+        base.get("policy_kwargs"),
+        {"lstm_hidden_size": lstm_hidden, "action_ent_coef": action_ent,
+         "message_ent_coef": message_ent},
+    )
+    return base
+
+
+# --------------------------------------------------------------------------- policy_kwargs
+
+
+def parse_policy_kwargs(text: str) -> dict[str, str]:
+    """Split a zoo ``policy_kwargs`` string into ``{key: source of its value}`` without eval.
+
+    Accepts ``dict(a=1, b=nn.ReLU)`` and ``{"a": 1}``; the values stay source text so that
+    names such as ``nn.ReLU`` or ``th.optim.Adam`` are preserved for the CLI's own evaluation.
+    """
+    try:
+        node = ast.parse(text.strip(), mode="eval").body
+    except SyntaxError as exc:
+        raise ValueError(f"policy_kwargs {text!r} is not a valid Python expression: {exc.msg}") from None
+    src = text.strip()
+    out: dict[str, str] = {}
+    if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id == "dict":
+        if node.args:
+            raise ValueError(f"policy_kwargs {text!r}: dict(...) must use keyword arguments only")
+        for kw in node.keywords:
+            if kw.arg is None:
+                raise ValueError(f"policy_kwargs {text!r}: '**' unpacking is not supported")
+            out[kw.arg] = ast.get_source_segment(src, kw.value)
+        return out
+    if isinstance(node, ast.Dict):
+        for key, value in zip(node.keys, node.values):
+            if not (isinstance(key, ast.Constant) and isinstance(key.value, str)):
+                raise ValueError(f"policy_kwargs {text!r}: dict keys must be string literals")
+            out[key.value] = ast.get_source_segment(src, value)
+        return out
+    raise ValueError(f"policy_kwargs {text!r} must be a 'dict(...)' call or a '{{...}}' literal")
+
+
+def _value_source(value: Any) -> str:
+    """Source text for one policy_kwargs value (plain literals, dicts/lists, classes)."""
+    if callable(value):  # classes (nn.ReLU, th.optim.Adam) and functions
+        module = getattr(value, "__module__", "") or ""
+        name = getattr(value, "__qualname__", None) or getattr(value, "__name__", repr(value))
+        if module.startswith("torch.nn"):
+            return f"nn.{name}"
+        if module.startswith("torch.optim"):
+            return f"th.optim.{name}"
+        return f"{module}.{name}" if module else name
+    if isinstance(value, dict):
+        return format_policy_kwargs(value)
+    if isinstance(value, (list, tuple)):
+        inner = ", ".join(_value_source(v) for v in value)
+        return f"[{inner}]" if isinstance(value, list) else f"({inner}{',' if len(value) == 1 else ''})"
+    return repr(value)
+
+
+def format_policy_kwargs(kwargs: Mapping[str, Any], sources: Mapping[str, str] | None = None) -> str:
+    """Write ``dict(k=v, ...)``: keys in ``sources`` keep their source text, others use repr."""
+    sources = sources or {}
+    parts = []
+    for key, value in kwargs.items():
+        parts.append(f"{key}={sources[key] if key in sources else _value_source(value)}")
+    return "dict(" + ", ".join(parts) + ")"
+
+
+def merge_policy_kwargs(base: str | Mapping[str, Any] | None, updates: Mapping[str, Any]) -> str | dict:
+    """Merge ``updates`` into YAML ``policy_kwargs`` keeping every other key.
+
+    A string (or no policy_kwargs) gives a zoo-style string; a dict gives a new dict.
+    """
+    if base is None or (isinstance(base, str) and not base.strip()):
+        return format_policy_kwargs(dict(updates))
+    if isinstance(base, str):
+        sources = parse_policy_kwargs(base)
+        merged: dict[str, Any] = {k: None for k in sources}
+        merged.update(updates)
+        keep = {k: v for k, v in sources.items() if k not in updates}
+        return format_policy_kwargs(merged, keep)
+    if isinstance(base, Mapping):
+        merged_dict = dict(copy.deepcopy(dict(base)))
+        merged_dict.update(updates)
+        return merged_dict
+    raise ValueError(f"policy_kwargs must be a string, a dict or None, got {type(base).__name__}")

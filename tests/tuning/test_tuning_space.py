@@ -1,0 +1,128 @@
+"""Search space: valid RecurrentPPO values, zoo formats, policy_kwargs merged without loss."""
+
+import itertools
+import types
+
+import optuna
+import pytest
+import yaml
+
+from sb3_foraging.tuning.space import (
+    DEFAULT_RPPO_SPACE,
+    RppoSearchSpace,
+    merge_policy_kwargs,
+    parse_policy_kwargs,
+    sample_rppo_params,
+)
+
+optuna.logging.set_verbosity(optuna.logging.WARNING)
+
+BASE = {
+    "n_timesteps": 3e7,
+    "policy": "ForagingLstmPolicy",
+    "n_envs": 128,
+    "learning_rate": "lin_2.5e-4",
+    "vf_coef": 0.5,
+    "max_grad_norm": 0.5,
+    "policy_kwargs": "dict(lstm_hidden_size=128, value_grad_to_lstm=True, "
+                     "optimizer_kwargs=dict(eps=1e-5), activation_fn=nn.ReLU, action_ent_coef=0.01)",
+}
+
+PARAMS = dict(learning_rate=3e-4, lr_schedule="linear", n_steps=32, n_minibatches=4, n_epochs=4,
+              clip_range=0.1, gamma=0.99, gae_lambda=0.95, action_ent_coef=0.02,
+              message_ent_coef=0.002, lstm_hidden_size=64, turn_rollouts=2)
+
+
+def fixed(**overrides):
+    return optuna.trial.FixedTrial({**PARAMS, **overrides})
+
+
+def test_known_values_and_zoo_formats():
+    hp = sample_rppo_params(fixed(), BASE)
+    assert hp["learning_rate"] == "lin_0.0003"
+    assert hp["n_steps"] == 32 and hp["n_epochs"] == 4
+    assert hp["batch_size"] == 128 * 32 // 4 == 1024          # the paper's 4 minibatches
+    assert hp["turn_timesteps"] == 2 * 128 * 32               # two rollouts per turn
+    assert (hp["clip_range"], hp["gamma"], hp["gae_lambda"]) == (0.1, 0.99, 0.95)
+    # keys this space does not touch survive unchanged; the input is not modified
+    for key in ("n_timesteps", "policy", "n_envs", "vf_coef", "max_grad_norm"):
+        assert hp[key] == BASE[key]
+    assert BASE["learning_rate"] == "lin_2.5e-4"
+    constant = sample_rppo_params(fixed(lr_schedule="constant", learning_rate=1.23456e-4), BASE)
+    assert constant["learning_rate"] == pytest.approx(1.235e-4) and isinstance(constant["learning_rate"], float)
+
+
+def test_policy_kwargs_string_merge_keeps_yaml_keys():
+    hp = sample_rppo_params(fixed(), BASE)
+    assert isinstance(hp["policy_kwargs"], str)
+    kw = parse_policy_kwargs(hp["policy_kwargs"])
+    # YAML keys kept verbatim (expressions are not evaluated), sampled ones set/overridden
+    assert kw["value_grad_to_lstm"] == "True"
+    assert kw["optimizer_kwargs"] == "dict(eps=1e-5)"
+    assert kw["activation_fn"] == "nn.ReLU"
+    assert kw["lstm_hidden_size"] == "64"
+    assert float(kw["action_ent_coef"]) == 0.02 and float(kw["message_ent_coef"]) == 0.002
+    # and the string still evaluates the way the zoo does it (``nn`` in scope)
+    relu = object()
+    value = eval(hp["policy_kwargs"], {"nn": types.SimpleNamespace(ReLU=relu)})
+    assert value["optimizer_kwargs"] == {"eps": 1e-5} and value["activation_fn"] is relu
+    assert value["value_grad_to_lstm"] is True and value["lstm_hidden_size"] == 64
+
+
+def test_policy_kwargs_dict_and_literal_and_missing():
+    base = dict(BASE, policy_kwargs={"value_grad_to_lstm": False, "optimizer_kwargs": {"eps": 1e-5}})
+    hp = sample_rppo_params(fixed(), base)
+    assert hp["policy_kwargs"] == {"value_grad_to_lstm": False, "optimizer_kwargs": {"eps": 1e-5},
+                                   "lstm_hidden_size": 64, "action_ent_coef": 0.02,
+                                   "message_ent_coef": 0.002}
+    assert base["policy_kwargs"] == {"value_grad_to_lstm": False, "optimizer_kwargs": {"eps": 1e-5}}
+    literal = merge_policy_kwargs("{'net_arch': [64, 64], 'value_grad_to_lstm': True}", {"lstm_hidden_size": 32})
+    assert eval(literal) == {"net_arch": [64, 64], "value_grad_to_lstm": True, "lstm_hidden_size": 32}
+    no_kwargs = sample_rppo_params(fixed(), {"n_envs": 4})
+    assert eval(no_kwargs["policy_kwargs"]) == {"lstm_hidden_size": 64, "action_ent_coef": 0.02,
+                                                "message_ent_coef": 0.002}
+    # a YAML round trip keeps the merged string intact
+    assert yaml.safe_load(yaml.safe_dump(hp))["policy_kwargs"] == hp["policy_kwargs"]
+
+
+@pytest.mark.parametrize("bad", ["dict(1, a=2)", "[1, 2]", "dict(a=", "{1: 2}", "dict(**x)"])
+def test_bad_policy_kwargs_strings(bad):
+    with pytest.raises(ValueError, match="policy_kwargs"):
+        merge_policy_kwargs(bad, {"lstm_hidden_size": 8})
+
+
+def test_batch_size_valid_for_every_geometry():
+    """Every (n_envs, n_steps, n_minibatches) gives 1 <= batch_size <= rollout."""
+    for n_envs, n_steps, n_mb in itertools.product((1, 3, 8, 128), DEFAULT_RPPO_SPACE.n_steps,
+                                                   DEFAULT_RPPO_SPACE.n_minibatches):
+        hp = sample_rppo_params(fixed(n_steps=n_steps, n_minibatches=n_mb), {"n_envs": n_envs})
+        rollout = n_envs * n_steps
+        assert 1 <= hp["batch_size"] <= rollout
+        if rollout % n_mb == 0:
+            assert rollout % hp["batch_size"] == 0
+        assert hp["turn_timesteps"] % rollout == 0
+
+
+def test_real_trials_sample_inside_the_space():
+    study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=3))
+    for _ in range(20):
+        hp = sample_rppo_params(study.ask(), BASE)
+        lr = float(hp["learning_rate"][4:]) if isinstance(hp["learning_rate"], str) else hp["learning_rate"]
+        assert 1e-5 * 0.999 <= lr <= 3e-3 * 1.001
+        kw = parse_policy_kwargs(hp["policy_kwargs"])
+        assert 1e-4 * 0.999 <= float(kw["action_ent_coef"]) <= 0.1 * 1.001
+        assert int(kw["lstm_hidden_size"]) in DEFAULT_RPPO_SPACE.lstm_hidden_size
+
+
+def test_fixed_single_choice_and_validation():
+    space = RppoSearchSpace(lstm_hidden_size=(128,), learning_rate=(1e-3, 1e-3))
+    study = optuna.create_study()
+    trial = study.ask()
+    hp = sample_rppo_params(trial, BASE, space)
+    assert "learning_rate" not in trial.params and parse_policy_kwargs(hp["policy_kwargs"])["lstm_hidden_size"] == "128"
+    with pytest.raises(ValueError, match="learning_rate"):
+        RppoSearchSpace(learning_rate=(0.0, 1e-3))
+    with pytest.raises(ValueError, match="lr_schedule"):
+        RppoSearchSpace(lr_schedule=("cosine",))
+    with pytest.raises(ValueError, match="n_envs"):
+        sample_rppo_params(fixed(), {"n_envs": 0})

@@ -1,0 +1,250 @@
+"""Studies in one process: report files, pruning, replay, factories' error messages, CLI glue."""
+
+import argparse
+import importlib.util
+import json
+import math
+import os
+
+import optuna
+import pandas as pd
+import pytest
+import yaml
+
+from sb3_foraging.tuning import (
+    TrialReporter,
+    add_optimize_args,
+    evaluation_steps,
+    make_objective,
+    make_pruner,
+    make_sampler,
+    make_storage,
+    optimize_from_args,
+    replay_from_args,
+    replay_trial,
+    run_study,
+    write_report,
+)
+from sb3_foraging.tuning.space import parse_policy_kwargs
+
+optuna.logging.set_verbosity(optuna.logging.WARNING)
+
+_spec = importlib.util.spec_from_file_location(
+    "tuning_fake_train", os.path.join(os.path.dirname(__file__), "tuning_fake_train.py"))
+fake = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(fake)
+
+BASE = {"n_timesteps": 1000, "n_envs": 8, "policy": "ForagingLstmPolicy",
+        "policy_kwargs": "dict(value_grad_to_lstm=True, optimizer_kwargs=dict(eps=1e-5))"}
+
+
+def parse(argv):
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--algo", default="rppo")
+    parser.add_argument("--env", default="ScoreG-v0")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("-f", "--log-folder", dest="log_folder", default="logs")
+    add_optimize_args(parser)
+    return parser.parse_args(argv)
+
+
+def test_evaluation_steps_evenly_spaced():
+    assert evaluation_steps(1000, 4) == [250, 500, 750, 1000]
+    assert evaluation_steps(10, 3) == [3, 6, 10]
+    assert evaluation_steps(2, 5) == [1, 1, 1, 1, 2]
+    with pytest.raises(ValueError, match="n_evaluations"):
+        evaluation_steps(100, 0)
+
+
+def test_three_trial_study_writes_report(tmp_path):
+    objective = make_objective(BASE, fake.train, n_evaluations=3)
+    study = run_study(objective, n_trials=3, sampler="tpe", pruner="median", n_startup_trials=2,
+                      seed=0, n_evaluations=3)
+    states = [t.state for t in study.trials]
+    assert len(states) == 3 and all(s == optuna.trial.TrialState.COMPLETE for s in states)
+    for t in study.trials:  # the objective is the fake's known function of the hyperparameters
+        assert t.value == pytest.approx(fake.final_value(json.loads(t.user_attrs["hyperparams_json"])))
+        assert sorted(t.intermediate_values) == [0, 1, 2]
+
+    out = write_report(study, str(tmp_path), "ScoreG-v0", BASE)
+    frame = pd.read_csv(out["trials_csv"])
+    assert len(frame) == 3 and {"number", "value", "state", "params_learning_rate",
+                                "user_attrs_batch_size"} <= set(frame.columns)
+    block = yaml.safe_load(open(out["best_hyperparams"]))
+    entry = block["ScoreG-v0"]
+    best = study.best_trial
+    assert entry == json.loads(best.user_attrs["hyperparams_json"])  # exactly what was trained
+    assert entry["n_timesteps"] == 1000 and entry["policy"] == "ForagingLstmPolicy"
+    kw = parse_policy_kwargs(entry["policy_kwargs"])
+    assert kw["value_grad_to_lstm"] == "True" and kw["optimizer_kwargs"] == "dict(eps=1e-5)"
+    assert open(out["best_hyperparams"]).read().startswith(f"# Best trial {best.number}")
+    for name in ("optimization_history", "intermediate_values", "param_importances"):
+        assert out[name] and os.path.getsize(out[name]) > 1000, name
+
+
+def test_report_skips_importances_with_one_complete_trial(tmp_path):
+    study = run_study(make_objective(BASE, fake.train, 2), n_trials=1, sampler="random",
+                      pruner="none", seed=1)
+    out = write_report(study, str(tmp_path), "ScoreG-v0", BASE)
+    assert out["param_importances"] is None and not (tmp_path / "param_importances.png").exists()
+    assert os.path.exists(out["optimization_history"]) and os.path.exists(out["best_hyperparams"])
+
+
+def test_bad_trial_is_pruned_by_the_median_pruner():
+    """Two good trials (lr 1e-3 -> 1.0), then lr 1e-5 (-> 1/3 at every step): pruned at warm-up end."""
+    n_eval = 6  # median pruner warm-up = 6 // 3 = 2: earliest prune at evaluation index 2
+    study = optuna.create_study(direction="maximize", sampler=make_sampler("random", seed=0),
+                                pruner=make_pruner("median", n_startup_trials=2, n_evaluations=n_eval))
+    for lr in (1e-3, 1e-3, 1e-5, 1e-3):
+        study.enqueue_trial({"learning_rate": lr, "lr_schedule": "constant"})
+    run_study(make_objective(BASE, fake.train, n_eval), n_trials=4, study=study, n_evaluations=n_eval)
+    s = [t.state for t in study.trials]
+    TS = optuna.trial.TrialState
+    assert s == [TS.COMPLETE, TS.COMPLETE, TS.PRUNED, TS.COMPLETE]
+    assert sorted(study.trials[2].intermediate_values) == [0, 1, 2]
+    assert study.best_value == pytest.approx(1.0)
+
+
+def test_reporter_prunes_non_finite_and_indexes_by_budget_fraction():
+    study = optuna.create_study(direction="maximize", pruner=optuna.pruners.NopPruner())
+    trial = study.ask()
+    reporter = TrialReporter(trial, n_evaluations=4)
+    assert not reporter.due(100, 1000) and reporter.due(250, 1000)
+    reporter.report(0.2, 260, 1000)
+    reporter.report(0.5, 800, 1000)  # one long turn crossed 500 and 750: index of 750
+    assert [h[0] for h in reporter.history] == [0, 2] and reporter.due(1000, 1000)
+    with pytest.raises(optuna.TrialPruned):
+        reporter.report(math.nan, 1000, 1000)
+    with pytest.raises(ValueError, match="objective"):
+        TrialReporter(trial, 2, objective="return")
+
+    def diverges(hp, rep):
+        return float("nan")
+
+    study2 = run_study(make_objective(BASE, diverges, 2), n_trials=1, pruner="none", sampler="random")
+    assert study2.trials[0].state == optuna.trial.TrialState.PRUNED
+
+
+def test_failing_trials_are_recorded_and_all_failed_is_loud():
+    calls = []
+
+    def sometimes(hp, rep):
+        calls.append(1)
+        if len(calls) == 1:
+            raise ValueError("Expected parameter logits to satisfy the constraint (NaN)")
+        return fake.train(hp, rep)
+
+    study = run_study(make_objective(BASE, sometimes, 2), n_trials=2, sampler="random", pruner="none")
+    assert [t.state.name for t in study.trials] == ["FAIL", "COMPLETE"]
+    assert "ValueError" in study.trials[0].user_attrs["fail_reason"]
+
+    def broken(hp, rep):
+        raise ValueError("wiring bug")
+
+    with pytest.raises(RuntimeError, match="wiring bug"):
+        run_study(make_objective(BASE, broken, 2), n_trials=2, sampler="random", pruner="none")
+
+
+@pytest.mark.parametrize("storage, match", [
+    ("foo://nowhere", "unknown database dialect"),
+    ("not a url", "neither a journal file"),
+    ("study.db", "neither a journal file"),
+    ("sqlite://", "in-memory SQLite"),
+    ("postgresql://u:secret@host:bad_port/db", "not a valid database URL"),
+    ("mysql://u@localhost/db", "driver"),
+    ("postgresql://sb3f:secret@127.0.0.1:1/optuna", "could not open storage"),
+])
+def test_bad_storage_fails_with_clear_value_error(storage, match):
+    with pytest.raises(ValueError, match=match) as info:
+        make_storage(storage)
+    assert "secret" not in str(info.value)  # passwords never printed
+
+
+@pytest.mark.parametrize("kind, maker", [("sampler", make_sampler), ("pruner", make_pruner)])
+def test_bad_sampler_or_pruner_name(kind, maker):
+    with pytest.raises(ValueError, match=f"unknown {kind} 'bogus'"):
+        maker("bogus")
+
+
+def test_bad_flags_fail_before_any_storage_is_opened(tmp_path):
+    journal = tmp_path / "never.log"
+    for argv, match in ((["--sampler", "bogus"], "sampler"), (["--pruner", "bogus"], "pruner")):
+        args = parse(["-optimize", "--storage", str(journal)])
+        setattr(args, argv[0][2:], argv[1])  # as if argparse had no choices
+        with pytest.raises(ValueError, match=match):
+            optimize_from_args(args, fake.train, BASE, log_dir=str(tmp_path / "r"))
+    assert not journal.exists()
+
+
+def test_cmaes_sampler_or_clear_import_error(monkeypatch):
+    if importlib.util.find_spec("cmaes") is None:
+        with pytest.raises(ImportError, match="pip install cmaes"):
+            make_sampler("cmaes")
+    else:
+        assert isinstance(make_sampler("cmaes", seed=0), optuna.samplers.CmaEsSampler)
+
+
+def test_file_storages_open(tmp_path):
+    journal = make_storage(str(tmp_path / "sub" / "study.log"))
+    assert isinstance(journal, optuna.storages.JournalStorage)
+    sqlite = make_storage(f"sqlite:///{tmp_path}/db/study.db")
+    assert isinstance(sqlite, optuna.storages.RDBStorage)
+    assert make_storage(None) is None and make_storage("") is None
+
+
+def test_optimize_from_args_then_replay_trial(tmp_path):
+    storage = f"sqlite:///{tmp_path}/study.db"
+    args = parse(["-optimize", "--n-trials", "3", "--sampler", "random", "--pruner", "none",
+                  "--n-evaluations", "2", "--storage", storage, "-f", str(tmp_path / "logs"),
+                  "--optimization-log-path", str(tmp_path / "trials"), "--no-optim-plots"])
+    result = optimize_from_args(args, fake.train, BASE, verbose=0)
+    assert result.study.study_name == "rppo_ScoreG-v0"
+    assert result.log_dir == os.path.join(str(tmp_path / "logs"), "rppo", "ScoreG-v0_optuna_rppo_ScoreG-v0")
+    assert os.path.exists(os.path.join(result.log_dir, "trials.csv"))
+    assert sorted(os.listdir(tmp_path / "trials")) == ["trial_0", "trial_1", "trial_2"]
+    assert result.best_hyperparams == json.loads(result.study.best_trial.user_attrs["hyperparams_json"])
+
+    # --trial-id from a fresh "process": same stored parameters, same hyperparameters
+    replay_args = parse(["--trial-id", "1", "--storage", storage])
+    replayed = replay_from_args(replay_args, BASE)
+    assert replayed == json.loads(result.study.trials[1].user_attrs["hyperparams_json"])
+    assert replay_trial(result.study, BASE, trial_id=1) == replayed
+    with pytest.raises(ValueError, match="trial_id 7"):
+        replay_from_args(parse(["--trial-id", "7", "--storage", storage]), BASE)
+    with pytest.raises(ValueError, match="not found"):
+        replay_from_args(parse(["--trial-id", "0", "--storage", storage, "--study-name", "x"]), BASE)
+    with pytest.raises(ValueError, match="needs --storage"):
+        replay_from_args(parse(["--trial-id", "0"]), BASE)
+
+    # rerunning the same command resumes the same study
+    again = optimize_from_args(args, fake.train, BASE, verbose=0)
+    assert len(again.study.trials) == 6
+
+
+def test_run_study_argument_checks():
+    obj = make_objective(BASE, fake.train, 2)
+    with pytest.raises(ValueError, match="never stops"):
+        run_study(obj)
+    with pytest.raises(ValueError, match="n_jobs"):
+        run_study(obj, n_trials=1, n_jobs=0)
+    with pytest.raises(ValueError, match="objective"):
+        make_objective(BASE, fake.train, 2, objective="sr")
+
+
+def test_threads_share_an_in_memory_study():
+    study = run_study(make_objective(BASE, fake.train, 2), n_trials=4, n_jobs=2, sampler="tpe",
+                      pruner="none", n_startup_trials=2, seed=0)
+    assert len(study.trials) == 4 and all(t.state.name == "COMPLETE" for t in study.trials)
+
+
+def test_resumed_shared_study_does_not_replay_start_up_trials(tmp_path):
+    storage = str(tmp_path / "resume.log")
+    kwargs = dict(n_trials=2, sampler="random", pruner="none", storage=storage, study_name="r", seed=0)
+    run_study(make_objective(BASE, fake.train, 1), **kwargs)
+    study = run_study(make_objective(BASE, fake.train, 1), **kwargs)  # same command again
+    params = [t.params["learning_rate"] for t in study.trials]
+    assert len(params) == 4 and len(set(params)) == 4
+    # an in-memory study stays reproducible from its seed
+    a = run_study(make_objective(BASE, fake.train, 1), n_trials=2, sampler="random", pruner="none", seed=5)
+    b = run_study(make_objective(BASE, fake.train, 1), n_trials=2, sampler="random", pruner="none", seed=5)
+    assert [t.params for t in a.trials] == [t.params for t in b.trials]
