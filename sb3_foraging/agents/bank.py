@@ -1,0 +1,222 @@
+"""Frozen inference copies of K policies, batched over environments.
+
+Partners in a population act through one :class:`PolicyBank`: each step, ``act`` preprocesses the
+observations of all M rows once, then runs exactly one forward per distinct policy id over the
+rows that use it (index-select, forward, scatter back) and samples all rows at once. One call per
+environment instead costs ~100x more (measured in ``benchmarks/bench_policy.py``).
+
+Copies are refreshed in place (``load_state_dict`` into the existing tensors, no re-allocation),
+never trained (``requires_grad=False``, eval mode, ``torch.no_grad``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+import torch as th
+from torch.nn import functional as F
+
+from sb3_foraging.agents.extractor import ForagingExtractor
+from sb3_foraging.agents.policy import ForagingLstmPolicy
+
+State = tuple[th.Tensor, th.Tensor]
+
+
+def _as_policy(source: Any) -> ForagingLstmPolicy:
+    """A policy or an SB3 model holding one."""
+    policy = getattr(source, "policy", source)
+    if not isinstance(policy, ForagingLstmPolicy) or not isinstance(policy.features_extractor, ForagingExtractor):
+        raise ValueError(
+            "PolicyBank needs ForagingLstmPolicy policies with a ForagingExtractor (or models holding one), "
+            f"got {type(policy).__name__}"
+        )
+    return policy
+
+
+def _lstm_step(lstm: th.nn.LSTM, x: th.Tensor, h: th.Tensor, c: th.Tensor) -> tuple[th.Tensor, State]:
+    """One time step of ``lstm`` with ``torch.lstm_cell`` per layer.
+
+    Same maths as ``lstm(x[None], (h, c))``; for one step over ~50-130 rows the fused cell is
+    ~1.4x faster here than the oneDNN sequence kernel (float rounding differs, ~1e-7).
+    """
+    hs, cs = [], []
+    for layer in range(lstm.num_layers):
+        weights = [getattr(lstm, f"{name}_l{layer}") for name in ("weight_ih", "weight_hh")]
+        biases = [getattr(lstm, f"{name}_l{layer}", None) for name in ("bias_ih", "bias_hh")] if lstm.bias else [None, None]
+        h_l, c_l = th.lstm_cell(x, (h[layer], c[layer]), *weights, *biases)
+        hs.append(h_l)
+        cs.append(c_l)
+        x = h_l
+    return x, (th.stack(hs), th.stack(cs))
+
+
+class PolicyBank:
+    """Frozen copies of K same-architecture policies; batched recurrent inference.
+
+    :param policies: K ``ForagingLstmPolicy`` objects or models (``model.policy``).
+    :param device: torch device of the copies.
+    :param seed: seed of the bank's own sampling generator (``None``: nondeterministic).
+    """
+
+    def __init__(self, policies: Sequence[Any], device: th.device | str = "cpu", seed: int | None = None) -> None:
+        sources = [_as_policy(p) for p in policies]
+        if not sources:
+            raise ValueError("policies must hold at least one policy, got an empty sequence")
+        self.device = th.device(device)
+        template = sources[0]
+        for i, policy in enumerate(sources[1:], start=1):
+            if policy.observation_space != template.observation_space or policy.action_space != template.action_space:
+                raise ValueError(
+                    f"policies[{i}] has spaces {policy.observation_space} / {policy.action_space}, "
+                    f"policies[0] has {template.observation_space} / {template.action_space}"
+                )
+        self.policies: list[ForagingLstmPolicy] = []
+        for policy in sources:
+            copy = type(policy)(**policy._get_constructor_parameters()).to(self.device)
+            copy.optimizer = None  # inference only
+            copy.requires_grad_(False)
+            copy.set_training_mode(False)
+            self.policies.append(copy)
+        self.observation_space = template.observation_space
+        self.action_space = template.action_space
+        self.n_layers = template.lstm_actor.num_layers
+        self.hidden_size = template.lstm_actor.hidden_size
+        self.head_sizes = template.head_sizes
+        self.n_messages = int(self.observation_space["message"].n)
+        self.embed_dim = template.features_extractor.embed_dim
+        self.generator = th.Generator(device=self.device)
+        self.seed(seed)
+        self.refresh(sources)
+
+    @property
+    def n_policies(self) -> int:
+        return len(self.policies)
+
+    def seed(self, seed: int | None = None) -> None:
+        """Re-seed the sampling generator (``None``: from OS entropy)."""
+        if seed is None:
+            self.generator.seed()
+        else:
+            self.generator.manual_seed(int(seed))
+
+    def refresh(self, policies_or_models: Sequence[Any] | Mapping[int, Any], ids: Sequence[int] | None = None) -> None:
+        """Copy current weights in place: all K (``ids=None``) or the listed bank slots.
+
+        ``policies_or_models`` may also be a mapping ``{slot: policy_or_model}``.
+        """
+        if isinstance(policies_or_models, Mapping):
+            slots, sources = list(policies_or_models.keys()), list(policies_or_models.values())
+        elif ids is None:
+            sources = list(policies_or_models)
+            if len(sources) != self.n_policies:
+                raise ValueError(f"refresh got {len(sources)} policies for a bank of {self.n_policies}; pass ids")
+            slots = list(range(self.n_policies))
+        else:
+            sources, slots = list(policies_or_models), list(ids)
+            if len(slots) != len(sources):
+                raise ValueError(f"ids has {len(slots)} entries but {len(sources)} policies were given")
+        for slot, source in zip(slots, sources, strict=True):
+            if not 0 <= int(slot) < self.n_policies:
+                raise ValueError(f"bank slot {slot} out of range [0, {self.n_policies})")
+            self.policies[int(slot)].load_state_dict(_as_policy(source).state_dict())
+
+    def initial_state(self, n: int) -> State:
+        """Zero LSTM state ``(n_layers, n, hidden)``."""
+        shape = (self.n_layers, int(n), self.hidden_size)
+        return th.zeros(shape, device=self.device), th.zeros(shape, device=self.device)
+
+    def _preprocess(self, obs: Mapping[str, np.ndarray]) -> dict[str, th.Tensor]:
+        """Tensors for all rows at once: float grid / position, message ids (one-hot for ``encoder="none"``).
+
+        With the paper's encoder the message embedding is a table lookup by id, which equals
+        SB3's one-hot-times-table exactly and skips the one-hot.
+        """
+        grid = th.as_tensor(np.asarray(obs["grid"]), dtype=th.float32, device=self.device)
+        position = th.as_tensor(np.asarray(obs["position"]), dtype=th.float32, device=self.device)
+        message = th.as_tensor(np.asarray(obs["message"]), device=self.device).reshape(-1).long()
+        if grid.dim() != 4 or position.shape != (grid.shape[0], 2) or message.shape[0] != grid.shape[0]:
+            raise ValueError(
+                "obs must hold per-row arrays grid (M, C, K, K), position (M, 2), message (M,); got shapes "
+                f"{tuple(grid.shape)}, {tuple(position.shape)}, {tuple(message.shape)}"
+            )
+        if self.policies[0].features_extractor.encoder == "none":
+            return {"grid": grid, "position": position, "message": F.one_hot(message, self.n_messages).float()}
+        return {"grid": grid, "position": position, "message": message}  # ids: embedding lookup
+
+    @th.no_grad()
+    def act(
+        self,
+        obs: Mapping[str, np.ndarray],
+        policy_ids: np.ndarray,
+        state: State,
+        episode_starts: np.ndarray,
+        deterministic: bool = False,
+        return_embeddings: bool = False,
+    ) -> tuple[np.ndarray, State] | tuple[np.ndarray, State, np.ndarray]:
+        """Actions for M rows, each from its own policy.
+
+        :param obs: dict of NumPy arrays with leading dim M (one seat's observations).
+        :param policy_ids: ``(M,)`` bank slot of each row.
+        :param state: ``(h, c)`` each ``(n_layers, M, hidden)``; kept by the caller.
+        :param episode_starts: ``(M,)`` bool; those rows start from a zero state.
+        :param deterministic: argmax per head instead of sampling.
+        :param return_embeddings: also return the received-message embeddings ``(M, embed_dim)``.
+        :return: actions ``(M, 2)`` int64 NumPy, new state, [embeddings float32 NumPy].
+        """
+        tensors = self._preprocess(obs)
+        n_rows = tensors["grid"].shape[0]
+        ids = np.asarray(policy_ids).reshape(-1)
+        if ids.shape[0] != n_rows:
+            raise ValueError(f"policy_ids has {ids.shape[0]} rows, obs has {n_rows}")
+        if n_rows and (ids.min() < 0 or ids.max() >= self.n_policies):
+            raise ValueError(f"policy_ids must lie in [0, {self.n_policies}), got range [{ids.min()}, {ids.max()}]")
+        h, c = state
+        if h.shape != (self.n_layers, n_rows, self.hidden_size) or c.shape != h.shape:
+            raise ValueError(
+                f"state must be two tensors of shape {(self.n_layers, n_rows, self.hidden_size)}, "
+                f"got {tuple(h.shape)} and {tuple(c.shape)}"
+            )
+        starts = np.asarray(episode_starts).reshape(-1)
+        if starts.shape[0] != n_rows:
+            raise ValueError(f"episode_starts has {starts.shape[0]} rows, obs has {n_rows}")
+        if n_rows == 0:
+            empty = np.empty((0, 2), dtype=np.int64)
+            return (empty, (h, c), np.empty((0, self.embed_dim), np.float32)) if return_embeddings else (empty, (h, c))
+        keep = 1.0 - th.as_tensor(starts, dtype=th.float32, device=self.device).reshape(1, -1, 1)
+        h, c = h * keep, c * keep
+        logits = th.empty((n_rows, sum(self.head_sizes)), device=self.device)
+        new_h, new_c = th.empty_like(h), th.empty_like(c)
+        embeddings = th.empty((n_rows, self.embed_dim), device=self.device) if return_embeddings else None
+        for slot in np.unique(ids):
+            policy = self.policies[int(slot)]
+            if (ids == slot).all():
+                rows = None
+                part = tensors
+                h_k, c_k = h, c
+            else:
+                rows = th.as_tensor(np.flatnonzero(ids == slot), device=self.device)
+                part = {key: value.index_select(0, rows) for key, value in tensors.items()}
+                h_k, c_k = h.index_select(1, rows), c.index_select(1, rows)
+            features, embedding = policy.features_extractor.forward_with_embedding(part)
+            output, (h_k, c_k) = _lstm_step(policy.lstm_actor, features, h_k, c_k)
+            logits_k = policy.action_net(policy.mlp_extractor.forward_actor(output))
+            if rows is None:
+                logits, new_h, new_c = logits_k, h_k, c_k
+                if embeddings is not None:
+                    embeddings = embedding
+            else:
+                logits[rows], new_h[:, rows], new_c[:, rows] = logits_k, h_k, c_k
+                if embeddings is not None:
+                    embeddings[rows] = embedding
+        actions = np.empty((n_rows, 2), dtype=np.int64)
+        for head, head_logits in enumerate(th.split(logits, list(self.head_sizes), dim=1)):
+            if deterministic:
+                choice = head_logits.argmax(dim=1)
+            else:
+                choice = th.multinomial(th.softmax(head_logits, dim=1), 1, generator=self.generator).reshape(-1)
+            actions[:, head] = choice.cpu().numpy()
+        if return_embeddings:
+            return actions, (new_h, new_c), embeddings.cpu().numpy()
+        return actions, (new_h, new_c)

@@ -1,0 +1,170 @@
+"""Recurrent Dict rollout buffer with vectorised minibatch assembly.
+
+The stock ``RecurrentDictRolloutBuffer._get_samples`` pads each minibatch by building one small
+tensor per sequence and field (~1,400 tensors per 1024-row minibatch here) and
+``pad_sequence``-ing them: 25-33% of ``train()``. This subclass yields the *same* minibatches
+(same ``np.random`` draw for the split point, same sequence cuts at episode starts and env
+changes, same zero padding, masks and initial LSTM states) with a handful of index operations:
+the flattened buffer fields are converted to torch once per rollout, with one extra all-zero row
+that padding positions gather from.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Generator
+from typing import NamedTuple
+
+import numpy as np
+import torch as th
+from sb3_contrib.common.recurrent.buffers import RecurrentDictRolloutBuffer
+from sb3_contrib.common.recurrent.type_aliases import RecurrentDictRolloutBufferSamples, RNNStates
+
+_FLAT_FIELDS = (
+    "actions",
+    "values",
+    "log_probs",
+    "advantages",
+    "returns",
+    "hidden_states_pi",
+    "cell_states_pi",
+    "hidden_states_vf",
+    "cell_states_vf",
+    "episode_starts",
+)
+_STATE_FIELDS = ("hidden_states_pi", "cell_states_pi", "hidden_states_vf", "cell_states_vf")
+
+
+def padded_layout(seq_start: np.ndarray) -> tuple[np.ndarray, np.ndarray, int, int]:
+    """Padded ``(n_seq, max_len)`` layout of a minibatch cut into sequences.
+
+    :param seq_start: bool ``(batch,)``, True where a sequence starts (index 0 must be True).
+    :return: ``heads`` (n_seq,) batch positions of the sequence starts, ``dest`` (batch,) the
+        flat padded position ``seq * max_len + offset`` of every batch row, ``n_seq``, ``max_len``.
+    """
+    heads = np.flatnonzero(seq_start)
+    n_rows = len(seq_start)
+    lengths = np.diff(np.append(heads, n_rows))
+    n_seq, max_len = len(heads), int(lengths.max())
+    seq_id = np.cumsum(seq_start) - 1
+    offset = np.arange(n_rows) - heads[seq_id]
+    return heads, seq_id * max_len + offset, n_seq, max_len
+
+
+class SequenceLayout(NamedTuple):
+    """Where the rows of a compact minibatch sit in the padded ``(n_seq, max_len)`` LSTM layout."""
+
+    dest: th.Tensor  # (rows,) flat padded position of each row
+    heads: th.Tensor  # (n_seq,) row index of each sequence's first row
+    n_seq: int
+    max_len: int
+
+
+class FastRecurrentDictRolloutBuffer(RecurrentDictRolloutBuffer):
+    """``RecurrentDictRolloutBuffer`` whose ``get`` assembles minibatches by index arithmetic.
+
+    ``compact=False``: output equals the stock buffer's for the same ``np.random`` state (tested).
+
+    ``compact=True``: the same minibatches (same rows, same sequence cuts, same initial LSTM
+    states) without padding rows: every field holds the ``batch`` real rows in batch order, the
+    mask is all ones, and ``episode_starts`` carries a :class:`SequenceLayout` attribute
+    ``sequence_layout`` with which :class:`ForagingLstmPolicy` runs the LSTM on the padded layout
+    and everything else (extractor, heads, losses) on real rows only. The stock training loop is
+    unchanged: it passes ``episode_starts`` untouched to ``policy.evaluate_actions``. Only a policy
+    that understands the layout may consume compact minibatches (``ForagingRPPO`` checks).
+
+    While ``mask_log`` is a list, every yielded minibatch's mask is appended to it (``ForagingRPPO``
+    uses it to average the per-head entropies over real rows only).
+    """
+
+    mask_log: list[th.Tensor] | None = None
+    compact: bool = False
+
+    def reset(self) -> None:
+        super().reset()
+        self._torch: dict[str, th.Tensor] = {}
+        self._torch_obs: dict[str, th.Tensor] = {}
+
+    def _prepare(self) -> None:
+        """Flatten env-major exactly like the stock buffer, then convert once to torch (+1 zero row)."""
+        for name in _STATE_FIELDS:
+            self.__dict__[name] = self.__dict__[name].swapaxes(1, 2)
+        for key, obs in self.observations.items():
+            self.observations[key] = self.swap_and_flatten(obs)
+        for name in _FLAT_FIELDS:
+            self.__dict__[name] = self.swap_and_flatten(self.__dict__[name])
+        self.generator_ready = True
+
+        def with_zero_row(array: np.ndarray) -> th.Tensor:
+            tensor = th.as_tensor(np.ascontiguousarray(array), device=self.device)
+            return th.cat((tensor, tensor.new_zeros((1, *tensor.shape[1:]))))
+
+        self._torch = {name: with_zero_row(self.__dict__[name]) for name in _FLAT_FIELDS}
+        self._torch["ones"] = with_zero_row(np.ones_like(self.returns))
+        self._torch_obs = {key: with_zero_row(obs) for key, obs in self.observations.items()}
+
+    def get(self, batch_size: int | None = None) -> Generator[RecurrentDictRolloutBufferSamples, None, None]:
+        assert self.full, "Rollout buffer must be full before sampling from it"
+        if not self.generator_ready:
+            self._prepare()
+        total = self.buffer_size * self.n_envs
+        if batch_size is None:
+            batch_size = total
+        # Same draw and same "split in two" shuffle as the stock buffer.
+        split_index = np.random.randint(total)
+        indices = np.concatenate((np.arange(split_index, total), np.arange(split_index)))
+        # env-major flattening: a new environment starts every buffer_size rows
+        env_change = (np.arange(total) % self.buffer_size) == 0
+        episode_starts = self.episode_starts.reshape(-1).astype(bool) | env_change
+        start_idx = 0
+        while start_idx < total:
+            batch_inds = indices[start_idx : start_idx + batch_size]
+            yield self._get_samples_from_flags(batch_inds, episode_starts[batch_inds])
+            start_idx += batch_size
+
+    def _get_samples(self, batch_inds: np.ndarray, env_change: np.ndarray, env=None) -> RecurrentDictRolloutBufferSamples:  # type: ignore[override]
+        """Stock signature (``env_change`` float flags per flattened row), vectorised body."""
+        if not self.generator_ready:
+            self._prepare()
+        flags = self.episode_starts.reshape(-1)[batch_inds].astype(bool) | env_change.reshape(-1)[batch_inds].astype(bool)
+        return self._get_samples_from_flags(batch_inds, flags)
+
+    def _get_samples_from_flags(self, batch_inds: np.ndarray, seq_start: np.ndarray) -> RecurrentDictRolloutBufferSamples:
+        seq_start = seq_start.copy()
+        seq_start[0] = True
+        heads, dest, n_seq, max_len = padded_layout(seq_start)
+        if self.compact:
+            gather = batch_inds
+        else:
+            gather = np.full(n_seq * max_len, self.buffer_size * self.n_envs, dtype=np.int64)  # the zero row
+            gather[dest] = batch_inds
+        gather_t = th.as_tensor(gather, device=self.device)
+        head_t = th.as_tensor(batch_inds[heads], device=self.device)
+
+        def field(name: str) -> th.Tensor:
+            return self._torch[name][gather_t]
+
+        def states(prefix: str) -> tuple[th.Tensor, th.Tensor]:
+            # (rows, n_layers, dim) -> (n_layers, n_seq, dim)
+            return tuple(  # type: ignore[return-value]
+                self._torch[f"{kind}_states_{prefix}"][head_t].swapaxes(0, 1).contiguous() for kind in ("hidden", "cell")
+            )
+
+        episode_starts = field("episode_starts").flatten()
+        if self.compact:
+            episode_starts.sequence_layout = SequenceLayout(  # type: ignore[attr-defined]
+                th.as_tensor(dest, device=self.device), th.as_tensor(heads, device=self.device), n_seq, max_len
+            )
+        samples = RecurrentDictRolloutBufferSamples(
+            observations={key: obs[gather_t] for key, obs in self._torch_obs.items()},
+            actions=field("actions"),
+            old_values=field("values").flatten(),
+            old_log_prob=field("log_probs").flatten(),
+            advantages=field("advantages").flatten(),
+            returns=field("returns").flatten(),
+            lstm_states=RNNStates(states("pi"), states("vf")),
+            episode_starts=episode_starts,
+            mask=field("ones").flatten(),
+        )
+        if self.mask_log is not None:
+            self.mask_log.append(samples.mask)
+        return samples

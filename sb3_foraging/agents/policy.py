@@ -1,0 +1,246 @@
+"""The paper's recurrent actor-critic as an sb3-contrib ``RecurrentActorCriticPolicy``.
+
+Design (see docs/architecture.md, "Agents"):
+
+* one LSTM (128 units) shared by actor and critic, ``net_arch=[]`` so the action/message head
+  (one ``Linear`` producing the ``MultiDiscrete([n_actions, vocab])`` logits) and the value head
+  are linear on the LSTM output;
+* init: orthogonal sqrt(2) for the extractor, 0.01 for the heads, 1.0 for the value head (SB3's
+  ``ortho_init``), LSTM weights orthogonal gain 1 and zero biases (paper / authors' code);
+* **separate entropy coefficients**: ``evaluate_actions`` returns the *weighted* entropy
+  ``action_ent_coef * H_a + message_ent_coef * H_m``; the algorithm runs with ``ent_coef=1.0`` so
+  stock ``RecurrentPPO.train`` applies exactly the paper's entropy term (a zip reloaded with plain
+  ``RecurrentPPO.load`` therefore also keeps training correctly);
+* ``value_grad_to_lstm=True`` (default, the paper and the authors' code: the value loss
+  back-propagates into the shared LSTM and the encoders); ``False`` is SB3's ``shared_lstm=True``
+  behaviour (critic reads a detached LSTM output, only the actor's loss shapes the LSTM);
+* fast LSTM path: one ``lstm`` call per minibatch when episode starts only sit at sequence heads.
+
+The default for ``value_grad_to_lstm`` is ``True`` because it is what the paper and its code
+train (the representation is shaped by the value loss too; with the detach the LSTM of a
+freshly initialised agent learns only from the small-advantage policy gradient, and the critic
+is a linear probe on it), and because issue 6 lists it among the authors' plateau-breaking
+settings; ``False`` stays available for the controlled experiment.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+import torch as th
+from gymnasium import spaces
+from sb3_contrib.common.recurrent.policies import RecurrentActorCriticPolicy
+from sb3_contrib.common.recurrent.type_aliases import RNNStates
+from stable_baselines3.common.distributions import Distribution
+from stable_baselines3.common.type_aliases import Schedule
+from torch import nn
+
+from sb3_foraging.agents.extractor import ForagingExtractor
+
+
+class ForagingLstmPolicy(RecurrentActorCriticPolicy):
+    """Paper agent: ForagingExtractor -> LSTM(128) -> linear action/message/value heads.
+
+    :param action_ent_coef: weight of the environment-action entropy (paper 0.01).
+    :param message_ent_coef: weight of the message entropy (paper 0.002).
+    :param value_grad_to_lstm: back-propagate the value loss into the shared LSTM (paper).
+    :param fast_lstm: one LSTM call per minibatch when possible (falls back to the stock loop).
+    :param lstm_init: ``True`` = orthogonal gain 1 weights and zero biases for the LSTM.
+    Other keyword arguments are those of ``RecurrentActorCriticPolicy``; ``shared_lstm`` and
+    ``enable_critic_lstm`` are fixed (one LSTM for both) and may only be passed with those values.
+    """
+
+    def __init__(
+        self,
+        observation_space: spaces.Space,
+        action_space: spaces.Space,
+        lr_schedule: Schedule,
+        net_arch: list[int] | dict[str, list[int]] | None = None,
+        activation_fn: type[nn.Module] = nn.ReLU,
+        ortho_init: bool = True,
+        features_extractor_class: type = ForagingExtractor,
+        features_extractor_kwargs: dict[str, Any] | None = None,
+        lstm_hidden_size: int = 128,
+        n_lstm_layers: int = 1,
+        action_ent_coef: float = 0.01,
+        message_ent_coef: float = 0.002,
+        value_grad_to_lstm: bool = True,
+        fast_lstm: bool = True,
+        lstm_init: bool = True,
+        shared_lstm: bool = True,
+        enable_critic_lstm: bool = False,
+        **kwargs: Any,
+    ) -> None:
+        if not isinstance(action_space, spaces.MultiDiscrete) or len(action_space.nvec) != 2:
+            raise ValueError(
+                f"action_space must be MultiDiscrete([n_actions, vocab_size]), got {action_space!r}"
+            )
+        if not shared_lstm or enable_critic_lstm:
+            raise ValueError(
+                "ForagingLstmPolicy always uses one LSTM shared by actor and critic "
+                f"(got shared_lstm={shared_lstm!r}, enable_critic_lstm={enable_critic_lstm!r}); "
+                "use value_grad_to_lstm to choose whether the value loss reaches it"
+            )
+        for name, value in (("action_ent_coef", action_ent_coef), ("message_ent_coef", message_ent_coef)):
+            if not np.isfinite(value) or value < 0:
+                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+        self.action_ent_coef = float(action_ent_coef)
+        self.message_ent_coef = float(message_ent_coef)
+        self.value_grad_to_lstm = bool(value_grad_to_lstm)
+        self.fast_lstm = bool(fast_lstm)
+        self.lstm_init = bool(lstm_init)
+        if kwargs.get("optimizer_kwargs") is None and kwargs.get("optimizer_class", th.optim.Adam) is th.optim.Adam:
+            # paper: Adam eps 1e-5 (SB3's default too); the fused kernel saves ~3% of train() here
+            kwargs["optimizer_kwargs"] = {"eps": 1e-5, "fused": True}
+        #: per-head entropies (rows, 2) recorded by evaluate_actions while a list is set here
+        self.entropy_log: list[th.Tensor] | None = None
+        #: last per-head entropies (rows, 2) seen by evaluate_actions (detached)
+        self.last_entropies: th.Tensor | None = None
+        super().__init__(
+            observation_space,
+            action_space,
+            lr_schedule,
+            net_arch=[] if net_arch is None else net_arch,
+            activation_fn=activation_fn,
+            ortho_init=ortho_init,
+            features_extractor_class=features_extractor_class,
+            features_extractor_kwargs=features_extractor_kwargs,
+            lstm_hidden_size=lstm_hidden_size,
+            n_lstm_layers=n_lstm_layers,
+            shared_lstm=True,
+            enable_critic_lstm=False,
+            **kwargs,
+        )
+        if self.lstm_init:
+            for name, param in self.lstm_actor.named_parameters():
+                if name.startswith("weight"):
+                    nn.init.orthogonal_(param, gain=1.0)
+                else:
+                    nn.init.zeros_(param)
+
+    @property
+    def head_sizes(self) -> tuple[int, int]:
+        """(n_actions, vocab_size) of the MultiDiscrete head."""
+        return int(self.action_space.nvec[0]), int(self.action_space.nvec[1])
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data.update(
+            dict(
+                lstm_hidden_size=self.lstm_output_dim,
+                n_lstm_layers=self.lstm_actor.num_layers,
+                lstm_kwargs=self.lstm_kwargs,
+                action_ent_coef=self.action_ent_coef,
+                message_ent_coef=self.message_ent_coef,
+                value_grad_to_lstm=self.value_grad_to_lstm,
+                fast_lstm=self.fast_lstm,
+                lstm_init=self.lstm_init,
+            )
+        )
+        return data
+
+    # ------------------------------------------------------------------ LSTM
+    def _process_sequence(  # type: ignore[override]
+        self,
+        features: th.Tensor,
+        lstm_states: tuple[th.Tensor, th.Tensor],
+        episode_starts: th.Tensor,
+        lstm: nn.LSTM,
+    ) -> tuple[th.Tensor, tuple[th.Tensor, th.Tensor]]:
+        """One ``lstm`` call for the whole ``(n_seq, max_len)`` batch when it is exact.
+
+        The recurrent buffer cuts sequences at episode starts, so during training every start sits
+        at position 0 of its sequence: zeroing those sequences' initial states and running the
+        LSTM once equals the stock step-by-step loop. A start anywhere else (or ``fast_lstm=False``)
+        uses the stock loop.
+        """
+        layout = getattr(episode_starts, "sequence_layout", None)
+        if layout is not None:
+            return self._process_compact(features, lstm_states, episode_starts, lstm, layout)
+        n_seq = lstm_states[0].shape[1]
+        starts = episode_starts.reshape((n_seq, -1))
+        if not self.fast_lstm or (starts.shape[1] > 1 and bool(th.any(starts[:, 1:] != 0.0))):
+            return RecurrentActorCriticPolicy._process_sequence(features, lstm_states, episode_starts, lstm)
+        keep = (1.0 - starts[:, 0]).view(1, n_seq, 1)
+        initial = (keep * lstm_states[0], keep * lstm_states[1])
+        sequence = features.reshape((n_seq, -1, lstm.input_size)).swapaxes(0, 1)
+        output, new_states = lstm(sequence, initial)
+        return th.flatten(output.transpose(0, 1), start_dim=0, end_dim=1), new_states
+
+    @staticmethod
+    def _process_compact(
+        features: th.Tensor,
+        lstm_states: tuple[th.Tensor, th.Tensor],
+        episode_starts: th.Tensor,
+        lstm: nn.LSTM,
+        layout: Any,
+    ) -> tuple[th.Tensor, tuple[th.Tensor, th.Tensor]]:
+        """LSTM over a compact minibatch (real rows only, see ``FastRecurrentDictRolloutBuffer``).
+
+        Rows are scattered into the padded ``(n_seq, max_len)`` layout for one ``lstm`` call and
+        gathered back, so the extractor and heads never see padding rows. Padding sits after each
+        sequence's real rows, so it cannot change their outputs.
+        """
+        dest, heads, n_seq, max_len = layout
+        keep = (1.0 - episode_starts.index_select(0, heads)).view(1, n_seq, 1)
+        initial = (keep * lstm_states[0], keep * lstm_states[1])
+        padded = features.new_zeros((n_seq * max_len, features.shape[1])).index_copy(0, dest, features)
+        output, new_states = lstm(padded.view(n_seq, max_len, -1).transpose(0, 1), initial)
+        flat = output.transpose(0, 1).reshape(n_seq * max_len, -1)
+        return flat.index_select(0, dest), new_states
+
+    def _latents(
+        self, obs: th.Tensor | dict[str, th.Tensor], lstm_states: tuple[th.Tensor, th.Tensor], episode_starts: th.Tensor
+    ) -> tuple[th.Tensor, th.Tensor, tuple[th.Tensor, th.Tensor]]:
+        """Shared trunk: (actor latent, critic latent, new LSTM states)."""
+        features = self.extract_features(obs)
+        latent, new_states = self._process_sequence(features, lstm_states, episode_starts, self.lstm_actor)
+        latent_vf = latent if self.value_grad_to_lstm else latent.detach()
+        return self.mlp_extractor.forward_actor(latent), self.mlp_extractor.forward_critic(latent_vf), new_states
+
+    # ------------------------------------------------------------- overrides
+    def forward(
+        self, obs: th.Tensor, lstm_states: RNNStates, episode_starts: th.Tensor, deterministic: bool = False
+    ) -> tuple[th.Tensor, th.Tensor, th.Tensor, RNNStates]:
+        latent_pi, latent_vf, states = self._latents(obs, lstm_states.pi, episode_starts)
+        values = self.value_net(latent_vf)
+        distribution = self._get_action_dist_from_latent(latent_pi)
+        actions = distribution.get_actions(deterministic=deterministic)
+        log_prob = distribution.log_prob(actions)
+        actions = actions.reshape((-1, *self.action_space.shape))
+        return actions, values, log_prob, RNNStates(states, (states[0].detach(), states[1].detach()))
+
+    def predict_values(
+        self, obs: th.Tensor, lstm_states: tuple[th.Tensor, th.Tensor], episode_starts: th.Tensor
+    ) -> th.Tensor:
+        _, latent_vf, _ = self._latents(obs, lstm_states, episode_starts)
+        return self.value_net(latent_vf)
+
+    def head_entropies(self, distribution: Distribution) -> th.Tensor:
+        """Raw per-head entropies ``(rows, 2)``: column 0 action, column 1 message."""
+        return th.stack([d.entropy() for d in distribution.distribution], dim=1)
+
+    def weighted_entropy(self, entropies: th.Tensor) -> th.Tensor:
+        """``action_ent_coef * H_a + message_ent_coef * H_m`` per row."""
+        return self.action_ent_coef * entropies[:, 0] + self.message_ent_coef * entropies[:, 1]
+
+    def evaluate_actions(
+        self, obs: th.Tensor, actions: th.Tensor, lstm_states: RNNStates, episode_starts: th.Tensor
+    ) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
+        """Values, joint log-prob and the **weighted** entropy (use with ``ent_coef=1.0``)."""
+        latent_pi, latent_vf, _ = self._latents(obs, lstm_states.pi, episode_starts)
+        distribution = self._get_action_dist_from_latent(latent_pi)
+        log_prob = distribution.log_prob(actions)
+        values = self.value_net(latent_vf)
+        entropies = self.head_entropies(distribution)
+        self.last_entropies = entropies.detach()
+        if self.entropy_log is not None:
+            self.entropy_log.append(self.last_entropies)
+        return values, log_prob, self.weighted_entropy(entropies)
+
+    # --------------------------------------------------------------- helpers
+    def initial_state(self, n: int) -> tuple[th.Tensor, th.Tensor]:
+        """Zero LSTM state ``(n_layers, n, hidden)`` for ``n`` environments."""
+        shape = (self.lstm_actor.num_layers, int(n), self.lstm_actor.hidden_size)
+        return th.zeros(shape, device=self.device), th.zeros(shape, device=self.device)
