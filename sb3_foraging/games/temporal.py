@@ -1,0 +1,112 @@
+"""TemporalG: pick up the two items in the order they spawned (spec: "TemporalG").
+
+Timing conventions (the spec leaves the exact step indexing open; this is the one used):
+
+- ``t`` counts every step taken, frozen ones included (``max_steps=20`` counts the freeze).
+- Steps ``k = 1 .. freeze_steps`` are frozen: their moves and pick-ups are ignored (tokens are
+  still sent; with the agents on opposite edge rows they are normally out of ``comm_range``).
+  The first step whose action counts is ``freeze_steps + 1``.
+- An item with spawn time ``s`` (distinct values drawn from ``{1 .. spawn_steps}``,
+  ``spawn_steps`` defaulting to ``freeze_steps``) is visible in the observation the agents act
+  on at step ``s`` (``s = 1``: already in the reset observation; generally in the observation
+  returned by step ``s - 1``), so every item is visible before the first step that can move.
+  Before that it reads as empty but already blocks its cell.
+
+Placement: one seat (random) starts on row 0, the other on the last row, each on a column in
+``1 .. grid_size - 2``; item ``s`` belongs to seat ``s`` (``seen_item[s] = s``) and lies on a
+free cell of the 3x3 block around seat ``s``'s start, items at Manhattan distance >= 2.
+
+Rules: pick-up as in ScoreG (both seats, Chebyshev 1, same step). Every lift gives both seats
+``lift_reward``; lifting an item while an earlier-spawned one is still uncollected is
+``OUTCOME_WRONG_ORDER`` (-1, plus that lift's ``lift_reward``) and ends the episode; collecting
+the last item in order is success (``1 + (T_max - t)/T_max``, plus ``lift_reward``). Messages
+pass only when the agents are within Chebyshev ``comm_range`` after the move (None: always).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from sb3_foraging.games.core import OUTCOME_WRONG_ORDER, ForagingGame
+from sb3_foraging.games.validation import check_bool, check_float, check_int
+from sb3_foraging.games.layouts import distinct_pair, temporalg_table
+
+
+class TemporalGame(ForagingGame):
+    """TemporalG (``TemporalG-v0``); 8x8 variant: ``grid_size=8, max_steps=40``."""
+
+    name = "TemporalG"
+    n_items = 2
+    score_channel = False
+    _has_spawn = True
+    DEFAULTS = {
+        **ForagingGame.DEFAULTS,
+        "max_steps": 20,
+        "time_bonus": True,
+        "freeze_steps": 6,
+        "spawn_steps": None,  # spawn times drawn from {1 .. spawn_steps}; None: freeze_steps
+        "comm_range": 1,
+        "lift_reward": 0.05,
+    }
+
+    def _validate(self, kw: dict) -> dict:
+        kw = super()._validate(kw)
+        if kw["grid_size"] < 4:
+            raise ValueError(
+                f"grid_size must be >= 4 for TemporalG (agents on opposite edge rows with "
+                f"their items between), got {kw['grid_size']}"
+            )
+        kw["time_bonus"] = check_bool("time_bonus", kw["time_bonus"])
+        kw["freeze_steps"] = check_int("freeze_steps", kw["freeze_steps"], 0)
+        if kw["spawn_steps"] is None:
+            if kw["freeze_steps"] < self.n_items:
+                raise ValueError(
+                    f"freeze_steps must be >= {self.n_items} (the spawn times are distinct "
+                    f"values of 1..freeze_steps), got {kw['freeze_steps']}"
+                )
+            kw["spawn_steps"] = kw["freeze_steps"]
+        kw["spawn_steps"] = check_int("spawn_steps", kw["spawn_steps"], self.n_items)
+        if kw["spawn_steps"] > kw["freeze_steps"]:
+            raise ValueError(
+                f"spawn_steps must be <= freeze_steps={kw['freeze_steps']} (every item must "
+                f"have spawned before the agents can move), got {kw['spawn_steps']}"
+            )
+        if kw["max_steps"] <= kw["freeze_steps"]:
+            raise ValueError(
+                f"max_steps must be > freeze_steps={kw['freeze_steps']}, got {kw['max_steps']}"
+            )
+        if kw["comm_range"] is not None:
+            kw["comm_range"] = check_int("comm_range", kw["comm_range"], 0)
+        kw["lift_reward"] = check_float("lift_reward", kw["lift_reward"])
+        return kw
+
+    def _can_act(self, act: np.ndarray) -> np.ndarray:
+        return act & (self.t > self.freeze_steps)
+
+    _n_draws = 3  # layout, two spawn times
+
+    def _place(self, idx: np.ndarray, u: np.ndarray) -> None:
+        rows = temporalg_table(self.grid_size, self.geom.h).sample(u[:, 0])
+        self.apos[idx] = rows[:, 0:2]
+        self.ipos[idx] = rows[:, 2:4]
+        i, j = distinct_pair(u[:, 1], u[:, 2], self.spawn_steps)
+        spawn = np.stack([i, j], 1) + 1
+        self.spawn[idx] = spawn
+        self.scores[idx] = 0
+        self.seen[idx] = np.arange(2)
+        self.goal[idx] = np.argmin(spawn, 1)
+
+    def _rules(self, a, act, rewards, outcome, picked) -> None:
+        idx, item = self._joint_pick(a, act)
+        if not len(idx):
+            return
+        pending = np.where(self.alive[idx], self.spawn[idx], np.iinfo(np.int64).max)
+        in_order = item == np.argmin(pending, 1)
+        self._collect(idx, item, 2)
+        picked[idx] = item[:, None]
+        rewards[idx] += np.float32(self.lift_reward)
+        finished = in_order & ~self.alive[idx].any(1)
+        end = ~in_order | finished
+        if end.any():
+            e = idx[end]
+            self._end(e, finished[end], self.t[e], rewards, outcome, OUTCOME_WRONG_ORDER)
