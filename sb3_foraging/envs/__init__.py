@@ -1,0 +1,44 @@
+"""Gymnasium seat view, PettingZoo parallel view and registration of the Foraging Games ids.
+
+The views are imported lazily, so that ``import sb3_foraging`` (which registers the ids) does not
+import the game core or PettingZoo. PettingZoo-style factories live in the module
+``sb3_foraging.envs.parallel_env``: ``parallel_env(game=..., **kwargs)`` and ``env(...)`` (AEC).
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+import gymnasium as gym
+
+from sb3_foraging.envs.registration import ENV_IDS, register_envs
+
+_LAZY = {
+    "ForagingSeatEnv": "sb3_foraging.envs.seat_env",
+    "ForagingParallelEnv": "sb3_foraging.envs.parallel_env",
+}
+
+__all__ = ["ENV_IDS", "register_envs", "make_env", *_LAZY]
+
+
+def make_env(env_id: str, **kwargs: Any) -> gym.Env:
+    """``gymnasium.make(env_id, **kwargs)`` for a Foraging Games id, with a clear error otherwise.
+
+    Unlike ``gymnasium.make``, an unknown id raises a ``ValueError`` naming it and listing the ids
+    of this package.
+    """
+    if env_id not in ENV_IDS:
+        raise ValueError(f"unknown env_id={env_id!r}; valid ids: {sorted(ENV_IDS)}")
+    register_envs()
+    return gym.make(env_id, **kwargs)
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))
