@@ -1,0 +1,112 @@
+"""Time to solve: train ScoreG N=3 XP until Cross-SR >= 0.95 on held-out test scores.
+
+Trains with the defaults of ``hyperparams/rppo.yml`` (or ``--conf-entry`` / ``-params``),
+evaluating the population every ``--eval-every`` steps per agent on the test score split
+(deterministic policies, every ordered pair on the same seeded episodes), until the target
+Cross-SR or the budget (``--budget``: env steps summed over the population, default 3e7).
+Prints the curve (env steps, wall seconds, Cross-SR, Self-SR) and writes it as CSV to
+``benchmarks/results/time_to_solve_<env>_N<n>_<regime>_seed<s>.csv`` (or ``--out``).
+
+    python benchmarks/time_to_solve.py [--budget 3e7] [--eval-every 100000] [--seed 0]
+        [--conf-entry ScoreG-v0-paper] [-params learning_rate:lin_1e-3] [--threads 2]
+        [--log-path logs/tts]   # also keep the population (resumable with train.py -i)
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import os
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+
+
+def main(argv=None) -> list:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--env", default="ScoreG-v0")
+    parser.add_argument("--conf-entry", default=None, help="YAML entry (default: the env id)")
+    parser.add_argument("-conf", "--conf-file", default=None)
+    parser.add_argument("-params", "--hyperparams", nargs="+", default=None, metavar="KEY:VALUE")
+    parser.add_argument("--env-kwargs", nargs="+", default=None, metavar="KEY:VALUE")
+    parser.add_argument("--population-size", type=int, default=3)
+    parser.add_argument("--regime", default="xp")
+    parser.add_argument("--network", default="fc")
+    parser.add_argument("--budget", type=float, default=3e7, help="env steps over the whole population")
+    parser.add_argument("--target", type=float, default=0.95, help="Cross-SR to reach")
+    parser.add_argument("--eval-every", type=int, default=100_000, help="steps per agent between evaluations")
+    parser.add_argument("--eval-episodes", type=int, default=200, help="episodes per ordered pair")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--threads", type=int, default=2)
+    parser.add_argument("--device", default="cpu")
+    parser.add_argument("--log-path", default=None, help="save the population here")
+    parser.add_argument("--out", default=None, help="CSV path of the curve")
+    args = parser.parse_args(argv)
+
+    import torch
+
+    torch.set_num_threads(args.threads)
+    from sb3_foraging.population.callbacks import PopulationEvalCallback, TurnCallback
+    from sb3_foraging.population.experiment import ExperimentConfig, build_driver, load_entry
+    from sb3_foraging.utils.hyperparams import parse_key_values
+
+    entry, where = load_entry(args.env, args.conf_file, args.conf_entry)
+    entry.update(parse_key_values(args.hyperparams, "--hyperparams"))
+    per_agent = int(args.budget) // args.population_size
+    cfg = ExperimentConfig(env_id=args.env, hyperparams=entry, hyperparams_source=where,
+                           population_size=args.population_size, regime=args.regime, network=args.network,
+                           seed=args.seed, n_timesteps=per_agent, env_kwargs=parse_key_values(args.env_kwargs, "--env-kwargs"),
+                           device=args.device, verbose=0, log_path=args.log_path, final_eval=False)
+    driver, _ = build_driver(cfg)
+    curve = PopulationEvalCallback(args.eval_every, args.env, driver.manifest.env_kwargs, args.eval_episodes,
+                                   seed=10_000 + args.seed, stop_cross_sr=args.target, verbose=0, eval_at_start=True)
+    out = args.out or os.path.join(
+        HERE, "results", f"time_to_solve_{args.env}_N{args.population_size}_{args.regime}_seed{args.seed}.csv")
+    os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
+
+    class Printer(TurnCallback):
+        printed = 0
+
+        def on_turn_end(self, drv):
+            for row in curve.history[self.printed:]:
+                print(f"{row['total_env_steps']:>11d} {row['wall_s']:>9.1f} {row['cross_sr']:>8.3f} {row['self_sr']:>8.3f}"
+                      f" {row.get('share_wrong_item', 0):>8.3f} {row.get('share_timeout', 0):>8.3f}", flush=True)
+                self.printed += 1
+            write(curve.history)
+            return True
+
+    def write(rows):
+        if rows:
+            with open(out, "w", newline="", encoding="utf-8") as handle:
+                writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
+                writer.writeheader()
+                writer.writerows(rows)
+
+    printer = Printer()
+    driver.turn_callbacks = [curve, printer]
+    print(f"{args.env} N={args.population_size} {args.regime}/{args.network}, seed {args.seed}, from {where}; "
+          f"budget {int(args.budget)} env steps, target Cross-SR {args.target}")
+    print(f"{'env_steps':>11} {'wall_s':>9} {'cross_sr':>8} {'self_sr':>8} {'wrong':>8} {'timeout':>8}")
+    start = time.perf_counter()
+    try:
+        driver.learn()
+    except KeyboardInterrupt:
+        print("interrupted")
+    printer.on_turn_end(driver)
+    solved = [r for r in curve.history if r["cross_sr"] >= args.target]
+    if solved:
+        print(f"Solved: Cross-SR {solved[0]['cross_sr']:.3f} at {solved[0]['total_env_steps']} env steps, "
+              f"{solved[0]['wall_s']:.0f} s")
+    else:
+        best = max(curve.history, key=lambda r: r["cross_sr"])
+        print(f"Not solved within {driver.total_steps} env steps ({time.perf_counter() - start:.0f} s); "
+              f"best Cross-SR {best['cross_sr']:.3f} at {best['total_env_steps']} env steps")
+    print(f"Curve written to {out}")
+    if args.log_path:
+        driver.save(args.log_path)
+    driver.close()
+    return curve.history
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,56 @@
+# ForagingRPPO (sb3-contrib RecurrentPPO + the paper's agent) hyperparameters, rl-baselines3-zoo
+# format: one entry per env id, selected with --env (or --conf-entry NAME for a named variant).
+#
+# - n_timesteps is PER AGENT (a population of N trains N * n_timesteps learner env steps).
+# - policy_kwargs is a zoo string, evaluated safely (sb3_foraging.utils.hyperparams.safe_eval).
+# - lin_<x>: linear schedule from x to 0 over the agent's whole budget (not per turn).
+# - The entropy term: ForagingRPPO runs with ent_coef = 1.0 and the policy weights the action and
+#   message entropies separately (action_ent_coef / message_ent_coef in policy_kwargs).
+# - turn_timesteps (optional): env steps per agent per turn; default one rollout (n_steps * n_envs).
+#
+# The "<env>-paper" entries hold the paper's PPO values (Table of hyperparameters) and stay
+# unchanged; the plain "<env>" entries are the defaults, currently equal to the paper's values
+# apart from a training budget that fits one machine. Tuned defaults (issue 6) go into the plain
+# entries; run the paper's configuration with  --conf-entry ScoreG-v0-paper.
+
+ScoreG-v0-paper: &paper
+  n_timesteps: !!float 2e8
+  n_envs: 128
+  policy: 'ForagingLstmPolicy'
+  n_steps: 32
+  batch_size: 1024
+  n_epochs: 4
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range: 0.1
+  clip_range_vf: 0.1
+  normalize_advantage: True
+  learning_rate: lin_2.5e-4
+  vf_coef: 0.5
+  max_grad_norm: 0.5
+  policy_kwargs: "dict(optimizer_kwargs=dict(eps=1e-5), action_ent_coef=0.01, message_ent_coef=0.002, value_grad_to_lstm=True)"
+
+TemporalG-v0-paper:
+  <<: *paper
+
+IndividualG-v0-paper:
+  <<: *paper
+
+ScoreRG-v0-paper:
+  <<: *paper
+
+ScoreG-v0:
+  <<: *paper
+  n_timesteps: !!float 1e7
+
+TemporalG-v0:
+  <<: *paper
+  n_timesteps: !!float 1e7
+
+IndividualG-v0:
+  <<: *paper
+  n_timesteps: !!float 1e7
+
+ScoreRG-v0:
+  <<: *paper
+  n_timesteps: !!float 1e7

@@ -1,0 +1,421 @@
+"""Callbacks of population training.
+
+Two kinds:
+
+- **SB3 callbacks**, passed to each agent's ``model.learn``: :class:`PopulationSamplingCallback`
+  draws every env's partner at every episode start; :class:`RolloutTimingCallback` splits an
+  agent's wall time into rollout and train.
+- **Turn callbacks**, called by :class:`~sb3_foraging.population.driver.TurnDriver` after every
+  turn with the driver (all agents at once): :class:`PopulationEvalCallback` (Cross-SR / Self-SR on
+  held-out test scores every ``eval_freq`` steps per agent), :class:`PopulationCheckpointCallback`
+  (atomic population checkpoints every ``save_freq`` steps per agent) and
+  :class:`PopulationProgressBarCallback`. Per-turn diagnostics (issue 6) and Optuna pruning (issue 5)
+  plug in the same way: subclass :class:`TurnCallback`, return ``False`` from ``on_turn_end`` to
+  stop training, or raise (``optuna.TrialPruned``) to abort it.
+
+:func:`evaluate_cross_sr` is a small batched pair evaluation (deterministic policies, every
+ordered pair on the same seeded initial states, every episode counted to completion) used by the
+eval callback until the analysis module's engine replaces it.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+import time
+from typing import TYPE_CHECKING, Any, Optional, Sequence
+
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
+
+if TYPE_CHECKING:  # pragma: no cover
+    from sb3_foraging.population.driver import TurnDriver
+    from sb3_foraging.population.sampling import PartnerSampler
+
+__all__ = [
+    "PopulationSamplingCallback",
+    "RolloutTimingCallback",
+    "TurnCallback",
+    "PopulationEvalCallback",
+    "PopulationCheckpointCallback",
+    "PopulationProgressBarCallback",
+    "evaluate_cross_sr",
+]
+
+
+# =========================================================================== SB3 callbacks
+class PopulationSamplingCallback(BaseCallback):
+    """Draw each env's partner at every episode start, for one learner.
+
+    At training start every env that has no partner yet gets one (a later ``learn()`` of the same
+    agent, i.e. its next turn, keeps the partners of the episodes in progress). In ``_on_step``
+    the envs whose ``dones`` are true have just been reset by the VecEnv; their new partner is
+    drawn here and acts from the new episode's first step, because the partner forward happens in
+    the following ``step_wait``. Pairs therefore change per episode, not per rollout.
+
+    Logged at each rollout end: ``population/partner_<j>`` = share of the episodes started in
+    this rollout with partner ``j``. ``counts`` holds the cumulative number of draws per partner.
+
+    :param sampler: a :class:`~sb3_foraging.population.sampling.PartnerSampler`.
+    :param learner_id: population id of the agent this callback serves.
+    """
+
+    def __init__(self, sampler: "PartnerSampler", learner_id: int, verbose: int = 0) -> None:
+        super().__init__(verbose)
+        self.sampler = sampler
+        self.learner_id = int(learner_id)
+        sampler.candidates(self.learner_id)  # validates the id
+        self.counts = np.zeros(sampler.n_agents, dtype=np.int64)
+        self._rollout_counts = np.zeros(sampler.n_agents, dtype=np.int64)
+        self.vec_env = None
+
+    def _init_callback(self) -> None:
+        from sb3_foraging.population.vec_env import PartnerVecEnv
+
+        env = self.training_env.unwrapped if self.training_env is not None else None
+        if not isinstance(env, PartnerVecEnv):
+            raise ValueError(
+                f"PopulationSamplingCallback needs a model trained on a PartnerVecEnv, got {type(env).__name__}"
+            )
+        self.vec_env = env
+        env.learner_id = self.learner_id
+
+    def _assign(self, env_indices: np.ndarray) -> None:
+        if env_indices.size == 0:
+            return
+        ids = self.sampler.draw(self.learner_id, env_indices.size)
+        self.vec_env.assign_partners(env_indices, ids)
+        np.add.at(self.counts, ids, 1)
+        np.add.at(self._rollout_counts, ids, 1)
+
+    def _on_training_start(self) -> None:
+        self._assign(np.flatnonzero(self.vec_env.partner_ids < 0))
+
+    def _on_rollout_start(self) -> None:
+        self._rollout_counts[:] = 0
+
+    def _on_step(self) -> bool:
+        dones = self.locals.get("dones")
+        if dones is not None:
+            self._assign(np.flatnonzero(np.asarray(dones)))
+        return True
+
+    def _on_rollout_end(self) -> None:
+        total = self._rollout_counts.sum()
+        if total:
+            for j, count in enumerate(self._rollout_counts):
+                self.logger.record(f"population/partner_{j}", float(count / total))
+
+
+class RolloutTimingCallback(BaseCallback):
+    """Accumulates wall seconds spent collecting rollouts (the rest of ``learn`` is training)."""
+
+    def __init__(self) -> None:
+        super().__init__(0)
+        self.rollout_time = 0.0
+        self._start: Optional[float] = None
+
+    def _on_rollout_start(self) -> None:
+        self._start = time.perf_counter()
+
+    def _on_rollout_end(self) -> None:
+        if self._start is not None:
+            self.rollout_time += time.perf_counter() - self._start
+            self._start = None
+
+    def _on_step(self) -> bool:
+        return True
+
+
+# =========================================================================== evaluation
+def evaluate_cross_sr(
+    models: Sequence[Any],
+    env_id: str,
+    env_kwargs: Optional[dict] = None,
+    n_episodes: int = 100,
+    seed: int = 0,
+    *,
+    bank: Any = None,
+    device: str = "cpu",
+    deterministic: bool = True,
+    score_split: Optional[str] = "test",
+) -> dict:
+    """Success rates of every pair of ``models`` over the same seeded initial states.
+
+    Every ordered pair ``(i, j)`` (agent ``i`` in seat 0, ``j`` in seat 1, ``i == j`` included)
+    plays ``n_episodes`` episodes: copy ``b`` of each pair's game starts from the same state
+    (same ``seed``, same copy index), and each episode counts once, to completion. Partners'
+    inference goes through one batched ``PolicyBank.act`` per step over all pairs and seats.
+
+    :param score_split: set on games that have scores (``"test"``: held-out scores); ``None``
+        keeps ``env_kwargs``'s choice.
+    :return: ``sr`` (N, N) symmetric (mean of both seatings), ``sr_ordered`` (seat 0 = row),
+        ``self_sr``, ``cross_sr``, ``ic`` (Self-SR / Cross-SR), ``mean_return`` (cross pairs,
+        mean over both seats), ``outcome_shares`` (cross pairs, outcome name -> share),
+        ``n_episodes``.
+    """
+    from sb3_foraging.agents import PolicyBank
+    from sb3_foraging.games import GAMES, make_game
+    from sb3_foraging.population.vec_env import _outcome_names, resolve_game_name
+
+    n_agents = len(models)
+    if n_agents < 1:
+        raise ValueError("models must hold at least one model")
+    if isinstance(n_episodes, bool) or int(n_episodes) != n_episodes or n_episodes < 1:
+        raise ValueError(f"n_episodes={n_episodes!r} must be an integer >= 1")
+    n_episodes = int(n_episodes)
+    game_name = resolve_game_name(env_id)
+    kwargs = dict(env_kwargs or {})
+    if score_split is not None and "score_split" in getattr(GAMES[game_name], "DEFAULTS", {}):
+        kwargs["score_split"] = score_split
+    if bank is None:
+        bank = PolicyBank(models, device=device, seed=seed)
+    else:
+        bank.refresh(models)
+
+    pairs = np.array([(i, j) for i in range(n_agents) for j in range(n_agents)], dtype=np.int64)
+    n_pairs, rows = len(pairs), len(pairs) * n_episodes
+    games = [make_game(game_name, num_envs=n_episodes, seed=seed, **kwargs) for _ in range(n_pairs)]
+    outcome_names = _outcome_names(games[0])
+    observations = [game.reset() for game in games]
+    ids = np.concatenate([np.repeat(pairs[:, 0], n_episodes), np.repeat(pairs[:, 1], n_episodes)])
+    state = bank.initial_state(2 * rows)
+    starts = np.ones(2 * rows, dtype=bool)
+    finished = np.zeros((n_pairs, n_episodes), dtype=bool)
+    success = np.zeros((n_pairs, n_episodes), dtype=bool)
+    outcome = np.zeros((n_pairs, n_episodes), dtype=np.int64)
+    returns = np.zeros((n_pairs, n_episodes, 2), dtype=np.float64)
+    max_iterations = int(getattr(games[0], "max_steps", 1000)) + 1
+    for _ in range(max_iterations):
+        if finished.all():
+            break
+        stacked = {
+            key: np.concatenate([obs[key][:, seat] for seat in (0, 1) for obs in observations])
+            for key in observations[0]
+        }
+        actions, state = bank.act(stacked, ids, state, starts, deterministic=deterministic)
+        starts[:] = False
+        seat0 = actions[:rows].reshape(n_pairs, n_episodes, 2)
+        seat1 = actions[rows:].reshape(n_pairs, n_episodes, 2)
+        for p, game in enumerate(games):
+            obs, rewards, terminated, info = game.step(np.stack([seat0[p], seat1[p]], axis=1))
+            observations[p] = obs
+            live = ~finished[p]
+            returns[p][live] += np.asarray(rewards)[live]
+            ended = np.asarray(terminated, dtype=bool) & live
+            success[p][ended] = np.asarray(info["success"])[ended]
+            outcome[p][ended] = np.asarray(info["outcome"])[ended]
+            finished[p] |= ended
+    if not finished.all():  # pragma: no cover - the games end every episode at T_max
+        raise RuntimeError(f"{(~finished).sum()} evaluation episodes did not end within {max_iterations} steps")
+
+    sr_ordered = success.mean(axis=1).reshape(n_agents, n_agents)
+    sr = 0.5 * (sr_ordered + sr_ordered.T)
+    cross = pairs[:, 0] != pairs[:, 1]
+    self_sr = float(np.mean(np.diag(sr)))
+    cross_sr = float(sr[~np.eye(n_agents, dtype=bool)].mean()) if n_agents > 1 else float("nan")
+    codes = outcome[cross] if n_agents > 1 else outcome
+    shares = {name: float(np.mean(codes == k)) for k, name in enumerate(outcome_names) if name != "none"}
+    return {
+        "sr": sr,
+        "sr_ordered": sr_ordered,
+        "self_sr": self_sr,
+        "cross_sr": cross_sr,
+        "ic": self_sr / cross_sr if cross_sr and np.isfinite(cross_sr) else float("nan"),
+        "mean_return": float(returns[cross].mean()) if n_agents > 1 else float(returns.mean()),
+        "outcome_shares": shares,
+        "n_episodes": n_episodes,
+    }
+
+
+# =========================================================================== turn callbacks
+class TurnCallback:
+    """Population-level hook of :class:`TurnDriver` (one call per turn, all agents).
+
+    Override :meth:`on_turn_end` (return ``False`` to stop training); :meth:`init_callback` runs
+    once when ``driver.learn`` starts and :meth:`on_training_end` when it stops (also on error).
+    """
+
+    driver: Optional["TurnDriver"] = None
+
+    def init_callback(self, driver: "TurnDriver") -> None:
+        self.driver = driver
+
+    def on_turn_end(self, driver: "TurnDriver") -> bool:
+        return True
+
+    def on_training_end(self, driver: "TurnDriver") -> None:
+        pass
+
+
+class _EveryNSteps(TurnCallback):
+    """Fires when the agents' smallest step count crosses a multiple of ``freq``."""
+
+    def __init__(self, freq: int) -> None:
+        if isinstance(freq, bool) or int(freq) != freq or freq < 1:
+            raise ValueError(f"frequency={freq!r} must be an integer >= 1 (steps per agent)")
+        self.freq = int(freq)
+        self._last_bucket: Optional[int] = None
+
+    def init_callback(self, driver: "TurnDriver") -> None:
+        super().init_callback(driver)
+        if self._last_bucket is None:
+            self._last_bucket = driver.min_steps // self.freq
+
+    def _due(self, driver: "TurnDriver") -> bool:
+        bucket = driver.min_steps // self.freq
+        if bucket > self._last_bucket:
+            self._last_bucket = bucket
+            return True
+        return False
+
+
+class PopulationEvalCallback(_EveryNSteps):
+    """Cross-SR / Self-SR on held-out test scores every ``eval_freq`` steps per agent.
+
+    Each evaluation is appended to ``<log_path>/evaluations.csv`` (columns ``turn``,
+    ``steps_per_agent``, ``total_env_steps``, ``wall_s``, ``cross_sr``, ``self_sr``, ``ic``,
+    ``mean_return``, outcome shares), recorded as ``eval/*`` on the driver's population logger
+    and kept in ``history``. Training stops early once Cross-SR reaches ``stop_cross_sr``.
+    """
+
+    def __init__(
+        self,
+        eval_freq: int,
+        env_id: str,
+        env_kwargs: Optional[dict] = None,
+        n_episodes: int = 100,
+        seed: int = 0,
+        log_path: Optional[str] = None,
+        stop_cross_sr: Optional[float] = None,
+        deterministic: bool = True,
+        verbose: int = 1,
+        eval_at_start: bool = False,
+    ) -> None:
+        super().__init__(eval_freq)
+        self.env_id = env_id
+        self.env_kwargs = dict(env_kwargs or {})
+        self.n_episodes = int(n_episodes)
+        self.seed = int(seed)
+        self.log_path = log_path
+        self.stop_cross_sr = stop_cross_sr
+        self.deterministic = deterministic
+        self.verbose = verbose
+        self.eval_at_start = eval_at_start
+        self.history: list[dict] = []
+        self.last_result: Optional[dict] = None
+        self._bank = None
+
+    def init_callback(self, driver: "TurnDriver") -> None:
+        super().init_callback(driver)
+        if self.eval_at_start and not self.history:
+            self.evaluate(driver)
+
+    def evaluate(self, driver: "TurnDriver") -> dict:
+        """Run one evaluation now; log it and return the result dict."""
+        if self._bank is None:
+            from sb3_foraging.agents import PolicyBank
+
+            self._bank = PolicyBank(driver.models, device=driver.bank_device, seed=self.seed)
+        result = evaluate_cross_sr(
+            driver.models, self.env_id, self.env_kwargs, self.n_episodes, self.seed,
+            bank=self._bank, deterministic=self.deterministic,
+        )
+        row = {
+            "turn": driver.turn,
+            "steps_per_agent": driver.min_steps,
+            "total_env_steps": driver.total_steps,
+            "wall_s": round(driver.wall_time, 3),
+            "cross_sr": result["cross_sr"],
+            "self_sr": result["self_sr"],
+            "ic": result["ic"],
+            "mean_return": result["mean_return"],
+            **{f"share_{k}": v for k, v in result["outcome_shares"].items()},
+        }
+        self.history.append(row)
+        self.last_result = result
+        if self.log_path:
+            self._append_csv(row)
+        logger = driver.logger
+        if logger is not None:
+            for key in ("cross_sr", "self_sr", "ic", "mean_return"):
+                logger.record(f"eval/{key}", row[key])
+            for key, value in result["outcome_shares"].items():
+                logger.record(f"eval/share_{key}", value)
+            logger.record("eval/steps_per_agent", row["steps_per_agent"])
+            logger.dump(step=row["total_env_steps"])
+        if self.verbose:
+            print(
+                f"Eval turn {row['turn']}: {row['steps_per_agent']} steps/agent "
+                f"({row['total_env_steps']} env steps, {row['wall_s']:.0f} s): "
+                f"Cross-SR {row['cross_sr']:.3f}, Self-SR {row['self_sr']:.3f}"
+            )
+        return result
+
+    def _append_csv(self, row: dict) -> None:
+        os.makedirs(self.log_path, exist_ok=True)
+        path = os.path.join(self.log_path, "evaluations.csv")
+        new = not os.path.exists(path)
+        with open(path, "a", newline="", encoding="utf-8") as handle:
+            writer = csv.DictWriter(handle, fieldnames=list(row))
+            if new:
+                writer.writeheader()
+            writer.writerow(row)
+
+    def on_turn_end(self, driver: "TurnDriver") -> bool:
+        if not self._due(driver):
+            return True
+        result = self.evaluate(driver)
+        if self.stop_cross_sr is not None and result["cross_sr"] >= self.stop_cross_sr:
+            if self.verbose:
+                print(f"Cross-SR {result['cross_sr']:.3f} >= {self.stop_cross_sr}: stopping")
+            return False
+        return True
+
+
+class PopulationCheckpointCallback(_EveryNSteps):
+    """Atomic population checkpoint every ``save_freq`` steps per agent.
+
+    Writes ``<save_path>/<name_prefix>_<steps>_steps/`` (``agent_<i>.zip`` + ``population.yml``,
+    each written to a temp file and renamed), a folder that ``train.py -i`` resumes from.
+    """
+
+    def __init__(self, save_freq: int, save_path: str, name_prefix: str = "population", verbose: int = 0) -> None:
+        super().__init__(save_freq)
+        self.save_path = save_path
+        self.name_prefix = name_prefix
+        self.verbose = verbose
+        self.saved: list[str] = []
+
+    def on_turn_end(self, driver: "TurnDriver") -> bool:
+        if self._due(driver):
+            folder = os.path.join(self.save_path, f"{self.name_prefix}_{driver.min_steps}_steps")
+            driver.save(folder)
+            self.saved.append(folder)
+            if self.verbose:
+                print(f"Saved population checkpoint to {folder}")
+        return True
+
+
+class PopulationProgressBarCallback(TurnCallback):
+    """A tqdm bar over the population's planned env steps (one bar for all agents and turns)."""
+
+    def __init__(self) -> None:
+        self.bar = None
+
+    def init_callback(self, driver: "TurnDriver") -> None:
+        super().init_callback(driver)
+        from tqdm.auto import tqdm
+
+        total = driver.total_timesteps_per_agent * driver.n_agents
+        self.bar = tqdm(total=total, initial=min(driver.total_steps, total), unit="step", dynamic_ncols=True)
+
+    def on_turn_end(self, driver: "TurnDriver") -> bool:
+        if self.bar is not None:
+            self.bar.update(max(0, min(driver.total_steps, self.bar.total) - self.bar.n))
+        return True
+
+    def on_training_end(self, driver: "TurnDriver") -> None:
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None

@@ -1,0 +1,363 @@
+"""``TurnDriver``: trains a population of RecurrentPPO agents in turns against frozen partners.
+
+A *turn*: the :class:`PolicyBank` copies every agent's current weights (so partners, and the
+XP+SP self-snapshot, are as of the turn start), then each agent in order calls
+``model.learn(turn_timesteps, reset_num_timesteps=False)`` on its **own** env. Because SB3 keeps
+``_last_obs``, ``_last_episode_starts`` and ``_last_lstm_states`` across ``learn`` calls with
+``reset_num_timesteps=False``, and the env keeps its copies, seats, partners and partner LSTM
+states, every agent's episodes simply continue where its previous turn stopped: no rollout is
+cut or corrupted by the turn structure. ``learn`` collects whole rollouts, so a turn is rounded up
+to whole rollouts (default: one rollout, ``n_steps * n_envs``).
+
+Each agent learns only on its seat's transitions (the env returns only the learner seat), with
+its own logger set once (``set_logger``) so that ``learn`` does not rebuild writers every turn.
+The learning-rate / clip schedules follow the agent's whole budget through
+``ForagingRPPO.progress_total_timesteps``.
+
+Ctrl-C (``KeyboardInterrupt``) saves the population to ``save_path`` before re-raising;
+:meth:`save` / :meth:`load` write and read ``agent_<i>.zip`` + ``population.yml`` atomically, with
+step counts intact.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from typing import Any, Iterable, Optional, Sequence
+
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+from stable_baselines3.common.logger import CSVOutputFormat, HumanOutputFormat, Logger, TensorBoardOutputFormat
+
+from sb3_foraging.population.callbacks import PopulationSamplingCallback, RolloutTimingCallback, TurnCallback
+from sb3_foraging.population.manifest import PopulationManifest, agent_filename
+from sb3_foraging.population.sampling import PartnerSampler
+from sb3_foraging.utils.io import atomic_save_model
+
+__all__ = ["TurnDriver", "make_logger"]
+
+
+def make_logger(
+    csv_path: Optional[str] = None,
+    tensorboard_dir: Optional[str] = None,
+    stdout: bool = False,
+) -> Logger:
+    """An SB3 ``Logger`` writing a CSV file, a TensorBoard folder and/or stdout."""
+    outputs = []
+    folder = None
+    if csv_path:
+        os.makedirs(os.path.dirname(os.path.abspath(csv_path)), exist_ok=True)
+        outputs.append(CSVOutputFormat(csv_path))
+        folder = os.path.dirname(os.path.abspath(csv_path))
+    if tensorboard_dir:
+        os.makedirs(tensorboard_dir, exist_ok=True)
+        outputs.append(TensorBoardOutputFormat(tensorboard_dir))
+        folder = folder or tensorboard_dir
+    if stdout:
+        outputs.append(HumanOutputFormat(sys.stdout))
+    return Logger(folder=folder, output_formats=outputs)
+
+
+class TurnDriver:
+    """Turn-based training of ``models`` (see module docstring).
+
+    :param models: N ``ForagingRPPO`` (or any ``RecurrentPPO``) models, each built on its own
+        ``PartnerVecEnv`` (possibly under ``VecMonitor``); agent ``i`` is population id ``i``.
+    :param envs: the models' envs (default: ``model.get_env()``); a given env not yet attached is
+        set with ``model.set_env``.
+    :param bank: the :class:`PolicyBank` the envs' partners act through (attached to every env).
+    :param samplers: one :class:`PartnerSampler` per agent, or one shared by all.
+    :param turn_timesteps: env steps per agent per turn (default ``n_steps * n_envs``: one rollout).
+    :param total_timesteps_per_agent: planned budget per agent (schedules anneal over it).
+    :param callbacks: extra SB3 callbacks for every agent's ``learn`` (a list, or one list per agent).
+    :param turn_callbacks: :class:`TurnCallback` objects called after every turn.
+    :param save_path: folder the population is saved to on Ctrl-C (and by :meth:`save` without
+        argument).
+    :param manifest: the :class:`PopulationManifest` to write on save (step counts are filled in).
+    :param loggers: one SB3 ``Logger`` per agent (default: a silent logger each, set once).
+    :param logger: population-level logger (evaluation results), optional.
+    """
+
+    def __init__(
+        self,
+        models: Sequence[Any],
+        envs: Optional[Sequence[Any]] = None,
+        bank: Any = None,
+        samplers: Any = None,
+        turn_timesteps: Optional[int] = None,
+        total_timesteps_per_agent: Optional[int] = None,
+        callbacks: Any = None,
+        turn_callbacks: Iterable[TurnCallback] = (),
+        save_path: Optional[str] = None,
+        manifest: Optional[PopulationManifest] = None,
+        loggers: Optional[Sequence[Logger]] = None,
+        logger: Optional[Logger] = None,
+        verbose: int = 0,
+    ) -> None:
+        self.models = list(models)
+        n = len(self.models)
+        if n < 1:
+            raise ValueError("models must hold at least one model")
+        if envs is None:
+            envs = [m.get_env() for m in self.models]
+        if len(envs) != n:
+            raise ValueError(f"got {len(envs)} envs for {n} models")
+        for model, env in zip(self.models, envs):
+            if model.get_env() is not env:
+                model.set_env(env)
+        self.envs = list(envs)
+        self.vec_envs = [env.unwrapped for env in self.envs]
+        if bank is None:
+            raise ValueError("bank is required: the PolicyBank the partners act through")
+        self.bank = bank
+        for vec in self.vec_envs:
+            if getattr(vec, "bank", None) is not bank:
+                vec.set_bank(bank)
+        if samplers is None:
+            raise ValueError("samplers is required: one PartnerSampler per agent or one shared")
+        if isinstance(samplers, PartnerSampler) or not isinstance(samplers, (list, tuple)):
+            samplers = [samplers] * n
+        if len(samplers) != n:
+            raise ValueError(f"got {len(samplers)} samplers for {n} models")
+        for sampler in samplers:
+            if sampler.n_agents != n:
+                raise ValueError(f"sampler {sampler!r} is for {sampler.n_agents} agents, the population has {n}")
+        self.samplers = list(samplers)
+
+        rollouts = [m.n_steps * m.n_envs for m in self.models]
+        if turn_timesteps is None:
+            turn_timesteps = max(rollouts)
+        if isinstance(turn_timesteps, bool) or int(turn_timesteps) != turn_timesteps or turn_timesteps < 1:
+            raise ValueError(f"turn_timesteps={turn_timesteps!r} must be an integer >= 1")
+        self.turn_timesteps = int(turn_timesteps)
+        self.total_timesteps_per_agent = total_timesteps_per_agent
+        self.sampling_callbacks = [PopulationSamplingCallback(s, i) for i, s in enumerate(self.samplers)]
+        self.timing_callbacks = [RolloutTimingCallback() for _ in range(n)]
+        if callbacks is None:
+            extra: list[list[BaseCallback]] = [[] for _ in range(n)]
+        elif isinstance(callbacks, BaseCallback):
+            extra = [[callbacks]] * n
+        elif callbacks and all(isinstance(c, (list, tuple)) for c in callbacks):
+            if len(callbacks) != n:
+                raise ValueError(f"got {len(callbacks)} callback lists for {n} models")
+            extra = [list(c) for c in callbacks]
+        else:
+            extra = [list(callbacks)] * n
+        self._agent_callbacks = [
+            CallbackList([self.sampling_callbacks[i], self.timing_callbacks[i], *extra[i]]) for i in range(n)
+        ]
+        self.turn_callbacks = list(turn_callbacks)
+        self.save_path = save_path
+        self.manifest = manifest
+        self.verbose = verbose
+        self.logger = logger
+        if loggers is None:
+            loggers = [make_logger() if not getattr(m, "_custom_logger", False) else m.logger for m in self.models]
+        if len(loggers) != n:
+            raise ValueError(f"got {len(loggers)} loggers for {n} models")
+        for model, agent_logger in zip(self.models, loggers):
+            model.set_logger(agent_logger)
+        self.turn = int(manifest.turns) if manifest is not None else 0
+        self.learn_time = np.zeros(n)
+        self._wall_time_before = float(manifest.wall_time_s) if manifest is not None else 0.0
+        self._wall_start: Optional[float] = None
+        self._wall_accum = 0.0
+
+    # ------------------------------------------------------------------ counters
+    @property
+    def n_agents(self) -> int:
+        return len(self.models)
+
+    @property
+    def steps_per_agent(self) -> list[int]:
+        return [int(m.num_timesteps) for m in self.models]
+
+    @property
+    def min_steps(self) -> int:
+        return min(self.steps_per_agent)
+
+    @property
+    def total_steps(self) -> int:
+        """Learner env steps summed over the population."""
+        return int(sum(self.steps_per_agent))
+
+    @property
+    def wall_time(self) -> float:
+        """Seconds spent in :meth:`learn` over this population's life (resumes included)."""
+        running = time.perf_counter() - self._wall_start if self._wall_start is not None else 0.0
+        return self._wall_time_before + self._wall_accum + running
+
+    @property
+    def bank_device(self) -> Any:
+        return getattr(self.bank, "device", "cpu")
+
+    @property
+    def rollout_time(self) -> np.ndarray:
+        """Seconds per agent spent collecting rollouts (partner inference included)."""
+        return np.array([c.rollout_time for c in self.timing_callbacks])
+
+    @property
+    def partner_time(self) -> np.ndarray:
+        """Seconds per agent's env spent in partner inference."""
+        return np.array([getattr(v, "partner_time", 0.0) for v in self.vec_envs])
+
+    def timing(self) -> dict[str, float]:
+        """Wall seconds summed over agents: ``learn``, ``rollout``, ``train``, ``partner``, ``game``."""
+        learn, rollout = float(self.learn_time.sum()), float(self.rollout_time.sum())
+        return {
+            "learn": learn,
+            "rollout": rollout,
+            "train": learn - rollout,
+            "partner": float(self.partner_time.sum()),
+            "game": float(sum(getattr(v, "game_time", 0.0) for v in self.vec_envs)),
+        }
+
+    # ------------------------------------------------------------------ training
+    def _set_progress_budget(self, total: int) -> None:
+        for model in self.models:
+            if hasattr(model, "progress_total_timesteps"):
+                model.progress_total_timesteps = int(total)
+
+    def learn(self, total_timesteps_per_agent: Optional[int] = None, max_turns: Optional[int] = None) -> "TurnDriver":
+        """Train in turns until every agent has ``total_timesteps_per_agent`` steps.
+
+        :param total_timesteps_per_agent: the budget (default: the constructor's).
+        :param max_turns: stop after this many turns of this call (tests, benchmarks).
+        """
+        total = total_timesteps_per_agent or self.total_timesteps_per_agent
+        if total is None or int(total) < 1:
+            raise ValueError(f"total_timesteps_per_agent={total!r} must be an integer >= 1")
+        self.total_timesteps_per_agent = int(total)
+        self._set_progress_budget(self.total_timesteps_per_agent)
+        for cb in self.turn_callbacks:
+            cb.init_callback(self)
+        self._wall_start = time.perf_counter()
+        turns_here = 0
+        try:
+            while any(m.num_timesteps < self.total_timesteps_per_agent for m in self.models):
+                if max_turns is not None and turns_here >= max_turns:
+                    break
+                self.bank.refresh(self.models)
+                for i, model in enumerate(self.models):
+                    remaining = self.total_timesteps_per_agent - model.num_timesteps
+                    if remaining <= 0:
+                        continue
+                    start = time.perf_counter()
+                    model.learn(
+                        min(self.turn_timesteps, remaining),
+                        callback=self._agent_callbacks[i],
+                        reset_num_timesteps=False,
+                        log_interval=1,
+                    )
+                    self.learn_time[i] += time.perf_counter() - start
+                self.turn += 1
+                turns_here += 1
+                if self.verbose >= 2:
+                    print(f"turn {self.turn}: steps per agent {self.steps_per_agent}")
+                keep_going = True
+                for cb in self.turn_callbacks:
+                    keep_going = (cb.on_turn_end(self) is not False) and keep_going
+                if not keep_going:
+                    break
+        except KeyboardInterrupt:
+            self._stop_clock()
+            if self.save_path:
+                if self.verbose:
+                    print(f"Interrupted: saving the population to {self.save_path}")
+                self.save(self.save_path)
+            raise
+        finally:
+            self._stop_clock()
+            for cb in self.turn_callbacks:
+                cb.on_training_end(self)
+        return self
+
+    def _stop_clock(self) -> None:
+        if self._wall_start is not None:
+            self._wall_accum += time.perf_counter() - self._wall_start
+            self._wall_start = None
+
+    # ------------------------------------------------------------------ persistence
+    def save(self, folder: Optional[str] = None) -> str:
+        """Write ``agent_<i>.zip`` for every agent, then ``population.yml`` (all atomically)."""
+        folder = folder or self.save_path
+        if not folder:
+            raise ValueError("save() needs a folder (none given and no save_path)")
+        os.makedirs(folder, exist_ok=True)
+        for i, model in enumerate(self.models):
+            atomic_save_model(model, os.path.join(folder, agent_filename(i)))
+        if self.manifest is not None:
+            m = self.manifest
+            m.steps_per_agent = self.steps_per_agent
+            m.turns = self.turn
+            m.total_timesteps_per_agent = self.total_timesteps_per_agent
+            m.turn_timesteps = self.turn_timesteps
+            m.wall_time_s = round(self.wall_time, 3)
+            m.save(folder)
+        return folder
+
+    @staticmethod
+    def load_models(folder: str, envs: Sequence[Any], algo_class: Optional[type] = None, device: Any = "auto",
+                    **load_kwargs: Any) -> list:
+        """Load ``agent_<i>.zip`` of ``folder`` onto ``envs`` (one per agent)."""
+        if algo_class is None:
+            from sb3_foraging.agents import ForagingRPPO as algo_class
+        manifest = PopulationManifest.load(folder)
+        if len(envs) != manifest.n_agents:
+            raise ValueError(f"{folder!r} holds {manifest.n_agents} agents but {len(envs)} envs were given")
+        models = []
+        for i, name in enumerate(manifest.agent_files):
+            path = os.path.join(folder, name)
+            if not os.path.isfile(path):
+                raise ValueError(f"population folder {folder!r} lacks {name}")
+            models.append(algo_class.load(path, env=envs[i], device=device, **load_kwargs))
+        return models
+
+    @classmethod
+    def load(
+        cls,
+        folder: str,
+        envs: Sequence[Any],
+        bank_factory: Any = None,
+        algo_class: Optional[type] = None,
+        device: Any = "auto",
+        samplers: Any = None,
+        **driver_kwargs: Any,
+    ) -> "TurnDriver":
+        """Resume a saved population on fresh ``envs`` (one per agent), step counts intact.
+
+        :param bank_factory: ``bank_factory(models) -> PolicyBank`` (default ``PolicyBank(models)``).
+        :param samplers: default: new samplers from the manifest's regime and edges, seeded from
+            ``(seed, turns)`` so a resumed run draws a fresh, reproducible stream.
+        """
+        manifest = PopulationManifest.load(folder)
+        models = cls.load_models(folder, envs, algo_class=algo_class, device=device)
+        if bank_factory is None:
+            from sb3_foraging.agents import PolicyBank
+
+            bank = PolicyBank(models, device=models[0].device)
+        else:
+            bank = bank_factory(models)
+        if samplers is None:
+            base = 0 if manifest.seed is None else int(manifest.seed)
+            samplers = [
+                PartnerSampler(manifest.n_agents, manifest.edges, manifest.regime,
+                               seed=np.random.SeedSequence([base & 0xFFFFFFFF, 2, i, manifest.turns]))
+                for i in range(manifest.n_agents)
+            ]
+        driver_kwargs.setdefault("turn_timesteps", manifest.turn_timesteps)
+        driver_kwargs.setdefault("total_timesteps_per_agent", manifest.total_timesteps_per_agent)
+        return cls(models, envs, bank, samplers, manifest=manifest, **driver_kwargs)
+
+    def close(self) -> None:
+        """Close the agents' loggers and envs."""
+        for model in self.models:
+            try:
+                model.logger.close()
+            except Exception:  # pragma: no cover - best effort
+                pass
+        for env in self.envs:
+            env.close()
+        if self.logger is not None:
+            self.logger.close()

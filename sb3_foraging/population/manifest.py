@@ -1,0 +1,126 @@
+"""``population.yml``: what a population folder holds and how far it has trained.
+
+Written (atomically, after the agent zips) by every save of a :class:`TurnDriver`, so that the
+folder can be resumed (``train.py -i``) and analysed without the command line that made it:
+population size, regime, network name and edges, seeds, env id and kwargs, rollout geometry,
+steps per agent, turn count and the library versions.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import time
+from dataclasses import asdict, dataclass, field
+from typing import Any, Optional
+
+import yaml
+
+from sb3_foraging.utils.io import atomic_write_yaml
+
+__all__ = ["PopulationManifest", "MANIFEST_NAME", "agent_filename", "library_versions"]
+
+MANIFEST_NAME = "population.yml"
+FORMAT_VERSION = 1
+
+
+def agent_filename(index: int) -> str:
+    """``agent_<i>.zip``."""
+    return f"agent_{int(index)}.zip"
+
+
+def library_versions() -> dict[str, str]:
+    """Versions of the libraries a population depends on."""
+    import gymnasium
+    import numpy
+    import sb3_contrib
+    import stable_baselines3
+    import torch
+
+    import sb3_foraging
+
+    return {
+        "sb3_foraging": sb3_foraging.__version__,
+        "stable_baselines3": stable_baselines3.__version__,
+        "sb3_contrib": sb3_contrib.__version__,
+        "torch": torch.__version__,
+        "gymnasium": gymnasium.__version__,
+        "numpy": numpy.__version__,
+        "python": platform.python_version(),
+    }
+
+
+@dataclass
+class PopulationManifest:
+    """Contents of ``population.yml`` (see module docstring)."""
+
+    n_agents: int
+    regime: str
+    network: str
+    network_edges: list
+    env_id: str
+    seed: Optional[int] = None
+    network_seed: Optional[int] = None
+    env_kwargs: dict = field(default_factory=dict)
+    algo: str = "rppo"
+    n_envs: Optional[int] = None
+    n_steps: Optional[int] = None
+    turn_timesteps: Optional[int] = None
+    total_timesteps_per_agent: Optional[int] = None
+    steps_per_agent: list = field(default_factory=list)
+    turns: int = 0
+    wall_time_s: float = 0.0
+    agent_files: list = field(default_factory=list)
+    versions: dict = field(default_factory=dict)
+    updated: str = ""
+    format_version: int = FORMAT_VERSION
+
+    def __post_init__(self) -> None:
+        if isinstance(self.n_agents, bool) or not isinstance(self.n_agents, int) or self.n_agents < 1:
+            raise ValueError(f"n_agents={self.n_agents!r} must be an integer >= 1")
+        self.network_edges = [[int(i), int(j)] for i, j in sorted(tuple(e) for e in self.network_edges)]
+        if not self.agent_files:
+            self.agent_files = [agent_filename(i) for i in range(self.n_agents)]
+        if not self.steps_per_agent:
+            self.steps_per_agent = [0] * self.n_agents
+        if len(self.agent_files) != self.n_agents or len(self.steps_per_agent) != self.n_agents:
+            raise ValueError(
+                f"manifest lists {len(self.agent_files)} agent files and {len(self.steps_per_agent)} step counts "
+                f"for n_agents={self.n_agents}"
+            )
+
+    @property
+    def edges(self) -> frozenset:
+        """The network edges as a frozenset of ``(i, j)`` tuples."""
+        return frozenset((int(i), int(j)) for i, j in self.network_edges)
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    def save(self, folder: str) -> str:
+        """Write ``<folder>/population.yml`` atomically (stamps versions and time)."""
+        self.versions = library_versions()
+        self.updated = time.strftime("%Y-%m-%dT%H:%M:%S")
+        return atomic_write_yaml(os.path.join(folder, MANIFEST_NAME), self.to_dict())
+
+    @classmethod
+    def load(cls, folder: str) -> "PopulationManifest":
+        """Read ``<folder>/population.yml`` (``folder`` may also be the file itself)."""
+        path = folder if folder.endswith((".yml", ".yaml")) else os.path.join(folder, MANIFEST_NAME)
+        if not os.path.isfile(path):
+            raise ValueError(f"{folder!r} is not a population folder: {path!r} does not exist")
+        with open(path, encoding="utf-8") as handle:
+            try:
+                data = yaml.safe_load(handle)
+            except yaml.YAMLError as exc:
+                raise ValueError(f"{path!r} is not valid YAML: {exc}") from None
+        if not isinstance(data, dict):
+            raise ValueError(f"{path!r} must hold a mapping, got {type(data).__name__}")
+        known = set(cls.__dataclass_fields__)
+        missing = [k for k in ("n_agents", "regime", "network", "network_edges", "env_id") if k not in data]
+        if missing:
+            raise ValueError(f"{path!r} lacks required keys {missing}")
+        version = data.get("format_version", FORMAT_VERSION)
+        if version > FORMAT_VERSION:
+            raise ValueError(f"{path!r} has format_version={version}, newer than this library's {FORMAT_VERSION}")
+        return cls(**{k: v for k, v in data.items() if k in known})

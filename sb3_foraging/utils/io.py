@@ -1,0 +1,85 @@
+"""Atomic file writes: a crash or Ctrl-C never leaves a half-written checkpoint or manifest.
+
+Every writer here writes to a temporary file in the destination's own folder (so the final
+``os.replace`` is a same-filesystem rename, which POSIX makes atomic) and renames it over the
+destination only once the bytes are flushed to disk. A reader therefore sees either the old file
+or the new one, never a truncated mix.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import tempfile
+from typing import Any
+
+import yaml
+
+__all__ = ["to_plain", "atomic_write_bytes", "atomic_write_text", "atomic_write_yaml", "atomic_save_model"]
+
+
+def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> str:
+    """Write ``data`` to ``path`` atomically (temp file in the same folder, then ``os.replace``)."""
+    path = os.fspath(path)
+    folder = os.path.dirname(os.path.abspath(path))
+    os.makedirs(folder, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", suffix=".tmp", dir=folder)
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            handle.write(data)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(tmp, path)
+    except BaseException:  # also on KeyboardInterrupt: never leave the temp file behind
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+    return path
+
+
+def atomic_write_text(path: str | os.PathLike, text: str, encoding: str = "utf-8") -> str:
+    """Write ``text`` to ``path`` atomically."""
+    return atomic_write_bytes(path, text.encode(encoding))
+
+
+def to_plain(value: Any) -> Any:
+    """``value`` with NumPy scalars/arrays, tuples, sets and ``str``/``int`` subclasses made plain
+    Python, so that ``yaml.safe_dump`` can write it (anything else becomes its ``repr``)."""
+    if value is None or type(value) in (bool, int, float, str):
+        return value
+    if isinstance(value, dict):
+        return {to_plain(k): to_plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [to_plain(v) for v in value]
+    if isinstance(value, (set, frozenset)):
+        return [to_plain(v) for v in sorted(value)]
+    if hasattr(value, "tolist") and hasattr(value, "dtype"):  # NumPy arrays and scalars
+        return to_plain(value.tolist())
+    if isinstance(value, bool):
+        return bool(value)
+    if isinstance(value, str):
+        return str(value)
+    if isinstance(value, int):
+        return int(value)
+    if isinstance(value, float):
+        return float(value)
+    return repr(value)
+
+
+def atomic_write_yaml(path: str | os.PathLike, data: Any) -> str:
+    """Dump ``data`` (made plain with :func:`to_plain`) as YAML to ``path`` atomically."""
+    text = yaml.safe_dump(to_plain(data), sort_keys=False, default_flow_style=False)
+    return atomic_write_text(path, text)
+
+
+def atomic_save_model(model: Any, path: str | os.PathLike) -> str:
+    """``model.save`` into memory, then write the zip to ``path`` atomically.
+
+    SB3's ``save`` accepts a file object; going through memory keeps the rename the only step
+    that touches the destination. ``path`` is used as given (add ``.zip`` yourself).
+    """
+    buffer = io.BytesIO()
+    model.save(buffer)
+    return atomic_write_bytes(path, buffer.getvalue())

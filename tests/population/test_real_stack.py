@@ -1,0 +1,160 @@
+"""The population stack with the real game core, ForagingRPPO and PolicyBank (tiny budgets)."""
+
+import os
+
+import numpy as np
+import pytest
+import torch as th
+from sb3_contrib import RecurrentPPO
+
+from sb3_foraging.population.callbacks import evaluate_cross_sr
+from sb3_foraging.population.experiment import ExperimentConfig, build_driver, load_entry, run_experiment
+from sb3_foraging.population.manifest import PopulationManifest
+from sb3_foraging.population.vec_env import PartnerVecEnv
+
+from population_fakes import FakeBank
+
+TINY = dict(n_envs=8, n_steps=8, batch_size=32, n_epochs=2)
+ROLLOUT = 8 * 8
+
+
+def tiny_config(tmp_path=None, **kwargs):
+    entry, where = load_entry("ScoreG-v0")
+    entry.update(TINY)
+    entry.update(kwargs.pop("hyperparams", {}))
+    defaults = dict(env_id="ScoreG-v0", hyperparams=entry, hyperparams_source=where, population_size=2, seed=3,
+                    n_timesteps=4 * ROLLOUT, device="cpu", verbose=0, eval_episodes=8,
+                    log_path=str(tmp_path) if tmp_path is not None else None)
+    defaults.update(kwargs)
+    return ExperimentConfig(**defaults)
+
+
+def test_partner_inference_is_one_forward_per_distinct_partner():
+    driver, _ = build_driver(tiny_config(population_size=3, hyperparams={"n_envs": 12}))
+    bank, vec = driver.bank, driver.vec_envs[0]
+    calls = []
+    for k, policy in enumerate(bank.policies):
+        original = policy.features_extractor.forward_with_embedding
+
+        def counting(obs, _k=k, _original=original):
+            calls.append((_k, obs["grid"].shape[0]))
+            return _original(obs)
+
+        policy.features_extractor.forward_with_embedding = counting
+    vec.reset()
+    vec.assign_partners(np.arange(12), np.array([1, 2] * 6))
+    for _ in range(5):
+        calls.clear()
+        vec.step(np.stack([np.zeros(12, np.int64), np.zeros(12, np.int64)], axis=1))
+        assert sorted(calls) == [(1, 6), (2, 6)]  # 2 distinct partners -> 2 forwards over 6 rows each
+    assert vec.partner_calls == 5
+
+
+def test_same_seed_same_weights_and_zips_load_with_recurrent_ppo(tmp_path):
+    weights = []
+    for run in range(2):
+        cfg = tiny_config(tmp_path / f"run{run}", n_timesteps=2 * ROLLOUT)
+        result = run_experiment(cfg)
+        weights.append([{k: v.clone() for k, v in m.policy.state_dict().items()} for m in result.driver.models])
+    for a, b in zip(*weights):
+        assert a.keys() == b.keys()
+        for key in a:
+            assert th.equal(a[key], b[key]), key
+    model = RecurrentPPO.load(str(tmp_path / "run0" / "agent_1.zip"), device="cpu")
+    env = PartnerVecEnv("ScoreG-v0", num_envs=3, seed=0)
+    actions, state = model.predict(env.reset(), episode_start=np.ones(3, bool))
+    assert actions.shape == (3, 2) and (actions[:, 0] < 5).all() and (actions[:, 1] < 4).all()
+    other = tiny_config(tmp_path / "run2", n_timesteps=2 * ROLLOUT, seed=4)
+    different = run_experiment(other).driver.models[0].policy.state_dict()
+    assert any(not th.equal(different[k], weights[0][0][k]) for k in different)
+
+
+def test_resume_keeps_step_counts_turns_and_schedule(tmp_path):
+    first = run_experiment(tiny_config(tmp_path / "a", n_timesteps=2 * ROLLOUT, final_eval=False))
+    manifest = PopulationManifest.load(str(tmp_path / "a"))
+    assert manifest.steps_per_agent == [2 * ROLLOUT] * 2 and manifest.turns == 2
+    assert manifest.network_edges == [[0, 1]] and manifest.n_agents == 2 and manifest.regime == "xp"
+    # no -n: finish the saved budget (nothing left); -n: that many more steps per agent
+    cfg = tiny_config(tmp_path / "b", n_timesteps=3 * ROLLOUT, trained_agent=str(tmp_path / "a"), final_eval=False)
+    driver, _ = build_driver(cfg)
+    assert driver.steps_per_agent == [2 * ROLLOUT] * 2 and driver.turn == 2
+    assert driver.total_timesteps_per_agent == 5 * ROLLOUT
+    driver.learn(max_turns=1)
+    model = driver.models[0]
+    assert driver.steps_per_agent == [3 * ROLLOUT] * 2 and driver.turn == 3
+    assert model._current_progress_remaining == pytest.approx(1 - 3 / 5)
+    assert model.policy.optimizer.param_groups[0]["lr"] == pytest.approx(2.5e-4 * (1 - 3 / 5))
+    driver.save(str(tmp_path / "b"))
+    assert PopulationManifest.load(str(tmp_path / "b")).steps_per_agent == [3 * ROLLOUT] * 2
+    del first
+
+
+def test_learning_rate_follows_the_population_budget_not_the_turn():
+    driver, _ = build_driver(tiny_config(n_timesteps=4 * ROLLOUT))
+    driver.learn(max_turns=1)
+    for model in driver.models:
+        assert model.progress_total_timesteps == 4 * ROLLOUT
+        assert model.policy.optimizer.param_groups[0]["lr"] == pytest.approx(2.5e-4 * 0.75)
+
+
+def test_xpsp_self_partner_uses_the_turn_start_snapshot():
+    driver, _ = build_driver(tiny_config(regime="xpsp", population_size=2))
+    driver.learn(max_turns=1)
+    bank_weights = driver.bank.policies[0].state_dict()
+    live = driver.models[0].policy.state_dict()
+    assert any(not th.equal(bank_weights[k], live[k]) for k in bank_weights)  # agent 0 trained since
+    driver.bank.refresh(driver.models)
+    assert all(th.equal(driver.bank.policies[0].state_dict()[k], live[k]) for k in live)
+
+
+class _MoveUpBank(FakeBank):
+    def act(self, obs, policy_ids, state, episode_starts, deterministic=False):
+        actions, state = super().act(obs, policy_ids, state, episode_starts, deterministic)
+        actions[:, 0] = 0  # up: never picks anything up
+        return actions, state
+
+
+def test_evaluate_cross_sr_known_answer_and_shapes():
+    driver, _ = build_driver(tiny_config(population_size=3))
+    never = evaluate_cross_sr(driver.models, "ScoreG-v0", {}, n_episodes=10, seed=0, bank=_MoveUpBank(3))
+    assert never["cross_sr"] == 0 and never["self_sr"] == 0
+    assert never["outcome_shares"]["timeout"] == 1 and never["mean_return"] == pytest.approx(-1)
+    real = evaluate_cross_sr(driver.models, "ScoreG-v0", {}, n_episodes=16, seed=1)
+    again = evaluate_cross_sr(driver.models, "ScoreG-v0", {}, n_episodes=16, seed=1)
+    assert real["sr"].shape == (3, 3) and np.allclose(real["sr"], real["sr"].T)
+    assert np.array_equal(real["sr"], again["sr"])  # deterministic policies, same seeded states
+    assert sum(real["outcome_shares"].values()) == pytest.approx(1)
+    with pytest.raises(ValueError, match="n_episodes"):
+        evaluate_cross_sr(driver.models, "ScoreG-v0", {}, n_episodes=0)
+
+
+@pytest.mark.slow
+def test_short_real_run_shows_learning():
+    """ScoreG on a 3x3 grid (joint pick-ups are found quickly): the return rises within ~5e4 steps."""
+    cfg = tiny_config(population_size=2, n_timesteps=64 * 32 * 25, env_kwargs=dict(grid_size=3),
+                      hyperparams=dict(n_envs=64, n_steps=32, batch_size=512, n_epochs=4, learning_rate=1e-3))
+    driver, _ = build_driver(cfg)
+    driver.learn(max_turns=1)
+    first = np.mean([np.mean([e["r"] for e in m.ep_info_buffer]) for m in driver.models])
+    driver.learn()
+    last = np.mean([np.mean([e["r"] for e in m.ep_info_buffer]) for m in driver.models])
+    assert last > first + 0.3, (first, last)
+
+
+def test_checkpoints_are_resumable_population_folders(tmp_path):
+    from sb3_foraging.population.driver import TurnDriver
+    from sb3_foraging.population.experiment import make_population_env
+
+    result = run_experiment(tiny_config(tmp_path / "run", n_timesteps=4 * ROLLOUT, save_freq=2 * ROLLOUT,
+                                        final_eval=False))
+    checkpoints = sorted(os.listdir(tmp_path / "run" / "checkpoints"))
+    assert checkpoints == [f"population_{2 * ROLLOUT}_steps", f"population_{4 * ROLLOUT}_steps"]
+    folder = str(tmp_path / "run" / "checkpoints" / checkpoints[0])
+    assert sorted(os.listdir(folder)) == ["agent_0.zip", "agent_1.zip", "population.yml"]
+    envs = [make_population_env("ScoreG-v0", 8, seed=i) for i in range(2)]
+    driver = TurnDriver.load(folder, envs, device="cpu")
+    assert driver.steps_per_agent == [2 * ROLLOUT] * 2 and driver.turn == 2
+    assert driver.total_timesteps_per_agent == 4 * ROLLOUT and driver.samplers[0].regime == "xp"
+    driver.learn()
+    assert driver.steps_per_agent == [4 * ROLLOUT] * 2 and driver.turn == 4
+    del result

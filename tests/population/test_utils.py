@@ -1,0 +1,123 @@
+"""Zoo-style hyperparameter loading / validation and atomic writes."""
+
+import os
+
+import pytest
+import torch as th
+import yaml
+from stable_baselines3.common.utils import LinearSchedule
+
+from sb3_foraging.agents import ForagingRPPO
+from sb3_foraging.population.experiment import default_hyperparams_file
+from sb3_foraging.utils.hyperparams import (
+    load_hyperparams_file,
+    parse_key_values,
+    resolve_hyperparams,
+    safe_eval,
+    select_entry,
+)
+from sb3_foraging.utils.io import atomic_save_model, atomic_write_bytes, atomic_write_yaml
+
+
+def test_safe_eval_accepts_zoo_policy_kwargs():
+    value = safe_eval("dict(net_arch=[64, 64], activation_fn=nn.Tanh, optimizer_kwargs=dict(eps=1e-5), x=-2 * 3)")
+    assert value == {"net_arch": [64, 64], "activation_fn": th.nn.Tanh, "optimizer_kwargs": {"eps": 1e-5}, "x": -6}
+    assert safe_eval("th.optim.RMSprop") is th.optim.RMSprop
+    assert safe_eval("{'a': (1, 2), 'b': None}") == {"a": (1, 2), "b": None}
+
+
+@pytest.mark.parametrize("expr", ["__import__('os').system('true')", "open('x')", "os.getcwd", "[x for x in ()]",
+                                  "dict(**{'a': 1})", "lambda: 1"])
+def test_safe_eval_refuses_code(expr):
+    with pytest.raises(ValueError):
+        safe_eval(expr)
+
+
+def test_parse_key_values_zoo_syntax():
+    parsed = parse_key_values(["n_steps:64", "learning_rate:lin_1e-3", "policy_kwargs:dict(lstm_hidden_size=64)",
+                               "normalize_advantage:False", "policy:ForagingLstmPolicy"])
+    assert parsed == {"n_steps": 64, "learning_rate": "lin_1e-3", "policy_kwargs": {"lstm_hidden_size": 64},
+                      "normalize_advantage": False, "policy": "ForagingLstmPolicy"}
+    with pytest.raises(ValueError, match="'n_steps=64' must be key:value"):
+        parse_key_values(["n_steps=64"])
+    with pytest.raises(ValueError, match="key '1x'"):
+        parse_key_values(["1x:3"])
+
+
+def test_repository_yaml_has_every_game_and_the_paper_values():
+    data = load_hyperparams_file(default_hyperparams_file())
+    for env_id in ("ScoreG-v0", "TemporalG-v0", "IndividualG-v0", "ScoreRG-v0"):
+        for name in (env_id, f"{env_id}-paper"):
+            resolved = resolve_hyperparams(select_entry(data, name), ForagingRPPO, where=name)
+            kw = resolved.algo_kwargs
+            assert resolved.n_envs == 128 and kw["n_steps"] == 32 and kw["batch_size"] == 1024 and kw["n_epochs"] == 4
+            assert (kw["gamma"], kw["gae_lambda"], kw["clip_range"], kw["clip_range_vf"]) == (0.99, 0.95, 0.1, 0.1)
+            assert kw["normalize_advantage"] is True and kw["vf_coef"] == 0.5 and kw["max_grad_norm"] == 0.5
+            assert isinstance(kw["learning_rate"], LinearSchedule) and kw["learning_rate"](1.0) == 2.5e-4
+            assert kw["learning_rate"](0.5) == pytest.approx(1.25e-4)
+            pk = kw["policy_kwargs"]
+            assert pk["optimizer_kwargs"] == {"eps": 1e-5}
+            assert (pk["action_ent_coef"], pk["message_ent_coef"]) == (0.01, 0.002)
+            assert resolved.policy == "ForagingLstmPolicy" and resolved.n_timesteps > 0
+            assert resolved.saved["learning_rate"] == "lin_2.5e-4"  # config.yml keeps the zoo string
+
+
+def test_overrides_win_and_bad_values_name_the_key():
+    entry = {"n_envs": 4, "n_steps": 8, "batch_size": 16, "learning_rate": 1e-3}
+    resolved = resolve_hyperparams(entry, ForagingRPPO, overrides={"n_steps": 16, "turn_timesteps": 128})
+    assert resolved.algo_kwargs["n_steps"] == 16 and resolved.turn_timesteps == 128
+    assert resolved.saved["n_steps"] == 16
+    bad = [
+        ({"n_stepz": 8}, "unknown hyperparameter 'n_stepz'"),
+        ({"n_steps": 0}, "n_steps=0"),
+        ({"n_steps": 2.5}, "n_steps=2.5"),
+        ({"gamma": 1.5}, "gamma=1.5"),
+        ({"learning_rate": "cos_1e-3"}, "learning_rate='cos_1e-3'"),
+        ({"learning_rate": "lin_abc"}, "learning_rate='lin_abc'"),
+        ({"policy_kwargs": "dict(a=os.system)"}, "policy_kwargs"),
+        ({"policy_kwargs": "[1, 2]"}, "policy_kwargs"),
+        ({"batch_size": 1000}, "batch_size=1000"),
+        ({"n_envs": -1}, "n_envs=-1"),
+        ({"env_kwargs": [1]}, "env_kwargs"),
+    ]
+    for override, message in bad:
+        with pytest.raises(ValueError, match=message.replace("(", r"\(").replace("[", r"\[")):
+            resolve_hyperparams(entry, ForagingRPPO, where="test.yml [X]", overrides=override)
+
+
+def test_bad_yaml_files(tmp_path):
+    path = tmp_path / "bad.yml"
+    path.write_text("ScoreG-v0: [unclosed\n")
+    with pytest.raises(ValueError, match="not valid YAML"):
+        load_hyperparams_file(str(path))
+    path.write_text("- 1\n- 2\n")
+    with pytest.raises(ValueError, match="must map entry names"):
+        load_hyperparams_file(str(path))
+    path.write_text("ScoreG-v0: 3\n")
+    with pytest.raises(ValueError, match="entry 'ScoreG-v0'"):
+        load_hyperparams_file(str(path))
+    with pytest.raises(ValueError, match="does not exist"):
+        load_hyperparams_file(str(tmp_path / "missing.yml"))
+    with pytest.raises(ValueError, match="no entry 'X'"):
+        select_entry({"A": {}}, "X")
+
+
+def test_atomic_writes_replace_and_leave_no_temp_files(tmp_path):
+    target = tmp_path / "sub" / "f.bin"
+    atomic_write_bytes(target, b"one")
+    atomic_write_bytes(target, b"two")
+    assert target.read_bytes() == b"two"
+    atomic_write_yaml(tmp_path / "m.yml", {"a": [1, 2], "v": th.__version__})
+    assert yaml.safe_load(open(tmp_path / "m.yml")) == {"a": [1, 2], "v": str(th.__version__)}
+
+    class Broken:
+        def save(self, handle):
+            handle.write(b"partial")
+            raise KeyboardInterrupt
+
+    atomic_write_bytes(tmp_path / "agent.zip", b"old")
+    with pytest.raises(KeyboardInterrupt):
+        atomic_save_model(Broken(), tmp_path / "agent.zip")
+    assert (tmp_path / "agent.zip").read_bytes() == b"old"  # the previous checkpoint survives
+    assert sorted(os.listdir(tmp_path)) == ["agent.zip", "m.yml", "sub"]
+    assert os.listdir(tmp_path / "sub") == ["f.bin"]

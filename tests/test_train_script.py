@@ -1,0 +1,115 @@
+"""scripts/train.py end to end on tiny budgets: layout, resume, Ctrl-C, clear errors."""
+
+import csv
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+import yaml
+from sb3_contrib import RecurrentPPO
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+SCRIPT = os.path.join(ROOT, "scripts", "train.py")
+TINY = ["-params", "n_envs:8", "n_steps:8", "batch_size:32", "n_epochs:1", "--num-threads", "1"]
+
+
+def train(args, cwd, **kwargs):
+    return subprocess.run([sys.executable, SCRIPT, *args], cwd=cwd, capture_output=True, text=True, timeout=300, **kwargs)
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("train")
+    proc = train(["--algo", "ppo_lstm", "--env", "ScoreG-v0", "--population-size", "2", "-n", "128", "--seed", "5",
+                  "-f", "logs", "--eval-freq", "64", "--eval-episodes", "4", "--env-kwargs", "max_steps:8", *TINY],
+                 cwd=folder)
+    assert proc.returncode == 0, proc.stderr
+    return folder, proc
+
+
+def test_layout_of_a_run(trained):
+    folder, proc = trained
+    run = folder / "logs" / "ppo_lstm" / "ScoreG-v0_1"
+    names = set(os.listdir(run))
+    expected = {"agent_0.zip", "agent_1.zip", "population.yml", "args.yml", "config.yml", "agent_0.monitor.csv",
+                "agent_1.monitor.csv", "agent_0.progress.csv", "agent_1.progress.csv", "evaluations.csv",
+                "population.progress.csv",
+                "final_evaluation.yml"}
+    assert expected <= names, names
+    manifest = yaml.safe_load(open(run / "population.yml"))
+    assert manifest["n_agents"] == 2 and manifest["regime"] == "xp" and manifest["network"] == "fc"
+    assert manifest["network_edges"] == [[0, 1]] and manifest["seed"] == 5
+    assert manifest["steps_per_agent"] == [128, 128] and manifest["env_kwargs"] == {"max_steps": 8}
+    assert yaml.safe_load(open(run / "args.yml"))["population_size"] == 2
+    config = yaml.safe_load(open(run / "config.yml"))["ScoreG-v0"]
+    assert config["n_envs"] == 8 and config["learning_rate"] == "lin_2.5e-4" and config["n_timesteps"] == 128
+    assert len(list(csv.DictReader(open(run / "evaluations.csv")))) == 2
+    assert "Cross-SR" in proc.stdout and "Self-SR" in proc.stdout
+    model = RecurrentPPO.load(str(run / "agent_0.zip"), device="cpu")
+    assert model.num_timesteps == 128
+
+
+def test_continue_a_population_into_the_next_folder(trained):
+    folder, _ = trained
+    proc = train(["--algo", "ppo_lstm", "--env", "ScoreG-v0", "-n", "64", "-f", "logs", "--eval-freq", "-1",
+                  "--eval-episodes", "2", "-i", "logs/ppo_lstm/ScoreG-v0_1", *TINY], cwd=folder)
+    assert proc.returncode == 0, proc.stderr
+    manifest = yaml.safe_load(open(folder / "logs" / "ppo_lstm" / "ScoreG-v0_2" / "population.yml"))
+    assert manifest["steps_per_agent"] == [192, 192] and manifest["turns"] == 3
+    assert manifest["env_kwargs"] == {"max_steps": 8} and manifest["seed"] == 5
+
+
+def test_ctrl_c_saves_the_population(tmp_path):
+    proc = subprocess.Popen([sys.executable, SCRIPT, "--env", "ScoreG-v0", "--population-size", "2", "-n", "10000000",
+                             "-f", "logs", "--seed", "1", "--eval-freq", "-1", *TINY], cwd=tmp_path,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    run = tmp_path / "logs" / "rppo" / "ScoreG-v0_1"
+    progress = run / "agent_1.progress.csv"
+    deadline = time.time() + 120
+    while time.time() < deadline and not (progress.exists() and len(progress.read_text().splitlines()) > 2):
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 0, err
+    assert "interrupted" in out.lower()
+    manifest = yaml.safe_load(open(run / "population.yml"))
+    steps = manifest["steps_per_agent"]
+    assert steps[0] >= 128 and manifest["total_timesteps_per_agent"] == 10000000
+    for i in range(2):
+        assert RecurrentPPO.load(str(run / f"agent_{i}.zip"), device="cpu").num_timesteps == steps[i]
+
+
+def run_main(argv, capsys):
+    sys.path.insert(0, os.path.join(ROOT, "scripts"))
+    try:
+        import train as train_module
+    finally:
+        sys.path.pop(0)
+    with pytest.raises(SystemExit) as exc:
+        train_module.main(argv)
+    assert exc.value.code == 2
+    return capsys.readouterr().err
+
+
+def test_unknown_env_id_lists_the_ids(capsys):
+    err = run_main(["--env", "Pong-v5"], capsys)
+    assert "unknown env id 'Pong-v5'" in err and "ScoreG-v0" in err and "TemporalG-v0" in err
+
+
+def test_bad_hyperparams_are_clear_errors(tmp_path, capsys):
+    f = str(tmp_path)
+    assert "n_steps=64' must be key:value" in run_main(["-f", f, "-params", "n_steps=64"], capsys)
+    assert "unknown hyperparameter 'n_stepz'" in run_main(["-f", f, "-params", "n_stepz:64"], capsys)
+    assert "gamma=2" in run_main(["-f", f, "-params", "gamma:2"], capsys)
+    bad = tmp_path / "bad.yml"
+    bad.write_text("ScoreG-v0: {n_steps: [\n")
+    assert "not valid YAML" in run_main(["-f", f, "-conf", str(bad)], capsys)
+    bad.write_text("TemporalG-v0: {n_steps: 8}\n")
+    assert "no entry 'ScoreG-v0'" in run_main(["-f", f, "-conf", str(bad)], capsys)
+    assert "max_steps" in run_main(["-f", f, "--env-kwargs", "max_steps:-1"], capsys)
+    assert "unknown keyword argument 'colour'" in run_main(["-f", f, "--env-kwargs", "colour:1"], capsys)
+    assert "population_size=1" in run_main(["-f", f, "--population-size", "1"], capsys)
+    assert not os.listdir(tmp_path / ".") or os.listdir(tmp_path) == ["bad.yml"]  # no run folder left behind
