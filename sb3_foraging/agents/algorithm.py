@@ -16,7 +16,7 @@ What differs from ``RecurrentPPO`` (nothing of ``train`` is copied):
   the policy pads only inside the LSTM call, so the extractor and heads process the ~1024 real
   rows instead of ~1.5-1.7x as many (same samples, same sequence cuts; equal to the stock path
   within float rounding, tested);
-* ``num_threads`` (default 1, see below): ``torch.set_num_threads`` at construction.
+* ``num_threads`` (default ``None``: leave torch's setting; scripts choose it, see below).
 
 Saved zips are ordinary ``RecurrentPPO`` zips: ``RecurrentPPO.load(path)`` works (the policy class
 is pickled by reference to ``sb3_foraging.agents.policy``).
@@ -51,11 +51,11 @@ class ForagingRPPO(RecurrentPPO):
         ``f(progress_remaining)`` written into ``policy.action_ent_coef`` before each update.
     :param message_ent_coef: same for ``policy.message_ent_coef``.
     :param num_threads: ``torch.set_num_threads(num_threads)`` at construction (process-wide);
-        ``None`` leaves torch's setting alone. Default 1: on the 2-core machine two threads make
-        ``train()`` ~1.4x faster when the machine is otherwise idle, but 5-15x *slower* as soon as
-        another process competes for the cores (OpenMP threads spin-wait), and the thread count
-        can change float rounding (same seed, different weights). Pass 2 (or ``None``) for a
-        dedicated machine.
+        ``None`` (default) leaves torch's setting alone: a library constructor should not change
+        process-wide state behind the caller's back. ``scripts/train.py --num-threads`` picks it.
+        On the 2-core machine two threads make ``train()`` faster when the machine is otherwise
+        idle, but several times *slower* as soon as another process competes for the cores
+        (OpenMP threads spin-wait), and the thread count can change float rounding.
     :param compact_minibatches: train on unpadded minibatches (needs ``ForagingLstmPolicy``; the
         LSTM still runs on the padded layout, extractor / heads / losses on real rows only).
     Other arguments are ``RecurrentPPO``'s; with a ``ForagingLstmPolicy`` ``ent_coef`` must be 1.0
@@ -75,7 +75,7 @@ class ForagingRPPO(RecurrentPPO):
         progress_total_timesteps: int | None = None,
         action_ent_coef: Coef = None,
         message_ent_coef: Coef = None,
-        num_threads: int | None = 1,
+        num_threads: int | None = None,
         compact_minibatches: bool = True,
         **kwargs: Any,
     ) -> None:

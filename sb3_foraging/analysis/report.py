@@ -1,0 +1,254 @@
+"""Evaluation report of a population run folder: ``report.json`` plus PNG plots.
+
+Why: one call (``scripts/evaluate.py``) turns ``logs/rppo/ScoreG-v0_<n>/`` (``agent_<i>.zip`` +
+``population.yml``) into everything the paper reports: the pair matrix (SR, Self-SR, Cross-SR,
+IC, lengths, outcome shares, bumps), LS via reference partners, topsim / PosDis / BosDis,
+decoding with chance levels, t-SNE of embedding chains, LS and SR against social distance and
+the TemporalG rendezvous map. Agents load with plain ``RecurrentPPO.load``; the game and its
+training kwargs come from the manifest, the test-time condition from the arguments.
+
+Files (``<tag>`` empty for the default condition, else e.g. ``_ablation-zero_split-hard``):
+``report<tag>.json`` and ``sr_matrix<tag>.png``, ``ls_matrix<tag>.png``, ``decoding<tag>.png``,
+``tsne<tag>.png``, ``ls_vs_distance<tag>.png``, ``sr_vs_distance<tag>.png``,
+``rendezvous<tag>.png`` (TemporalG). JSON holds plain numbers (NaN / inf written as ``null``).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+from typing import Any, Optional, Sequence
+
+import numpy as np
+
+from sb3_foraging.analysis import evaluation as ev
+
+__all__ = ["load_population", "evaluate_run", "condition_tag", "to_jsonable"]
+
+
+def to_jsonable(obj: Any) -> Any:
+    """Plain-JSON version of nested results: NumPy -> Python, NaN/inf -> None, keys -> str."""
+    if isinstance(obj, dict):
+        return {str(k): to_jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [to_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return to_jsonable(obj.tolist())
+    if isinstance(obj, (np.bool_, bool)):
+        return bool(obj)
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        value = float(obj)
+        return value if math.isfinite(value) else None
+    return obj
+
+
+def condition_tag(score_split: Optional[str] = "test", ablation: Optional[str] = None,
+                  partner_visible: Optional[bool] = None) -> str:
+    """File-name suffix of a test-time condition; ``""`` for the default (test scores, as trained)."""
+    parts = []
+    if ablation not in (None, "none"):
+        parts.append(f"ablation-{ablation}")
+    if score_split not in (None, "test"):
+        parts.append(f"split-{score_split}")
+    if partner_visible is not None:
+        parts.append(f"visible-{int(bool(partner_visible))}")
+    return "" if not parts else "_" + "_".join(parts)
+
+
+def load_population(folder: str, device: str = "cpu"):
+    """``(manifest, models, bank)`` of a run folder (``RecurrentPPO.load`` of every agent zip)."""
+    from sb3_contrib import RecurrentPPO
+
+    import sb3_foraging  # noqa: F401  (registers ids, makes the policy class importable)
+    from sb3_foraging.agents import PolicyBank
+    from sb3_foraging.population.manifest import PopulationManifest
+
+    folder = os.fspath(folder)
+    if not os.path.isdir(folder):
+        raise ValueError(f"folder: {folder!r} is not a directory")
+    manifest = PopulationManifest.load(folder)
+    models = []
+    for name in manifest.agent_files:
+        path = os.path.join(folder, name)
+        if not os.path.isfile(path):
+            raise ValueError(f"folder: {folder!r} lacks the agent file {name!r} listed in population.yml")
+        models.append(RecurrentPPO.load(path, device=device))
+    bank = PolicyBank(models, device=device, seed=manifest.seed)
+    return manifest, models, bank
+
+
+def _game_of(env_id: str) -> str:
+    from sb3_foraging.envs.registration import ENV_IDS
+
+    if env_id not in ENV_IDS:
+        raise ValueError(f"population.yml: unknown env_id {env_id!r}; valid: {sorted(ENV_IDS)}")
+    return ENV_IDS[env_id]
+
+
+def evaluate_run(
+    folder: str,
+    n_episodes: int = 1000,
+    score_split: Optional[str] = "test",
+    ablation: Optional[str] = None,
+    partner_visible: Optional[bool] = None,
+    seed: int = 0,
+    plots: bool = True,
+    language: bool = True,
+    decoding: bool = True,
+    n_train: int = 3500,
+    n_test: int = 1500,
+    decoding_seeds: Sequence[int] = (0, 1, 2),
+    decode_agents: Optional[int] = None,
+    n_jobs: int = 1,
+    n_topsim: int = 1000,
+    references: Optional[Sequence[int]] = None,
+    tsne: bool = True,
+    tsne_per_agent: int = 200,
+    deterministic: bool = True,
+    device: str = "cpu",
+    max_batch: int = ev.DEFAULT_MAX_BATCH,
+    progress: bool = True,
+    output: Optional[str] = None,
+) -> dict:
+    """Evaluate the population in ``folder``; write the report and plots; return the report.
+
+    :param n_episodes: episodes per ordered pair (pair matrix, LS, topsim).
+    :param score_split, ablation, partner_visible: the test-time condition
+        (:func:`~sb3_foraging.analysis.evaluation.condition_kwargs`).
+    :param language: report LS / topsim (from the messages of the pair matrix).
+    :param decoding: decoding on ``n_train + n_test`` extra episodes per speaker
+        (``decoding_seeds`` random splits; t-SNE uses the same episodes); ``decode_agents``
+        limits it to the first k speakers (default all, as the paper); ``n_jobs`` speakers are
+        fitted in parallel. Decoding dominates the report's time (~2 min per speaker with 3
+        seeds on 2 cores).
+    :param output: folder for the files (default: ``folder``).
+    """
+    from tqdm.auto import tqdm
+
+    t_start = time.perf_counter()
+    manifest, _, bank = load_population(folder, device=device)
+    game = _game_of(manifest.env_id)
+    n = manifest.n_agents
+    kwargs = ev.condition_kwargs(game, manifest.env_kwargs, score_split, ablation, partner_visible)
+    has_attrs = game in ev.ATTRIBUTES
+    do_decode = decoding and has_attrs
+    speakers = None
+    if decode_agents is not None:
+        if int(decode_agents) < 1:
+            raise ValueError(f"decode_agents must be >= 1 or None, got {decode_agents}")
+        speakers = np.arange(min(int(decode_agents), n))
+    n_speakers = n if speakers is None else speakers.size
+    total = n * n * int(n_episodes) + (n_speakers * (n_train + n_test) if do_decode else 0)
+    bar = tqdm(total=total, unit="ep", desc="evaluate", disable=not progress)
+    timing = {}
+
+    t0 = time.perf_counter()
+    pm = ev.pair_matrix(bank, n, game, kwargs, n_episodes=n_episodes, seed=seed, score_split=None,
+                        deterministic=deterministic, record=("messages",),
+                        max_batch=max_batch, progress=bar.update)
+    timing["pair_matrix_s"] = time.perf_counter() - t0
+    report: dict = {
+        "run": os.path.abspath(os.fspath(folder)),
+        "env_id": manifest.env_id, "game": game, "n_agents": n, "regime": manifest.regime,
+        "network": manifest.network, "network_edges": manifest.network_edges,
+        "steps_per_agent": manifest.steps_per_agent,
+        "condition": {"score_split": kwargs.get("score_split"), "message_ablation": kwargs.get("message_ablation"),
+                      "partner_visible": kwargs.get("partner_visible", False)},
+        "game_kwargs": kwargs, "seed": seed, "deterministic": deterministic,
+        "pair_matrix": pm.to_dict(),
+    }
+    from sb3_foraging.analysis import social
+
+    dist = social.shortest_path_lengths(n, manifest.network_edges)
+    report["social"] = {"distance": dist, "sr_by_distance": social.by_distance_stats(pm.sr, dist) if n > 1 else {}}
+
+    lang = None
+    if language or do_decode:
+        t0 = time.perf_counter()
+        lang = ev.language_report(bank, n, game, kwargs, pair_result=pm,
+                                  n_episodes=n_episodes, seed=seed, references=references, n_topsim=n_topsim,
+                                  decoding=do_decode, n_train=n_train, n_test=n_test,
+                                  decoding_seeds=decoding_seeds, decode_speakers=speakers, n_jobs=n_jobs,
+                                  tsne_per_agent=tsne_per_agent,
+                                  deterministic=deterministic, max_batch=max_batch, progress=bar.update)
+        timing["language_s"] = time.perf_counter() - t0
+        if language:
+            ls = lang["ls"]
+            report["language"] = {"ls_matrix": ls["ls"], "population_ls": ls["population_ls"],
+                                  "references": ls["references"],
+                                  "reference_rule": "mean over references r not in {i, j} (all r when N < 3)",
+                                  "topsim": lang["topsim"]}
+            if n > 1:
+                report["social"]["ls_by_distance"] = social.by_distance_stats(ls["ls"], dist)
+        if do_decode:
+            report["decoding"] = lang["decoding"]
+    bar.close()
+
+    if game == "TemporalG":
+        cross = np.flatnonzero(pm.agent_i != pm.agent_j) if n > 1 else None
+        cells = ev.rendezvous_cells(pm.log, cross)
+        from sb3_foraging.analysis.plots import rendezvous_counts
+
+        steps = pm.log.rendezvous_step if cross is None else pm.log.rendezvous_step[cross]
+        report["rendezvous"] = {"counts": rendezvous_counts(cells, pm.log.grid_size),
+                                "met_share": float(np.mean(steps >= 0)),
+                                "mean_step": float(np.mean(steps[steps >= 0])) if (steps >= 0).any() else float("nan"),
+                                "episodes": "cross-play pairs" if cross is not None else "self-play",
+                                "cells": "both agents' cells at the first step within Chebyshev 1"}
+
+    tag = condition_tag(score_split, ablation, partner_visible)
+    out_dir = os.fspath(output) if output is not None else os.fspath(folder)
+    plot_files = []
+    if plots:
+        t0 = time.perf_counter()
+        plot_files = _plots(out_dir, tag, pm, lang if language else None, dist, report,
+                            lang.get("tsne") if (lang and tsne) else None, seed)
+        timing["plots_s"] = time.perf_counter() - t0
+    timing["total_s"] = time.perf_counter() - t_start
+    report["plots"] = [os.path.basename(p) for p in plot_files]
+    report["timing"] = timing
+    report = to_jsonable(report)
+    from sb3_foraging.utils.io import atomic_write_text
+
+    path = os.path.join(out_dir, f"report{tag}.json")
+    atomic_write_text(path, json.dumps(report, indent=1) + "\n")
+    report["report_path"] = path
+    return report
+
+
+def _plots(out_dir, tag, pm, lang, dist, report, tsne_data, seed) -> list:
+    from sb3_foraging.analysis import plots
+
+    def name(base):
+        return os.path.join(out_dir, f"{base}{tag}.png")
+
+    files = [plots.plot_sr_matrix(pm.sr, name("sr_matrix"))]
+    n = pm.n_agents
+    ls = lang["ls"] if lang else None
+    if ls is not None:
+        files.append(plots.plot_ls_matrix(ls["ls"], name("ls_matrix")))
+    if n > 1 and (dist > 0).any():
+        files.append(plots.plot_vs_distance(pm.sr, dist, name("sr_vs_distance"), ylabel="SR"))
+        if ls is not None:
+            files.append(plots.plot_vs_distance(ls["ls"], dist, name("ls_vs_distance"), ylabel="LS"))
+    if "decoding" in report and report["decoding"]["mean"]:
+        mean = report["decoding"]["mean"]
+        grouped = {attr: {"Integer Msg": mean[attr]["integer"], "Embedding": mean[attr]["embedding"]}
+                   for attr in mean}
+        n_spk = len(report["decoding"].get("speakers", [])) or n
+        files.append(plots.plot_decoding(grouped, name("decoding"),
+                                         title=f"Decoding accuracy (mean over {n_spk} speakers)"))
+    if tsne_data is not None:
+        from sb3_foraging.analysis.embedding import tsne_embed
+
+        chains, lengths, ids = tsne_data
+        if chains.shape[0] >= 2:
+            points = tsne_embed(chains, seed=seed, lengths=lengths)
+            files.append(plots.plot_tsne(points, ids, name("tsne")))
+    if "rendezvous" in report:
+        files.append(plots.plot_rendezvous(np.asarray(report["rendezvous"]["counts"]), name("rendezvous")))
+    return files

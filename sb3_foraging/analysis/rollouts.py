@@ -1,0 +1,323 @@
+"""Batched multi-pair episode runner with per-episode message logs.
+
+Why: evaluation plays many pairs of agents on the same initial states. One batched game holds
+``M`` copies (one episode each); copy ``m`` is keyed by ``episode_ids[m]``, so the same episode
+id gives the same initial state whichever pair plays it and wherever it sits in the batch. Each
+step makes **one** ``bank.act`` call over both seats of all unfinished copies, so the bank runs
+one forward per distinct agent per step (as in training). Every episode runs to completion:
+finished copies are dropped from the act batch (the core treats stepping them as a no-op) until
+all are done, so no early-finishing subset is ever counted alone (the reference code's bias).
+
+The bank is anything with the :class:`~sb3_foraging.agents.PolicyBank` protocol
+(``initial_state(n)``, ``act(obs, policy_ids, state, episode_starts, deterministic,
+return_embeddings)``), e.g. a bank of networks or :mod:`sb3_foraging.analysis.scripted` agents.
+Recurrent states are kept only for the active rows (rows ``2 m + seat``), compacted as copies
+finish: NumPy states along axis 0, torch ``(layers, rows, hidden)`` tensors along axis 1.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, fields
+from typing import Callable, Optional, Sequence
+
+import numpy as np
+
+__all__ = ["EpisodeLog", "run_episodes", "start_episodes", "RECORD_OPTIONS", "PAD"]
+
+#: Padding of token arrays after an episode's end (matches ``analysis.language.PAD``).
+PAD = -1
+#: What :func:`run_episodes` can record besides the always-kept per-episode scalars.
+RECORD_OPTIONS = ("messages", "embeddings", "actions")
+
+
+# ----------------------------------------------------------------------------- the log
+@dataclass
+class EpisodeLog:
+    """Per-episode records of a batch of completed episodes (all NumPy arrays, leading dim E).
+
+    Token arrays are padded with :data:`PAD` after ``length`` steps: ``sent[e, s, t]`` is the
+    token seat ``s`` sent at step ``t`` (0-based), ``received[e, s, t]`` the value seat ``s``
+    read in its observation at step ``t`` (``vocab_size`` = nothing received).
+    ``embeddings[e, s, t]`` is seat ``s``'s embedding of what it received at step ``t``
+    (zeros after the end). ``actions[e, s, t]`` is seat ``s``'s environment action at step
+    ``t`` (PAD after the end; recorded with ``"actions"``). ``rendezvous_step`` is the first
+    step count ``k`` (0 = the initial state) after which the agents stand within Chebyshev
+    distance 1, ``-1`` if never; ``rendezvous_cells`` are both agents' cells then. ``semantics`` holds the game's
+    :meth:`semantics` arrays at reset (scores, item_cells, seen_item, spawn_times, ...).
+    """
+
+    seat_ids: np.ndarray
+    episode_ids: np.ndarray
+    success: np.ndarray
+    outcome: np.ndarray
+    length: np.ndarray
+    returns: np.ndarray
+    bumps: np.ndarray
+    rendezvous_step: np.ndarray
+    rendezvous_cells: np.ndarray
+    semantics: dict = field(default_factory=dict)
+    sent: Optional[np.ndarray] = None
+    received: Optional[np.ndarray] = None
+    embeddings: Optional[np.ndarray] = None
+    actions: Optional[np.ndarray] = None
+    vocab_size: int = 0
+    max_steps: int = 0
+    grid_size: int = 0
+
+    def __len__(self) -> int:
+        return int(self.success.shape[0])
+
+    def select(self, index) -> "EpisodeLog":
+        """The episodes ``index`` (bool mask or integer indices), as a new log."""
+        index = np.asarray(index)
+        out = {}
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, np.ndarray):
+                out[f.name] = value[index]
+            elif isinstance(value, dict):
+                out[f.name] = {k: v[index] for k, v in value.items()}
+            else:
+                out[f.name] = value
+        return EpisodeLog(**out)
+
+    @staticmethod
+    def concatenate(logs: Sequence["EpisodeLog"]) -> "EpisodeLog":
+        """Join logs of the same game configuration (same fields recorded)."""
+        logs = list(logs)
+        if not logs:
+            raise ValueError("logs: expected at least one EpisodeLog")
+        if len(logs) == 1:
+            return logs[0]
+        out = {}
+        for f in fields(EpisodeLog):
+            values = [getattr(log, f.name) for log in logs]
+            first = values[0]
+            if isinstance(first, np.ndarray):
+                if any(v is None for v in values):
+                    raise ValueError(f"logs: field {f.name!r} recorded in some logs only")
+                out[f.name] = np.concatenate(values)
+            elif isinstance(first, dict):
+                out[f.name] = {k: np.concatenate([v[k] for v in values]) for k in first}
+            elif first is None:
+                if any(v is not None for v in values):
+                    raise ValueError(f"logs: field {f.name!r} recorded in some logs only")
+                out[f.name] = None
+            else:
+                out[f.name] = first
+        return EpisodeLog(**out)
+
+    def tokens_sent_by(self, seat) -> tuple[np.ndarray, np.ndarray]:
+        """``(tokens (E, T) int64 padded with PAD, lengths (E,))`` sent by ``seat`` (int or (E,))."""
+        if self.sent is None:
+            raise ValueError("this log has no messages: run with record=('messages', ...)")
+        seat = np.broadcast_to(np.asarray(seat, dtype=np.int64), (len(self),))
+        tokens = self.sent[np.arange(len(self)), seat].astype(np.int64)
+        return tokens, self.length.astype(np.int64)
+
+    def embeddings_of(self, seat) -> np.ndarray:
+        """``(E, T, D)`` embeddings computed by ``seat`` (int or (E,)) of what it received."""
+        if self.embeddings is None:
+            raise ValueError("this log has no embeddings: run with record=('embeddings', ...)")
+        seat = np.broadcast_to(np.asarray(seat, dtype=np.int64), (len(self),))
+        return self.embeddings[np.arange(len(self)), seat]
+
+
+# ----------------------------------------------------------------------------- helpers
+def start_episodes(game, seed: int, episode_ids) -> dict:
+    """Reset every copy of ``game`` to the episode keyed by ``episode_ids[m]``; returns obs.
+
+    Copy ``m`` then behaves exactly like copy ``episode_ids[m]`` of a game seeded with ``seed``
+    (initial state and every later random event), wherever it sits in the batch: the same
+    episode id gives the same episode for every pair.
+    """
+    ids = np.asarray(episode_ids, dtype=np.int64).reshape(-1)
+    if ids.shape[0] != game.num_envs:
+        raise ValueError(f"episode_ids: expected {game.num_envs} ids, got {ids.shape[0]}")
+    if ids.size and ids.min() < 0:
+        raise ValueError(f"episode_ids must be non-negative, got min {ids.min()}")
+    game.seed(seed, copy_ids=ids)
+    return game.reset()
+
+
+def _take_rows(state, rows: np.ndarray):
+    """Rows ``rows`` of a recurrent state (NumPy: axis 0; torch (L, n, H): axis 1)."""
+    if state is None:
+        return None
+    if isinstance(state, (tuple, list)):
+        return type(state)(_take_rows(s, rows) for s in state)
+    if isinstance(state, np.ndarray):
+        return state[rows]
+    import torch as th
+
+    if isinstance(state, th.Tensor):
+        index = th.as_tensor(rows, device=state.device, dtype=th.long)
+        return state.index_select(1 if state.dim() == 3 else 0, index)
+    raise ValueError(f"state: unsupported recurrent state type {type(state).__name__}")
+
+
+def _check_ids(name: str, ids, n: int | None = None) -> np.ndarray:
+    arr = np.asarray(ids)
+    if arr.ndim != 1 or (arr.size and not np.issubdtype(arr.dtype, np.integer)):
+        raise ValueError(f"{name}: expected a 1-D integer array, got shape {arr.shape} dtype {arr.dtype}")
+    if n is not None and arr.shape[0] != n:
+        raise ValueError(f"{name}: expected {n} entries, got {arr.shape[0]}")
+    if arr.size and arr.min() < 0:
+        raise ValueError(f"{name}: ids must be non-negative, got {arr.min()}")
+    return arr.astype(np.int64)
+
+
+# ----------------------------------------------------------------------------- runner
+def run_episodes(
+    bank,
+    game_name: str,
+    game_kwargs: dict | None,
+    seat0_ids,
+    seat1_ids,
+    episode_ids,
+    seed: int = 0,
+    deterministic: bool = True,
+    record: Sequence[str] = ("messages", "embeddings"),
+    max_batch: int | None = None,
+    progress: Callable[[int], None] | None = None,
+) -> EpisodeLog:
+    """Play ``M = len(seat0_ids)`` episodes to completion; returns their :class:`EpisodeLog`.
+
+    :param bank: a PolicyBank-like object (see module docstring).
+    :param game_name: ``"ScoreG"``, ``"TemporalG"``, ... (:func:`sb3_foraging.games.make_game`).
+    :param game_kwargs: game keyword arguments, test-time knobs included
+        (``message_ablation``, ``partner_visible``, ``score_split``, ...).
+    :param seat0_ids: ``(M,)`` bank id of the agent in seat 0 of copy ``m``; ``seat1_ids`` alike.
+    :param episode_ids: ``(M,)`` initial-state keys: equal ids give equal initial states.
+    :param seed: the game seed the keys derive from.
+    :param deterministic: passed to ``bank.act`` (argmax actions).
+    :param record: any of :data:`RECORD_OPTIONS`; scalars, semantics and rendezvous always.
+    :param max_batch: at most this many copies per batched game (chunks run one after another;
+        results do not depend on it for deterministic agents).
+    :param progress: called with the number of episodes finished in each step.
+    """
+    from sb3_foraging.games import make_game
+
+    episode_ids = _check_ids("episode_ids", episode_ids)
+    m_total = episode_ids.shape[0]
+    seat0 = _check_ids("seat0_ids", seat0_ids, m_total)
+    seat1 = _check_ids("seat1_ids", seat1_ids, m_total)
+    record = tuple(record or ())
+    bad = sorted(set(record) - set(RECORD_OPTIONS))
+    if bad:
+        raise ValueError(f"record: unknown option {bad[0]!r}; valid: {list(RECORD_OPTIONS)}")
+    if m_total == 0:
+        raise ValueError("episode_ids: expected at least one episode")
+    if max_batch is None:
+        max_batch = m_total
+    if int(max_batch) < 1:
+        raise ValueError(f"max_batch must be >= 1, got {max_batch}")
+    kwargs = dict(game_kwargs or {})
+    kwargs.pop("seed", None)
+    kwargs.pop("num_envs", None)
+    logs = []
+    for lo in range(0, m_total, int(max_batch)):
+        hi = min(lo + int(max_batch), m_total)
+        game = make_game(game_name, num_envs=hi - lo, seed=seed, **kwargs)
+        logs.append(_run_batch(bank, game, game_name, kwargs, seat0[lo:hi], seat1[lo:hi],
+                               episode_ids[lo:hi], seed, deterministic, record, progress))
+    return EpisodeLog.concatenate(logs)
+
+
+def _run_batch(bank, game, game_name, kwargs, seat0, seat1, episode_ids, seed, deterministic,
+               record, progress):
+    m = game.num_envs
+    t_max = int(game.max_steps)
+    g_size = int(game.grid_size)
+    want_msgs = "messages" in record
+    want_emb = "embeddings" in record
+    want_act = "actions" in record
+    obs = start_episodes(game, seed, episode_ids)
+    semantics = game.semantics()
+
+    ids_rows = np.stack([seat0, seat1], axis=1).reshape(-1)  # row 2m + s
+    success = np.zeros(m, dtype=bool)
+    outcome = np.zeros(m, dtype=np.int8)
+    length = np.zeros(m, dtype=np.int64)
+    returns = np.zeros((m, 2), dtype=np.float32)
+    bumps = np.zeros((m, 2), dtype=np.int64)
+    rdv_step = np.full(m, -1, dtype=np.int64)
+    rdv_cells = np.full((m, 2, 2), -1, dtype=np.int64)
+    sent = np.full((m, 2, t_max), PAD, dtype=np.int8) if want_msgs else None
+    received = np.full((m, 2, t_max), PAD, dtype=np.int8) if want_msgs else None
+    embeddings = None
+    env_actions = np.full((m, 2, t_max), PAD, dtype=np.int8) if want_act else None
+
+    def _rendezvous(cur_obs, copies, k):
+        cells = np.rint(cur_obs["position"][copies] * g_size).astype(np.int64)  # (n, 2, 2)
+        near = np.abs(cells[:, 0] - cells[:, 1]).max(axis=1) <= 1
+        new = near & (rdv_step[copies] < 0)
+        if new.any():
+            sel = copies[new]
+            rdv_step[sel] = k
+            rdv_cells[sel] = cells[new]
+
+    active = np.arange(m)  # copies still playing, ascending
+    _rendezvous(obs, active, 0)
+    state = bank.initial_state(2 * m)
+    starts = np.ones(2 * m, dtype=bool)
+    actions = np.zeros((m, 2, 2), dtype=np.int64)
+    for t in range(t_max):
+        full = active.shape[0] == m
+        if full:
+            sub = {k: v.reshape((2 * m,) + v.shape[2:]) for k, v in obs.items()}
+            ids = ids_rows
+        else:
+            sub = {k: v[active].reshape((2 * active.shape[0],) + v.shape[2:]) for k, v in obs.items()}
+            ids = np.stack([seat0[active], seat1[active]], axis=1).reshape(-1)
+        out = bank.act(sub, ids, state, starts[: ids.shape[0]], deterministic=deterministic,
+                       return_embeddings=want_emb)
+        act_rows, state = out[0], out[1]
+        act_rows = np.asarray(act_rows, dtype=np.int64).reshape(-1, 2, 2)
+        if want_emb:
+            emb = np.asarray(out[2], dtype=np.float32).reshape(active.shape[0], 2, -1)
+            if embeddings is None:
+                embeddings = np.zeros((m, 2, t_max, emb.shape[-1]), dtype=np.float32)
+            embeddings[active, :, t] = emb
+        if want_msgs:
+            received[active, :, t] = sub["message"].reshape(-1, 2)
+            sent[active, :, t] = act_rows[:, :, 1]
+        if want_act:
+            env_actions[active, :, t] = act_rows[:, :, 0]
+        if full:
+            actions = act_rows
+        else:
+            actions[:] = 0
+            actions[active] = act_rows
+        obs, rewards, terminated, info = game.step(actions)
+        returns[active] += rewards[active]
+        bumps[active] += np.asarray(info["bumps"])[active]
+        _rendezvous(obs, active, t + 1)
+        done = np.asarray(terminated)[active]
+        if done.any():
+            fin = active[done]
+            success[fin] = np.asarray(info["success"])[fin]
+            outcome[fin] = np.asarray(info["outcome"])[fin]
+            length[fin] = np.asarray(info["t"])[fin]
+            if progress is not None:
+                progress(int(fin.shape[0]))
+            keep = np.flatnonzero(~done)
+            active = active[keep]
+            if active.shape[0] == 0:
+                break
+            rows = np.stack([2 * keep, 2 * keep + 1], axis=1).reshape(-1)
+            state = _take_rows(state, rows)
+        starts[:] = False
+    if active.shape[0]:
+        raise RuntimeError(f"{active.shape[0]} episodes did not end within max_steps={t_max}; "
+                           "the game core must terminate every episode at T_max")
+    if want_emb and embeddings is None:  # pragma: no cover - every batch acts at least once
+        embeddings = np.zeros((m, 2, t_max, 0), dtype=np.float32)
+    return EpisodeLog(
+        seat_ids=np.stack([seat0, seat1], axis=1),
+        episode_ids=episode_ids.copy(),
+        success=success, outcome=outcome, length=length, returns=returns, bumps=bumps,
+        rendezvous_step=rdv_step, rendezvous_cells=rdv_cells, semantics=semantics,
+        sent=sent, received=received, embeddings=embeddings, actions=env_actions,
+        vocab_size=int(game.vocab_size), max_steps=t_max, grid_size=g_size,
+    )

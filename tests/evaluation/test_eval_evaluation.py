@@ -1,0 +1,211 @@
+"""Pair matrix, LS via reference partners, topsim, decoding datasets and test-time conditions."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sb3_foraging.analysis import evaluation as ev
+from sb3_foraging.analysis.metrics import ic
+from sb3_foraging.analysis.rollouts import run_episodes
+from sb3_foraging.analysis.scripted import RandomAgents, SignallingAgents
+
+from eval_helpers import ReplayAgents, random_table
+
+DIALECTS = [0, 0, 1, 2]
+
+
+@pytest.fixture(scope="module")
+def dialect_matrix():
+    """Four scripted agents, two of them sharing a dialect, T_max = 20 (perfect within a dialect)."""
+    bank = SignallingAgents(4, dialects=DIALECTS)
+    return ev.pair_matrix(bank, 4, "ScoreG", {"max_steps": 20}, n_episodes=200, seed=3)
+
+
+def test_pair_layout_same_states_both_seats():
+    lay = ev.pair_layout([(0, 1), (1, 0), (2, 2)], 6, episode_offset=10)
+    assert lay["episode_ids"].tolist() == list(range(10, 16)) * 3
+    assert lay["seat_i"].tolist() == [0, 1] * 9
+    first = slice(0, 6)
+    assert (lay["seat0"][first] == [0, 1, 0, 1, 0, 1]).all() and (lay["seat1"][first] == [1, 0, 1, 0, 1, 0]).all()
+    # the reversed pair plays the same states with the seats swapped
+    assert (lay["seat0"][6:12] == lay["seat1"][first]).all()
+    with pytest.raises(ValueError, match="n_episodes"):
+        ev.pair_layout([(0, 1)], 0)
+
+
+def test_pair_matrix_known_structure(dialect_matrix):
+    r = dialect_matrix
+    same = np.equal.outer(DIALECTS, DIALECTS)
+    assert np.all(r.sr[same] == 1.0)
+    assert np.all(r.sr[~same] < 0.7)
+    assert r.summary["self_sr"] == 1.0
+    assert r.summary["cross_sr"] == pytest.approx(r.sr[~np.eye(4, dtype=bool)].mean())
+    assert r.summary["ic"] == pytest.approx(ic(r.sr))
+    assert np.allclose(r.sr_symmetric, r.sr_symmetric.T)
+    assert r.outcome_counts.sum(axis=2).tolist() == [[200] * 4] * 4
+    assert r.stats["self"]["outcomes"]["correct"] == 1.0
+    assert r.stats["self"]["bumps"] == 0.0
+    assert np.all(np.isfinite(r.mean_length_success[same]))
+    d = r.to_dict()
+    assert d["sr_matrix"][0][1] == 1.0 and d["n_episodes_per_pair"] == 200
+
+
+def test_all_pairs_see_the_same_initial_states(dialect_matrix):
+    r = dialect_matrix
+    sem = r.log.semantics
+    base = r.pair_rows(0, 0)
+    for i in range(4):
+        for j in range(4):
+            rows = r.pair_rows(i, j)
+            for key in ("scores", "item_cells", "start_cells", "seen_item"):
+                assert np.array_equal(sem[key][rows], sem[key][base]), (i, j, key)
+            # agent i sits in seat e % 2
+            assert np.array_equal(r.log.seat_ids[rows, r.seat_i[rows]], np.full(200, i))
+
+
+def test_pair_matrix_equals_pairs_run_alone():
+    bank = SignallingAgents(3, dialects=[0, 1, 1])
+    r = ev.pair_matrix(bank, 3, "ScoreG", None, n_episodes=50, seed=8, max_batch=97)
+    kw = ev.condition_kwargs("ScoreG", None)
+    for i in range(3):
+        for j in range(3):
+            e = np.arange(50)
+            s0 = np.where(e % 2 == 0, i, j)
+            s1 = np.where(e % 2 == 0, j, i)
+            alone = run_episodes(bank, "ScoreG", kw, s0, s1, e, seed=8)
+            assert r.sr[i, j] == alone.success.mean()
+
+
+def test_ls_via_reference_partners(dialect_matrix):
+    out = ev.ls_report(dialect_matrix)
+    ls = out["ls"]
+    assert ls[0, 1] == 1.0  # same dialect, same states, same seat, same partner: same messages
+    assert np.allclose(ls, ls.T) and np.all(np.diag(ls) == 1.0)
+    assert np.all(ls[np.ix_([0, 1], [2, 3])] < 0.5)
+    assert out["population_ls"] == pytest.approx(ls[~np.eye(4, dtype=bool)].mean())
+    # LS(i, j) averages the references other than i and j
+    per = out["ls_per_reference"]
+    assert ls[2, 3] == pytest.approx(per[[0, 1], 2, 3].mean())
+    # with one reference, it is that reference's matrix
+    only = ev.ls_report(dialect_matrix, references=[2])
+    assert np.allclose(only["ls"][0, 1], per[2, 0, 1])
+
+
+def test_ls_by_hand_on_disjoint_tokens():
+    """Two agents whose token streams never share a symbol: LS = 1 - d/max(len) with d = max(len)."""
+    m = 4
+    table = random_table(m, seed=0)
+    table[:, :, :, 0] = 0  # always "up": nobody ever picks up, every episode lasts T_max = 10
+    table[:, 0, :, 1] = 1
+    table[:, 1, :, 1] = 2
+    log = run_episodes(ReplayAgents(table), "ScoreG", {}, np.zeros(m, int), np.zeros(m, int), np.arange(m))
+    from sb3_foraging.analysis.language import language_similarity
+
+    assert language_similarity(log.sent[:, 0], log.sent[:, 1]) == 0.0
+    assert language_similarity(log.sent[:, 0], log.sent[:, 0]) == 1.0
+
+
+def test_topsim_report_of_the_scripted_language(dialect_matrix):
+    rep = ev.topsim_report(dialect_matrix, n_topsim=150)
+    assert rep["attributes"] == ["score_bin", "row", "col"]
+    for i in range(4):
+        entry = rep["per_agent"][i]
+        assert entry["n"] == 150
+        assert 0.1 < entry["topsim"] < 1.0  # the score digits and the column are spelled
+        assert np.isfinite(entry["posdis"]) and np.isfinite(entry["bosdis"])
+
+
+def test_item_attributes():
+    sem = {"seen_item": np.array([[0, 1], [1, 0]]), "item_cells": np.array([[[0, 2], [4, 1]], [[0, 3], [4, 0]]]),
+           "scores": np.array([[249, 24], [50, 100]]), "spawn_times": np.array([[1, 4], [2, 3]])}
+    a = ev.item_attributes(sem, 0, "ScoreG")
+    assert a["score_bin"].tolist() == [9, 4] and a["row"].tolist() == [0, 4] and a["col"].tolist() == [2, 0]
+    b = ev.item_attributes(sem, np.array([1, 1]), "TemporalG")
+    assert list(b) == ["spawn_time", "row", "col"] and b["spawn_time"].tolist() == [4, 2]
+    with pytest.raises(ValueError, match="game"):
+        ev.item_attributes(sem, 0, "IndividualG")
+
+
+def test_decoding_pipeline_spelled_vs_random():
+    """Scripted tokens spell the score: decodable far above chance; random tokens: at chance."""
+    spelled = ev.decoding_datasets(SignallingAgents(2), 2, "ScoreG", ev.condition_kwargs("ScoreG"), n_episodes=600,
+                                   seed=1)
+    assert set(spelled) == {0, 1}
+    d = spelled[0]
+    assert d["tokens"].shape == (600, 10) and d["embeddings"].shape == (600, 10, 16)
+    assert (d["partner"] == 1).all() and d["seat"].tolist()[:4] == [0, 1, 0, 1]
+    rep = ev.decoding_report({0: d}, n_train=400, n_test=200, seeds=(0,))
+    score = rep["per_agent"][0]["score_bin"]
+    assert score["integer"]["accuracy_mean"] > 0.8 > 2 * score["integer"]["chance_majority"]
+    assert score["embedding"]["accuracy_mean"] > 0.8
+    noise = ev.decoding_datasets(RandomAgents(1, seed=0), 1, "ScoreG", ev.condition_kwargs("ScoreG"),
+                                 n_episodes=600, seed=1)
+    rep = ev.decoding_report(noise, n_train=400, n_test=200, seeds=(0,))
+    r = rep["mean"]["score_bin"]["integer"]
+    assert abs(r["accuracy_mean"] - r["chance_majority"]) < 0.1
+    chains, lengths, ids = ev.tsne_inputs(spelled, per_agent=30)
+    assert chains.shape == (60, 10, 16) and sorted(set(ids.tolist())) == [0, 1]
+    # parallel decoding over speakers gives the same numbers
+    small = {s: {**d, "tokens": d["tokens"][:150], "lengths": d["lengths"][:150],
+                 "embeddings": d["embeddings"][:150],
+                 "attributes": {"col": d["attributes"]["col"][:150]}} for s, d in spelled.items()}
+    one = ev.decoding_report(small, n_train=100, n_test=50, seeds=(0,))
+    two = ev.decoding_report(small, n_train=100, n_test=50, seeds=(0,), n_jobs=2)
+    assert one == two and one["speakers"] == [0, 1]
+
+
+def test_condition_kwargs():
+    kw = ev.condition_kwargs("ScoreG", {"max_steps": 20}, "hard", "zero", True)
+    assert kw == {"max_steps": 20, "score_split": "hard", "message_ablation": "zero", "partner_visible": True}
+    assert "score_split" not in ev.condition_kwargs("TemporalG", None, "test")
+    with pytest.raises(ValueError, match="score_split"):
+        ev.condition_kwargs("ScoreG", None, "easy")
+    with pytest.raises(ValueError, match="message_ablation"):
+        ev.condition_kwargs("ScoreG", None, "test", "loud")
+    with pytest.raises(ValueError, match="game"):
+        ev.condition_kwargs("ChessG", None)
+
+
+def test_ablations_change_only_what_is_delivered():
+    """Open loop (replayed actions): every outcome is identical, only the received tokens change:
+    ``zero`` delivers token 0 wherever a token arrives, ``noise`` uniform tokens."""
+    m = 400
+    table = random_table(m, seed=4)
+    base = run_episodes(ReplayAgents(table), "ScoreG", {}, np.zeros(m, int), np.zeros(m, int), np.arange(m),
+                        seed=6, record=("messages", "actions"))
+    for ablation in ("zero", "noise"):
+        abl = run_episodes(ReplayAgents(table), "ScoreG", {"message_ablation": ablation}, np.zeros(m, int),
+                           np.zeros(m, int), np.arange(m), seed=6, record=("messages", "actions"))
+        for key in base.semantics:
+            assert np.array_equal(base.semantics[key], abl.semantics[key]), key
+        for name in ("success", "outcome", "length", "returns", "bumps", "rendezvous_step", "sent", "actions"):
+            assert np.array_equal(getattr(base, name), getattr(abl, name)), (ablation, name)
+        got = (base.received >= 0) & (base.received < 4)  # a token arrived (PAD = after the end)
+        assert np.array_equal((abl.received >= 0) & (abl.received < 4), got)
+        if ablation == "zero":
+            assert (abl.received[got] == 0).all()
+        else:
+            vals = abl.received[got]
+            assert np.array_equal(np.unique(vals), np.arange(4))
+            assert 0.65 < np.mean(vals != base.received[got]) < 0.85  # 3/4 differ by chance
+
+
+def test_ablation_closed_loop_same_actions_given_same_received():
+    """Closed loop: the scripted pair acts identically up to the first step where what it received
+    differs, and its success drops once its messages are replaced."""
+    m = 300
+    kw = {"max_steps": 20}
+    runs = {a: run_episodes(SignallingAgents(2), "ScoreG", {**kw, "message_ablation": a}, np.zeros(m, int),
+                            np.ones(m, int), np.arange(m), seed=2, record=("messages", "actions"))
+            for a in (None, "zero", "noise")}
+    base = runs[None]
+    for a in ("zero", "noise"):
+        run = runs[a]
+        differ = (run.received != base.received).any(axis=1)  # (m, T)
+        first = np.where(differ.any(axis=1), differ.argmax(axis=1), 20)
+        for e in range(m):
+            t = first[e]
+            assert np.array_equal(run.actions[e, :, :t], base.actions[e, :, :t])
+            assert np.array_equal(run.sent[e, :, :t], base.sent[e, :, :t])
+        assert run.success.mean() < base.success.mean() == 1.0

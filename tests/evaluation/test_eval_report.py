@@ -1,0 +1,123 @@
+"""report.json + plots of a run folder, and the evaluate / enjoy scripts (untrained agents)."""
+
+from __future__ import annotations
+
+import importlib.util
+import io
+import json
+import os
+
+import numpy as np
+import pytest
+
+from sb3_foraging.analysis.report import condition_tag, evaluate_run, load_population, to_jsonable
+
+from eval_helpers import make_run_folder
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+
+def _script(name):
+    spec = importlib.util.spec_from_file_location(name, os.path.join(ROOT, "scripts", f"{name}.py"))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _finite_json(value):
+    """True when the JSON holds only plain numbers (no NaN / inf sneaked through)."""
+    if isinstance(value, dict):
+        return all(_finite_json(v) for v in value.values())
+    if isinstance(value, list):
+        return all(_finite_json(v) for v in value)
+    if isinstance(value, float):
+        return np.isfinite(value)
+    return value is None or isinstance(value, (str, int, bool))
+
+
+def test_to_jsonable_and_tags():
+    out = to_jsonable({1: np.array([np.nan, 1.5]), "b": np.int64(3), "c": (np.float32(np.inf), True)})
+    assert out == {"1": [None, 1.5], "b": 3, "c": [None, True]}
+    assert condition_tag() == ""
+    assert condition_tag("hard", "zero", True) == "_ablation-zero_split-hard_visible-1"
+
+
+def test_evaluate_run_writes_report_and_plots(score_run, tmp_path):
+    report = evaluate_run(score_run, n_episodes=20, n_train=60, n_test=30, decoding_seeds=(0,), n_topsim=20,
+                          tsne_per_agent=20, progress=False, output=str(tmp_path))
+    path = tmp_path / "report.json"
+    data = json.loads(path.read_text())
+    assert _finite_json(data)
+    pm = data["pair_matrix"]
+    assert np.array(pm["sr_matrix"]).shape == (3, 3)
+    assert pm["game_kwargs"]["score_split"] == "test"
+    assert pm["episodes"]["all"]["episodes"] == 9 * 20
+    assert data["condition"] == {"score_split": "test", "message_ablation": None, "partner_visible": False}
+    assert np.array(data["language"]["ls_matrix"]).shape == (3, 3)
+    assert set(data["language"]["topsim"]["per_agent"]) == {"0", "1", "2"}
+    assert set(data["decoding"]["mean"]) == {"score_bin", "row", "col"}
+    assert data["social"]["distance"] == [[0, 1, 1], [1, 0, 1], [1, 1, 0]]
+    for name in ("sr_matrix.png", "ls_matrix.png", "decoding.png", "tsne.png"):
+        assert (tmp_path / name).stat().st_size > 1000, name
+        assert name in data["plots"]
+    assert report["report_path"] == str(path)
+
+
+def test_evaluate_script_condition_and_errors(score_run, tmp_path, capsys):
+    evaluate = _script("evaluate")
+    rc = evaluate.main([score_run, "--n-episodes", "10", "--ablation", "zero", "--score-split", "hard",
+                        "--no-plots", "--decode-agents", "1", "--decode-episodes", "40", "20", "--decode-seeds", "1",
+                        "--no-progress", "--output", str(tmp_path)])
+    assert rc == 0
+    out = capsys.readouterr().out
+    assert "Cross-SR" in out and "population LS" in out
+    data = json.loads((tmp_path / "report_ablation-zero_split-hard.json").read_text())
+    assert data["condition"]["message_ablation"] == "zero" and data["condition"]["score_split"] == "hard"
+    assert data["plots"] == []
+    assert data["decoding"]["speakers"] == [0]
+    assert evaluate.main([str(tmp_path / "missing"), "--no-progress"]) == 2
+
+
+def test_load_population(score_run):
+    manifest, models, bank = load_population(score_run)
+    assert manifest.n_agents == 3 and len(models) == 3 and bank.n_policies == 3
+
+
+def test_enjoy_prints_render_and_writes_gif(score_run, tmp_path, capsys):
+    enjoy = _script("enjoy")
+    logs = os.path.dirname(os.path.dirname(score_run))
+    assert enjoy.find_run_folder(logs, "rppo", "ScoreG-v0", 0) == score_run  # 0 = latest
+    rc = enjoy.main(["--algo", "rppo", "--env", "ScoreG-v0", "-f", logs, "--exp-id", "1", "--agents", "0", "2",
+                     "-n", "2", "--deterministic", "--env-kwargs", "max_steps:3"])
+    assert rc == 0
+    out = capsys.readouterr().out
+    assert out.count("=== episode") == 2 and "step 1: A:" in out and "received -" in out
+    assert "success 0/2" in out
+    gif = tmp_path / "pair.gif"
+    assert enjoy.main(["--env", "ScoreG-v0", "-f", logs, "--exp-id", "1", "--gif", str(gif),
+                       "--env-kwargs", "max_steps:2"]) == 0
+    assert gif.stat().st_size > 100
+    assert enjoy.main(["--env", "ScoreG-v0", "-f", logs, "--exp-id", "7"]) == 2
+    assert enjoy.main(["--env", "ScoreG-v0", "-f", logs, "--agents", "0", "5"]) == 2
+
+
+def test_enjoy_play_summaries():
+    from sb3_foraging.analysis.scripted import SignallingAgents
+
+    enjoy = _script("enjoy")
+    buf = io.StringIO()
+    summaries, frames = enjoy.play(SignallingAgents(2), "ScoreG", {"max_steps": 20}, (0, 1), n_episodes=2,
+                                   out=buf)
+    assert [s["success"] for s in summaries] == [True, True]
+    assert "--> success" in buf.getvalue()
+    _, frames = enjoy.play(SignallingAgents(2), "ScoreG", {"max_steps": 20}, (0, 1), render="rgb_array")
+    assert frames and frames[0].dtype == np.uint8 and frames[0].ndim == 3
+
+
+def test_temporal_report_has_rendezvous_map(tmp_path):
+    folder = make_run_folder(tmp_path / "logs", n=2, env_id="TemporalG-v0")
+    data = evaluate_run(folder, n_episodes=30, n_train=60, n_test=30, decoding_seeds=(0,), tsne=False,
+                        progress=False)
+    assert "rendezvous" in data and np.array(data["rendezvous"]["counts"]).shape == (5, 5)
+    assert os.path.isfile(os.path.join(folder, "rendezvous.png"))
+    assert set(data["decoding"]["mean"]) == {"spawn_time", "row", "col"}
