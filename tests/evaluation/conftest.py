@@ -1,4 +1,4 @@
-"""Shared fixtures of the evaluation tests: one torch thread, tiny population folders."""
+"""Shared fixtures of the evaluation tests: tiny population folders."""
 
 from __future__ import annotations
 
@@ -6,15 +6,6 @@ import pytest
 import torch
 
 from eval_helpers import make_run_folder
-
-
-@pytest.fixture(autouse=True)
-def _one_torch_thread():
-    """Tests share 2 cores with other helpers: one intra-op thread each."""
-    previous = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(previous)
 
 
 @pytest.fixture(scope="session")
