@@ -113,3 +113,19 @@ def test_bad_hyperparams_are_clear_errors(tmp_path, capsys):
     assert "unknown keyword argument 'colour'" in run_main(["-f", f, "--env-kwargs", "colour:1"], capsys)
     assert "population_size=1" in run_main(["-f", f, "--population-size", "1"], capsys)
     assert not os.listdir(tmp_path / ".") or os.listdir(tmp_path) == ["bad.yml"]  # no run folder left behind
+
+
+def test_optimize_runs_a_real_three_trial_study_and_writes_its_report(tmp_path):
+    """`train.py -optimize` on a tiny budget: 3 real population trainings, report files written."""
+    proc = train(["--algo", "rppo", "--env", "ScoreG-v0", "--population-size", "2", "-n", "128", "--seed", "3",
+                  "-f", "logs", "--eval-episodes", "4", "--env-kwargs", "max_steps:8",
+                  "-optimize", "--n-trials", "3", "--n-evaluations", "2", "--sampler", "random",
+                  "--pruner", "none", "--study-name", "tiny", *TINY], cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    out = tmp_path / "logs" / "rppo" / "ScoreG-v0_optuna_tiny"
+    with open(out / "trials.csv", encoding="utf-8") as handle:
+        rows = list(csv.DictReader(handle))
+    assert len(rows) == 3 and all(row["state"] == "COMPLETE" for row in rows)
+    best = yaml.safe_load((out / "best_hyperparams.yml").read_text(encoding="utf-8"))
+    assert "ScoreG-v0" in best and "learning_rate" in best["ScoreG-v0"]
+    assert (out / "optimization_history.png").stat().st_size > 0
