@@ -9,7 +9,9 @@
 Writes ``<log-folder>/<algo>/<env>_<n>/`` (next free n): ``agent_<i>.zip``, ``population.yml``,
 ``args.yml``, ``config.yml``, ``agent_<i>.monitor.csv``, ``agent_<i>.progress.csv``,
 ``evaluations.csv``, ``final_evaluation.yml`` (layout: ``sb3_foraging.population.experiment``).
-``-n`` counts env steps **per agent**. Ctrl-C saves the population and exits cleanly.
+``-n`` counts env steps **per agent**. Ctrl-C saves the population and exits cleanly. Every
+evaluation also prints a one-line language summary (speaker MI, listener sensitivity, outcome
+shares; ``diag/*`` in the progress CSVs and TensorBoard, see ``sb3_foraging.population.diagnostics``).
 
 This file only parses flags; the run itself is library code (:mod:`sb3_foraging.population.experiment`)
 that an Optuna objective calls too (``-optimize``, :mod:`sb3_foraging.tuning`).
@@ -79,6 +81,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("-i", "--trained-agent", type=str, default="", help="Population folder to continue training")
     p.add_argument("--turn-steps", type=int, default=None,
                    help="Env steps per agent per turn (default: one rollout, n_steps * n_envs)")
+    p.add_argument("--max-steps-schedule", type=str, default=None, metavar="SPEC",
+                   help="T_max curriculum over the budget, e.g. '30->10@0.5' (30, then 10 from half of the budget) "
+                        "or '30->10@0.2:0.8' (linear ramp); evaluations use the final value. Default: the YAML "
+                        "key max_steps_schedule, if any (sb3_foraging.population.curriculum)")
+    p.add_argument("--no-diagnostics", action="store_true", default=False,
+                   help="Do not log the per-turn language diagnostics (diag/* keys, one-line summary per eval)")
     p.add_argument("--verbose", type=int, default=1, help="0: quiet, 1: info, 2: per-update tables")
     p.add_argument("--device", type=str, default="auto", help="PyTorch device (cpu, cuda, auto)")
     if add_optimize_args is not None:
@@ -117,6 +125,8 @@ def config_from_args(args: argparse.Namespace, log_path: Optional[str]) -> Exper
         save_freq=args.save_freq,
         progress=args.progress,
         trained_agent=args.trained_agent or None,
+        max_steps_schedule=args.max_steps_schedule,
+        diagnostics=not args.no_diagnostics,
     ).validate()
 
 

@@ -36,6 +36,7 @@ from stable_baselines3.common.distributions import Distribution
 from stable_baselines3.common.type_aliases import Schedule
 from torch import nn
 
+from sb3_foraging.agents.biases import BiasConfig, evaluate_actions_with_biases
 from sb3_foraging.agents.extractor import ForagingExtractor
 
 
@@ -47,6 +48,9 @@ class ForagingLstmPolicy(RecurrentActorCriticPolicy):
     :param value_grad_to_lstm: back-propagate the value loss into the shared LSTM (paper).
     :param fast_lstm: one LSTM call per minibatch when possible (falls back to the stock loop).
     :param lstm_init: ``True`` = orthogonal gain 1 weights and zero biases for the LSTM.
+    :param positive_signalling_coef, positive_listening_coef, positive_signalling_target_entropy,
+        positive_signalling_target_coef: opt-in communication biases of Eccles et al. 2019
+        (departures from reward-only learning, off by default; see :mod:`sb3_foraging.agents.biases`).
     Other keyword arguments are those of ``RecurrentActorCriticPolicy``; ``shared_lstm`` and
     ``enable_critic_lstm`` are fixed (one LSTM for both) and may only be passed with those values.
     """
@@ -68,6 +72,10 @@ class ForagingLstmPolicy(RecurrentActorCriticPolicy):
         value_grad_to_lstm: bool = True,
         fast_lstm: bool = True,
         lstm_init: bool = True,
+        positive_signalling_coef: float = 0.0,
+        positive_listening_coef: float = 0.0,
+        positive_signalling_target_entropy: float | None = None,
+        positive_signalling_target_coef: float = 3.0,
         shared_lstm: bool = True,
         enable_critic_lstm: bool = False,
         **kwargs: Any,
@@ -90,6 +98,8 @@ class ForagingLstmPolicy(RecurrentActorCriticPolicy):
         self.value_grad_to_lstm = bool(value_grad_to_lstm)
         self.fast_lstm = bool(fast_lstm)
         self.lstm_init = bool(lstm_init)
+        self.biases = BiasConfig(positive_signalling_coef, positive_listening_coef,
+                                 positive_signalling_target_entropy, positive_signalling_target_coef)
         if kwargs.get("optimizer_kwargs") is None and kwargs.get("optimizer_class", th.optim.Adam) is th.optim.Adam:
             # paper: Adam eps 1e-5 (SB3's default too); the fused kernel saves ~3% of train() here
             kwargs["optimizer_kwargs"] = {"eps": 1e-5, "fused": True}
@@ -136,6 +146,7 @@ class ForagingLstmPolicy(RecurrentActorCriticPolicy):
                 value_grad_to_lstm=self.value_grad_to_lstm,
                 fast_lstm=self.fast_lstm,
                 lstm_init=self.lstm_init,
+                **self.biases.kwargs(),
             )
         )
         return data
@@ -228,7 +239,13 @@ class ForagingLstmPolicy(RecurrentActorCriticPolicy):
     def evaluate_actions(
         self, obs: th.Tensor, actions: th.Tensor, lstm_states: RNNStates, episode_starts: th.Tensor
     ) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
-        """Values, joint log-prob and the **weighted** entropy (use with ``ent_coef=1.0``)."""
+        """Values, joint log-prob and the **weighted** entropy (use with ``ent_coef=1.0``).
+
+        With a communication bias active the entropy output also carries ``-bias_loss`` per sample
+        (:func:`~sb3_foraging.agents.biases.evaluate_actions_with_biases`).
+        """
+        if self.biases.active:
+            return evaluate_actions_with_biases(self, obs, actions, lstm_states, episode_starts)
         latent_pi, latent_vf, _ = self._latents(obs, lstm_states.pi, episode_starts)
         distribution = self._get_action_dist_from_latent(latent_pi)
         log_prob = distribution.log_prob(actions)

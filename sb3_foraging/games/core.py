@@ -217,13 +217,23 @@ class ForagingGame(StateMixin):
         """The resolved integer seed (also when built with ``seed=None``)."""
         return self.rng.seed
 
+    #: accepted by :meth:`configure` in every game besides ``CONFIGURABLE``: ``max_steps`` (the
+    #: T_max curriculum of :mod:`sb3_foraging.population.curriculum`)
+    TRAINING_CONFIGURABLE = ("max_steps",)
+
     def configure(self, **kwargs) -> None:
-        """Change test-time knobs (``CONFIGURABLE``) between episodes, with validation."""
+        """Change test-time knobs (``CONFIGURABLE``) between episodes, with validation.
+
+        ``max_steps`` may be changed too (training curricula); it takes effect at once, also in
+        the episodes in progress: one already at or past the new T_max ends at its next step as a
+        timeout, and the time bonus of a success uses the new T_max.
+        """
+        allowed = (*self.CONFIGURABLE, *self.TRAINING_CONFIGURABLE)
         for key in kwargs:
-            if key not in self.CONFIGURABLE:
+            if key not in allowed:
                 raise ValueError(
                     f"{key!r} cannot be changed with configure(); "
-                    f"configurable: {list(self.CONFIGURABLE)}"
+                    f"configurable: {list(allowed)}"
                 )
         kw = dict(self.kwargs)
         kw.update(kwargs)

@@ -6,7 +6,8 @@ which item is the goal is random); seat ``s`` sees the score of item ``seen_item
 permutation: each seat sees a different item) and starts on a free cell at Manhattan distance 1
 from it. With ``unseen_positions="train"/"test"`` (5x5 only) the two item cells are a uniformly
 drawn ordered pair of the 17 training / 8 held-out cells at Chebyshev distance > 1, agents start
-on random free cells, and ``view_size`` defaults to 5.
+on random free cells, and ``view_size`` defaults to 5. ``agent_spawn="random"`` (not in the paper; the
+authors' later code did it) starts the agents on random free cells instead of next to their item.
 
 Rules: an item is collected when both seats pick_up on the same step within Chebyshev 1 of it
 (a random one when both qualify); the goal item is success (``1 + (T_max - t)/T_max`` with
@@ -43,6 +44,7 @@ class ScoreGame(ForagingGame):
         "time_bonus": True,
         "score_split": "train",
         "unseen_positions": None,
+        "agent_spawn": "near",
     }
 
     def _validate(self, kw: dict) -> dict:
@@ -51,6 +53,8 @@ class ScoreGame(ForagingGame):
         kw = super()._validate(kw)
         kw["time_bonus"] = check_bool("time_bonus", kw["time_bonus"])
         score_set(kw["score_split"])
+        if kw["agent_spawn"] not in ("near", "random"):
+            raise ValueError(f"agent_spawn must be 'near' or 'random', got {kw['agent_spawn']!r}")
         if kw["unseen_positions"] is not None:
             unseen_cells(kw["unseen_positions"])
             if kw["grid_size"] != UNSEEN_GRID_SIZE:
@@ -71,8 +75,11 @@ class ScoreGame(ForagingGame):
 
     @property
     def _n_draws(self) -> int:
-        # layout (or item pair), two scores; unseen: + permutation + one key per cell
-        return 3 if self.unseen_positions is None else 4 + self.grid_size**2
+        # layout (or item pair), two scores; unseen: + permutation + one key per cell;
+        # random spawn: + one key per cell
+        if self.unseen_positions is not None:
+            return 4 + self.grid_size**2
+        return 3 if self.agent_spawn == "near" else 3 + self.grid_size**2
 
     def _place(self, idx: np.ndarray, u: np.ndarray) -> None:
         g = self.geom
@@ -82,20 +89,26 @@ class ScoreGame(ForagingGame):
         if self.unseen_positions is None:
             rows = scoreg_table(self.grid_size, g.h).sample(u[:, 0])
             ipos, seen0, apos = rows[:, 0:2], rows[:, 2], rows[:, 3:5]
+            if self.agent_spawn == "random":
+                apos = self._random_agent_cells(u[:, 3:], ipos)
         else:
             cells, pairs = self._unseen_layout()
             k = np.minimum((u[:, 0] * len(pairs)).astype(np.intp), len(pairs) - 1)
             ipos = cells[pairs[k]]
             seen0 = (u[:, 3] < 0.5).astype(np.intp)
-            inner = g.inner_cells
-            taken = (inner[None, :] == ipos[:, :1]) | (inner[None, :] == ipos[:, 1:])
-            apos = random_cells(u[:, 4:], inner, taken, 2)
+            apos = self._random_agent_cells(u[:, 4:], ipos)
         self.ipos[idx] = ipos
         self.apos[idx] = apos
         self.seen[idx] = np.stack([seen0, 1 - seen0], 1)
         self.scores[idx] = scores
         self.goal[idx] = np.argmax(scores, 1)
         self.spawn[idx] = 0
+
+    def _random_agent_cells(self, keys: np.ndarray, ipos: np.ndarray) -> np.ndarray:
+        """Two distinct random grid cells per row, off both item cells."""
+        inner = self.geom.inner_cells
+        taken = (inner[None, :] == ipos[:, :1]) | (inner[None, :] == ipos[:, 1:])
+        return random_cells(keys, inner, taken, 2)
 
     def _rules(self, a, act, rewards, outcome, picked) -> None:
         idx, item = self._joint_pick(a, act)

@@ -13,12 +13,18 @@ Run folder layout (``log_path``, zoo style ``logs/rppo/ScoreG-v0_<n>/``)::
     args.yml                 the command-line arguments (written by train.py)
     agent_<i>.monitor.csv    VecMonitor episodes (r, l, t, is_success, outcome, bumps, partner, seat)
     agent_<i>.progress.csv   SB3 logger rows of each update
-    population.progress.csv  population-level logger rows (eval/*, per-turn diagnostics)
+    population.progress.csv  population-level logger rows (eval/*, per-turn diag/*, curriculum/*)
     evaluations.csv          Cross-SR / Self-SR curve (with --eval-freq)
     final_evaluation.yml     the final evaluation on held-out test scores
     checkpoints/             population checkpoints (with --save-freq)
 
 TensorBoard (``tensorboard_log``): ``<tensorboard_log>/<run name>/agent_<i>`` and ``/population``.
+
+Per-turn language diagnostics (``diagnostics=True``, default; :mod:`.diagnostics`) go to every
+agent's logger (``diag/*`` per rollout) and to the population logger (``diag/*`` per turn). A
+T_max curriculum (``max_steps_schedule``, :mod:`.curriculum`) may be given as a config field or
+as the top-level YAML / ``-params`` key ``max_steps_schedule``; the run's ``max_steps`` (manifest,
+evaluations) is then the schedule's final value, and ``config.yml`` keeps the schedule.
 """
 
 from __future__ import annotations
@@ -39,6 +45,8 @@ from sb3_foraging.population.callbacks import (
     TurnCallback,
     evaluate_cross_sr,
 )
+from sb3_foraging.population.curriculum import SCHEDULE_KEY, MaxStepsCurriculumCallback, parse_max_steps_schedule
+from sb3_foraging.population.diagnostics import LanguageDiagnosticsCallback, PopulationDiagnosticsCallback
 from sb3_foraging.population.driver import TurnDriver, make_logger
 from sb3_foraging.population.manifest import PopulationManifest
 from sb3_foraging.population.networks import NETWORKS, make_network
@@ -153,6 +161,21 @@ class ExperimentConfig:
     progress: bool = False
     final_eval: bool = True
     trained_agent: Optional[str] = None
+    #: T_max curriculum (see :mod:`.curriculum`); ``None``: the hyperparameters' key, if any
+    max_steps_schedule: Any = None
+    #: per-turn language diagnostics (:mod:`.diagnostics`) and the rollout steps they re-evaluate
+    diagnostics: bool = True
+    diagnostics_samples: int = 256
+
+    def split_hyperparams(self) -> tuple[dict, Any]:
+        """(hyperparameters without ``max_steps_schedule``, the parsed schedule or ``None``).
+
+        The config field wins over the hyperparameters' key.
+        """
+        hyper = dict(self.hyperparams)
+        in_entry = hyper.pop(SCHEDULE_KEY, None)
+        spec = self.max_steps_schedule if self.max_steps_schedule is not None else in_entry
+        return hyper, parse_max_steps_schedule(spec)
 
     def validate(self) -> "ExperimentConfig":
         check_env_id(self.env_id)
@@ -174,11 +197,18 @@ class ExperimentConfig:
             raise ValueError(f"trained_agent={self.trained_agent!r} is not a folder")
         if self.trained_agent is not None:
             PopulationManifest.load(self.trained_agent)
-        resolved = resolve_hyperparams(self.hyperparams, get_algo_class(self.algo), where=self.hyperparams_source)
+        if isinstance(self.diagnostics_samples, bool) or int(self.diagnostics_samples) != self.diagnostics_samples \
+                or self.diagnostics_samples < 0:
+            raise ValueError(f"diagnostics_samples={self.diagnostics_samples!r} must be an integer >= 0")
+        hyper, schedule = self.split_hyperparams()
+        resolved = resolve_hyperparams(hyper, get_algo_class(self.algo), where=self.hyperparams_source)
         from sb3_foraging.games import make_game
         from sb3_foraging.population.vec_env import resolve_game_name
 
-        make_game(resolve_game_name(self.env_id), num_envs=1, seed=0, **{**resolved.env_kwargs, **self.env_kwargs})
+        env_kwargs = _with_schedule({**resolved.env_kwargs, **self.env_kwargs}, schedule)
+        for value in (schedule.values if schedule is not None else (None,)):
+            kwargs = env_kwargs if value is None else {**env_kwargs, "max_steps": value}
+            make_game(resolve_game_name(self.env_id), num_envs=1, seed=0, **kwargs)
         return self
 
 
@@ -215,6 +245,19 @@ def _game_defaults(env_id: str) -> dict:
     return dict(getattr(GAMES[resolve_game_name(env_id)], "DEFAULTS", {}))
 
 
+def _with_schedule(env_kwargs: dict, schedule: Any) -> dict:
+    """``env_kwargs`` with ``max_steps`` = the schedule's final value (the evaluation T_max)."""
+    if schedule is None:
+        return dict(env_kwargs)
+    given = env_kwargs.get("max_steps")
+    if given is not None and given != schedule.final:
+        raise ValueError(
+            f"max_steps={given!r} conflicts with max_steps_schedule={str(schedule)!r}: evaluations use the "
+            f"schedule's final T_max ({schedule.final}); drop max_steps or end the schedule at {given}"
+        )
+    return {**env_kwargs, "max_steps": schedule.final}
+
+
 def _derived_seed(seed: int, *tags: int) -> int:
     return int(np.random.SeedSequence([int(seed) & 0xFFFFFFFF, *tags]).generate_state(1)[0])
 
@@ -237,8 +280,11 @@ def build_driver(cfg: ExperimentConfig, extra_turn_callbacks: Iterable[TurnCallb
 
     cfg.validate()
     algo_class = get_algo_class(cfg.algo)
-    resolved = resolve_hyperparams(cfg.hyperparams, algo_class, where=cfg.hyperparams_source)
-    env_kwargs = {**resolved.env_kwargs, **cfg.env_kwargs}
+    hyper, schedule = cfg.split_hyperparams()
+    resolved = resolve_hyperparams(hyper, algo_class, where=cfg.hyperparams_source)
+    if schedule is not None:
+        resolved.saved[SCHEDULE_KEY] = str(schedule)  # config.yml keeps it (a resume reads it back)
+    env_kwargs = _with_schedule({**resolved.env_kwargs, **cfg.env_kwargs}, schedule)
     resume = PopulationManifest.load(cfg.trained_agent) if cfg.trained_agent else None
     if cfg.seed is None:  # a resumed run keeps its seed; a new one draws and records one
         cfg.seed = resume.seed if resume is not None and resume.seed is not None else int(np.random.randint(2**31 - 1))
@@ -252,7 +298,7 @@ def build_driver(cfg: ExperimentConfig, extra_turn_callbacks: Iterable[TurnCallb
             raise ValueError(f"trained population {cfg.trained_agent!r} was trained on {resume.env_id}, not {cfg.env_id}")
         n_agents, regime, network = resume.n_agents, resume.regime, resume.network
         edges = resume.edges
-        env_kwargs = {**resume.env_kwargs, **cfg.env_kwargs}
+        env_kwargs = _with_schedule({**resume.env_kwargs, **cfg.env_kwargs}, schedule)
         done = max(resume.steps_per_agent)
         if cfg.n_timesteps is not None:
             total = done + int(cfg.n_timesteps)
@@ -324,6 +370,15 @@ def build_driver(cfg: ExperimentConfig, extra_turn_callbacks: Iterable[TurnCallb
             raise ValueError("save_freq needs a log_path to write checkpoints under")
         turn_callbacks.append(PopulationCheckpointCallback(cfg.save_freq, os.path.join(log_path, "checkpoints"),
                                                            verbose=cfg.verbose))
+    agent_callbacks = None
+    if cfg.diagnostics:
+        diag = [LanguageDiagnosticsCallback(n_samples=cfg.diagnostics_samples, seed=_derived_seed(seed, 6, i))
+                for i in range(n_agents)]
+        agent_callbacks = [[cb] for cb in diag]
+        print_freq = cfg.eval_freq if cfg.eval_freq and cfg.eval_freq > 0 and cfg.verbose else None
+        turn_callbacks.append(PopulationDiagnosticsCallback(diag, print_freq=print_freq, verbose=cfg.verbose))
+    if schedule is not None:  # after the diagnostics: its record is the T_max of the next turn's row
+        turn_callbacks.append(MaxStepsCurriculumCallback(schedule, verbose=cfg.verbose))
     turn_callbacks.extend(extra_turn_callbacks)
     if cfg.progress:
         turn_callbacks.append(PopulationProgressBarCallback())
@@ -349,6 +404,7 @@ def build_driver(cfg: ExperimentConfig, extra_turn_callbacks: Iterable[TurnCallb
         models, envs, bank, samplers,
         turn_timesteps=turn,
         total_timesteps_per_agent=total,
+        callbacks=agent_callbacks,
         turn_callbacks=turn_callbacks,
         save_path=log_path,
         manifest=manifest,

@@ -130,9 +130,8 @@ def test_score_game_if_available():
 def test_num_threads():
     th.set_num_threads(2)
     small_model()
-    assert th.get_num_threads() == 1  # default: one thread (see ForagingRPPO docstring)
-    th.set_num_threads(2)
-    small_model(num_threads=None)
-    assert th.get_num_threads() == 2
+    assert th.get_num_threads() == 2  # default None: the constructor leaves torch's setting alone
+    small_model(num_threads=1)
+    assert th.get_num_threads() == 1
     with pytest.raises(ValueError, match="num_threads"):
         small_model(num_threads=0)

@@ -172,3 +172,24 @@ def test_layout_table_matches_the_sequential_definition():
     sel = (col0 == 0) & (col1 == 0) & (rows[:, 2] == 0)
     starts = {a: probs[sel & (rows[:, 3] == a)].sum() for a in set(rows[sel, 3])}
     assert len(starts) == 2 and all(v == pytest.approx(1 / 50 / 2) for v in starts.values())
+
+
+def test_agent_spawn_random_places_agents_anywhere_free_and_near_is_unchanged():
+    from sb3_foraging.games import make_game
+
+    near = make_game("ScoreG", num_envs=512, seed=3)
+    near.reset()
+    sem = near.semantics()
+    items, agents, seen = sem["item_cells"], sem["start_cells"], sem["seen_item"]
+    own = items[np.arange(512)[:, None], seen]  # (B, 2, 2) the item each seat sees
+    assert (np.abs(agents - own).sum(-1) == 1).all()  # default: next to the own item
+    spread = make_game("ScoreG", num_envs=512, seed=3, agent_spawn="random")
+    spread.reset()
+    sem = spread.semantics()
+    items, agents = sem["item_cells"], sem["start_cells"]
+    assert (agents[:, 0] != agents[:, 1]).any(-1).all()
+    assert (agents[:, :, None, :] != items[:, None, :, :]).any(-1).all()  # never on an item
+    far = np.abs(agents - items[np.arange(512)[:, None], sem["seen_item"]]).sum(-1) > 1
+    assert far.mean() > 0.5  # most agents start away from their item
+    with pytest.raises(ValueError, match="agent_spawn"):
+        make_game("ScoreG", agent_spawn="far")

@@ -143,7 +143,7 @@ def test_dead_workers_trial_is_retried_not_lost(tmp_path):
     finally:
         proc.send_signal(signal.SIGKILL)
         proc.wait()
-    time.sleep(2.2)  # the heartbeat is now older than the grace period
+    time.sleep(4.0)  # the heartbeat is now well past the 2 s grace period (whole-second stamps)
 
     spec = importlib.util.spec_from_file_location("tuning_fake_train_hb", FAKE)
     fake = importlib.util.module_from_spec(spec)

@@ -1,0 +1,336 @@
+"""Controlled experiments on the ScoreG communication plateau (issue 6).
+
+Each *setting* changes one thing against the ``baseline`` (the ``ScoreG-v0`` entry of
+``hyperparams/rppo.yml``, N=3, XP, fully connected) and trains a population through the library
+(:func:`sb3_foraging.population.experiment.build_driver`, the code ``train.py`` runs), evaluating
+Cross-SR on held-out test scores every ``--eval-every`` steps per agent. The curve (env steps
+summed over the population, wall seconds, Cross-SR / Self-SR, outcome shares, and the language
+diagnostics of the last turn: speaker MI with the score bin and the goal bit, listener
+sensitivity) goes to ``benchmarks/results/<setting>_seed<k>.csv``, rewritten after every
+evaluation, so a run stopped early keeps its curve. Runs are sequential (one at a time: the
+machine has 2 cores) and stop at ``--stop-at`` Cross-SR or at the budget.
+
+    python benchmarks/plateau_experiments.py --list
+    python benchmarks/plateau_experiments.py --settings baseline lr_1e-3 --seeds 0 1 --budget 3e7
+    python benchmarks/plateau_experiments.py --summarise          # -> docs/plateau.md
+
+``--summarise`` reads every ``<setting>_seed<k>.csv`` of a known setting and writes a markdown
+table: env steps to Cross-SR 0.5 / 0.8 / 0.95 per setting, the median over seeds (a seed that did
+not get there counts as infinitely slow; "not reached" when the median did not), with the best
+Cross-SR and the last speaker MI.
+
+The ``pos_signalling`` / ``pos_listening`` settings add the Eccles et al. (2019) biases: they are
+departures from reward-only learning and are reported as such.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import csv
+import glob
+import math
+import os
+import re
+import statistics
+import sys
+import time
+from typing import Any, Optional
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+ROOT = os.path.dirname(HERE)
+RESULTS = os.path.join(HERE, "results")
+DOC = os.path.join(ROOT, "docs", "plateau.md")
+THRESHOLDS = (0.5, 0.8, 0.95)
+
+#: name -> what changes against the baseline. Keys: ``description``; ``conf_entry`` (YAML entry);
+#: ``hyperparams`` (top-level entry keys); ``policy_kwargs`` (merged into the entry's, nested
+#: dicts merged too); ``env_kwargs``; ``population_size``; ``regime``; ``turn_rollouts`` (turn
+#: length in rollouts); ``max_steps_schedule``; ``message_ent_lin`` (linear message-entropy
+#: schedule from this value to 0 over the budget).
+SETTINGS: dict[str, dict[str, Any]] = {
+    "baseline": {"description": "rppo.yml ScoreG-v0 defaults, N=3 XP"},
+    "paper": {"description": "the paper's PPO values (ScoreG-v0-paper entry)", "conf_entry": "ScoreG-v0-paper"},
+    "lr_1e-3": {"description": "learning rate lin_1e-3", "hyperparams": {"learning_rate": "lin_1e-3"}},
+    "lr_5e-4": {"description": "learning rate lin_5e-4", "hyperparams": {"learning_rate": "lin_5e-4"}},
+    "lr_2.5e-4_const": {"description": "constant learning rate 2.5e-4", "hyperparams": {"learning_rate": 2.5e-4}},
+    "msg_ent_0": {"description": "message entropy 0", "policy_kwargs": {"message_ent_coef": 0.0}},
+    "msg_ent_0.001": {"description": "message entropy 0.001 (authors' later code)",
+                      "policy_kwargs": {"message_ent_coef": 0.001}},
+    "msg_ent_0.01": {"description": "message entropy 0.01", "policy_kwargs": {"message_ent_coef": 0.01}},
+    "msg_ent_lin_0.01": {"description": "message entropy 0.01 linearly to 0", "message_ent_lin": 0.01},
+    "envs64x32": {"description": "64 envs x 32 steps", "hyperparams": {"n_envs": 64, "n_steps": 32, "batch_size": 512}},
+    "envs256x32": {"description": "256 envs x 32 steps",
+                   "hyperparams": {"n_envs": 256, "n_steps": 32, "batch_size": 2048}},
+    "envs512x30": {"description": "512 envs x 30 steps (authors' later code)",
+                   "hyperparams": {"n_envs": 512, "n_steps": 30, "batch_size": 3840}},
+    "vf_detached": {"description": "value loss not back-propagated into the LSTM",
+                    "policy_kwargs": {"value_grad_to_lstm": False}},
+    "encoder_none": {"description": "no encoder: LSTM on flat grid, position, one-hot message",
+                     "policy_kwargs": {"features_extractor_kwargs": {"encoder": "none"}}},
+    "tmax_30to10": {"description": "T_max curriculum 30 -> 10 at half the budget (evaluated at 10)",
+                    "max_steps_schedule": "30->10@0.5"},
+    "tmax_30to10_ramp": {"description": "T_max 30, linearly to 10 between 20% and 60% of the budget",
+                         "max_steps_schedule": "30->10@0.2:0.6"},
+    "n2": {"description": "N=2 XP", "population_size": 2},
+    "xpsp": {"description": "N=3 XP+SP", "regime": "xpsp"},
+    "n2_xpsp": {"description": "N=2 XP+SP", "population_size": 2, "regime": "xpsp"},
+    "turn_x4": {"description": "turns of 4 rollouts per agent", "turn_rollouts": 4},
+    "turn_x16": {"description": "turns of 16 rollouts per agent", "turn_rollouts": 16},
+    "pos_signalling": {"description": "positive-signalling bias 0.01 (not reward-only)",
+                       "policy_kwargs": {"positive_signalling_coef": 0.01}},
+    "pos_listening": {"description": "positive-listening bias 0.01 (not reward-only)",
+                      "policy_kwargs": {"positive_listening_coef": 0.01}},
+    "both_biases": {"description": "both biases 0.01 (not reward-only)",
+                    "policy_kwargs": {"positive_signalling_coef": 0.01, "positive_listening_coef": 0.01}},
+    "authors_like": {"description": "512x30, message entropy 0.001, lr lin_2.5e-4, T_max 30 -> 10 at 75%",
+                     "hyperparams": {"n_envs": 512, "n_steps": 30, "batch_size": 3840, "learning_rate": "lin_2.5e-4"},
+                     "policy_kwargs": {"message_ent_coef": 0.001, "value_grad_to_lstm": True},
+                     "max_steps_schedule": "30->10@0.75"},
+}
+
+#: curve columns (the diagnostics are the population means of the last turn before the evaluation)
+CURVE_DIAG = ("mi_bin", "mi_bin_first", "mi_bin_chance", "mi_goal", "mi_goal_first", "sens_action_tv_nothing",
+              "sens_action_tv_token", "sens_message_tv_nothing", "share_success")
+
+
+def _merge(base: dict, extra: dict) -> dict:
+    out = copy.deepcopy(base)
+    for key, value in extra.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _merge(out[key], value)
+        else:
+            out[key] = copy.deepcopy(value)
+    return out
+
+
+def build_config(name: str, seed: int, budget: int, env_id: str = "ScoreG-v0", device: str = "cpu"):
+    """The :class:`ExperimentConfig` of setting ``name`` (``budget``: env steps over the population)."""
+    from stable_baselines3.common.utils import LinearSchedule
+
+    from sb3_foraging.population.experiment import ExperimentConfig, load_entry
+    from sb3_foraging.utils.hyperparams import safe_eval
+
+    if name not in SETTINGS:
+        raise ValueError(f"unknown setting {name!r}; settings: {sorted(SETTINGS)}")
+    setting = SETTINGS[name]
+    entry, where = load_entry(env_id, None, setting.get("conf_entry"))
+    entry.update(copy.deepcopy(setting.get("hyperparams", {})))
+    if "policy_kwargs" in setting:
+        pk = entry.get("policy_kwargs") or {}
+        pk = safe_eval(pk) if isinstance(pk, str) else dict(pk)
+        entry["policy_kwargs"] = _merge(pk, setting["policy_kwargs"])
+    if "message_ent_lin" in setting:
+        entry["message_ent_coef"] = LinearSchedule(float(setting["message_ent_lin"]), 0.0, 1.0)
+    n_agents = int(setting.get("population_size", 3))
+    if "turn_rollouts" in setting:
+        entry["turn_timesteps"] = int(setting["turn_rollouts"]) * int(entry["n_envs"]) * int(entry["n_steps"])
+    return ExperimentConfig(
+        env_id=env_id, hyperparams=entry, hyperparams_source=f"{where} + setting {name}", population_size=n_agents,
+        regime=setting.get("regime", "xp"), seed=seed, n_timesteps=max(1, int(budget) // n_agents),
+        env_kwargs=dict(setting.get("env_kwargs", {})), device=device, verbose=0, log_path=None, eval_freq=-1,
+        final_eval=False, max_steps_schedule=setting.get("max_steps_schedule"),
+    )
+
+
+def curve_path(out_dir: str, name: str, seed: int) -> str:
+    return os.path.join(out_dir, f"{name}_seed{seed}.csv")
+
+
+def run_setting(name: str, seed: int, budget: int, eval_every: int, eval_episodes: int, stop_at: Optional[float],
+                out_dir: str = RESULTS, device: str = "cpu", verbose: int = 1) -> list[dict]:
+    """Train one setting / seed, writing its curve CSV after every evaluation; returns the rows."""
+    from sb3_foraging.population.callbacks import PopulationEvalCallback, TurnCallback
+    from sb3_foraging.population.curriculum import MaxStepsCurriculumCallback
+    from sb3_foraging.population.diagnostics import PopulationDiagnosticsCallback
+    from sb3_foraging.population.experiment import build_driver
+
+    cfg = build_config(name, seed, budget, device=device)
+    driver, _ = build_driver(cfg)
+    diag = next((cb for cb in driver.turn_callbacks if isinstance(cb, PopulationDiagnosticsCallback)), None)
+    curve = PopulationEvalCallback(eval_every, cfg.env_id, driver.manifest.env_kwargs, eval_episodes,
+                                   seed=10_000 + seed, stop_cross_sr=stop_at, verbose=0, eval_at_start=True)
+    path = curve_path(out_dir, name, seed)
+    os.makedirs(out_dir, exist_ok=True)
+    rows: list[dict] = []
+
+    class Recorder(TurnCallback):
+        def on_turn_end(self, drv) -> bool:
+            while len(rows) < len(curve.history):
+                point = curve.history[len(rows)]
+                # the diagnostics of the last turn before this evaluation (none before the first turn)
+                history = diag.history if diag is not None else []
+                last = next((d for d in reversed(history) if d["steps_per_agent"] <= point["steps_per_agent"]), {})
+                row = {"setting": name, "seed": seed, "env_steps": point["total_env_steps"],
+                       "steps_per_agent": point["steps_per_agent"], "wall_s": point["wall_s"],
+                       "cross_sr": point["cross_sr"], "self_sr": point["self_sr"],
+                       "share_wrong_item": point.get("share_wrong_item", math.nan),
+                       "share_timeout": point.get("share_timeout", math.nan),
+                       "max_steps": getattr(drv.vec_envs[0].game, "max_steps", math.nan),
+                       **{f"train_{k}" if k.startswith("share") else k: last.get(k, math.nan) for k in CURVE_DIAG}}
+                rows.append(row)
+                if verbose:
+                    print(f"{name:>18} s{seed} {row['env_steps']:>10d} {row['wall_s']:>8.0f}s  Cross-SR {row['cross_sr']:.3f}"
+                          f"  MI(bin) {row['mi_bin']:.3f}  MI(goal) {row['mi_goal']:.3f}"
+                          f"  TV(a|msg->none) {row['sens_action_tv_nothing']:.4f}", flush=True)
+            _write(path, rows)
+            return True
+
+    # evaluation and recorder after the diagnostics, before the curriculum (which sets the next turn's
+    # T_max): a row's max_steps is the training T_max of the turn that ended
+    recorder = Recorder()
+    callbacks = list(driver.turn_callbacks)
+    at = next((i for i, cb in enumerate(callbacks) if isinstance(cb, MaxStepsCurriculumCallback)), len(callbacks))
+    driver.turn_callbacks = [*callbacks[:at], curve, recorder, *callbacks[at:]]
+    try:
+        driver.learn()
+    finally:
+        recorder.on_turn_end(driver)
+        driver.close()
+    return rows
+
+
+def _write(path: str, rows: list[dict]) -> None:
+    if not rows:
+        return
+    tmp = path + ".tmp"
+    with open(tmp, "w", newline="", encoding="utf-8") as handle:
+        writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    os.replace(tmp, path)
+
+
+# --------------------------------------------------------------------------- summary
+_NAME = re.compile(r"^(?P<setting>.+)_seed(?P<seed>\d+)\.csv$")
+
+
+def load_curves(out_dir: str = RESULTS) -> dict[str, dict[int, list[dict]]]:
+    """``{setting: {seed: rows}}`` of the known settings' curve files in ``out_dir``."""
+    curves: dict[str, dict[int, list[dict]]] = {}
+    for path in sorted(glob.glob(os.path.join(out_dir, "*_seed*.csv"))):
+        match = _NAME.match(os.path.basename(path))
+        if match is None or match.group("setting") not in SETTINGS:
+            continue
+        with open(path, newline="", encoding="utf-8") as handle:
+            rows = [{k: _num(v) for k, v in row.items()} for row in csv.DictReader(handle)]
+        if rows:
+            curves.setdefault(match.group("setting"), {})[int(match.group("seed"))] = rows
+    return curves
+
+
+def _num(value: str) -> Any:
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        return value
+
+
+def steps_to(rows: list[dict], threshold: float) -> float:
+    """Env steps of the first evaluation with Cross-SR >= threshold (inf if none)."""
+    for row in rows:
+        if row["cross_sr"] >= threshold:
+            return float(row["env_steps"])
+    return math.inf
+
+
+def _fmt_steps(value: float) -> str:
+    return "not reached" if math.isinf(value) else f"{value:.3g}"
+
+
+def summarise(out_dir: str = RESULTS, doc: str = DOC) -> str:
+    """Write the markdown summary table of all curves to ``doc``; return its text."""
+    curves = load_curves(out_dir)
+    lines = [
+        "# Breaking the ScoreG communication plateau: controlled experiments",
+        "",
+        "Generated by `python benchmarks/plateau_experiments.py --summarise` from the curves in",
+        "`benchmarks/results/<setting>_seed<k>.csv` (issue 6). Each setting changes one thing against",
+        "`baseline` (the `ScoreG-v0` entry of `hyperparams/rppo.yml`, N=3 XP, fully connected). Env steps are",
+        "summed over the population; Cross-SR is measured on held-out test scores (deterministic policies,",
+        "every ordered pair on the same seeded episodes). Each cell is the median over seeds of the env steps",
+        "of the first evaluation at or above the threshold; a seed that never got there counts as infinitely",
+        "slow, so \"not reached\" means at least half of the seeds did not. MI is the plug-in mutual information",
+        "(bits) between a speaker's tokens and its score bin over the last turn before the final evaluation",
+        "(chance level in brackets: the same estimate with shuffled bins). Settings marked *not reward-only*",
+        "add the Eccles et al. (2019) biases.",
+        "",
+        "| setting | seeds | budget | to SR 0.5 | to SR 0.8 | to SR 0.95 | best Cross-SR | last MI(bin) | description |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name in SETTINGS:
+        if name not in curves:
+            continue
+        seeds = curves[name]
+        cells = []
+        for threshold in THRESHOLDS:
+            cells.append(_fmt_steps(statistics.median(steps_to(rows, threshold) for rows in seeds.values())))
+        budget = max(rows[-1]["env_steps"] for rows in seeds.values())
+        best = statistics.median(max(r["cross_sr"] for r in rows) for rows in seeds.values())
+        mi = [rows[-1].get("mi_bin") for rows in seeds.values()]
+        mi = [m for m in mi if isinstance(m, float) and math.isfinite(m)]
+        chance = [rows[-1].get("mi_bin_chance") for rows in seeds.values()]
+        chance = [c for c in chance if isinstance(c, float) and math.isfinite(c)]
+        mi_text = f"{statistics.median(mi):.3f}" if mi else "n/a"
+        if chance:
+            mi_text += f" ({statistics.median(chance):.3f})"
+        lines.append(f"| `{name}` | {len(seeds)} | {budget:.3g} | {' | '.join(cells)} | {best:.3f} | {mi_text} | "
+                     f"{SETTINGS[name]['description']} |")
+    if not curves:
+        lines.append("| (no curves yet) | | | | | | | | |")
+    text = "\n".join(lines) + "\n"
+    os.makedirs(os.path.dirname(os.path.abspath(doc)), exist_ok=True)
+    with open(doc, "w", encoding="utf-8") as handle:
+        handle.write(text)
+    return text
+
+
+# --------------------------------------------------------------------------- CLI
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--settings", nargs="+", default=["baseline"], help="setting names (see --list), or 'all'")
+    parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1])
+    parser.add_argument("--budget", type=float, default=3e7, help="env steps over the whole population, per run")
+    parser.add_argument("--eval-every", type=int, default=100_000, help="steps per agent between evaluations")
+    parser.add_argument("--eval-episodes", type=int, default=200, help="episodes per ordered pair")
+    parser.add_argument("--stop-at", type=float, default=0.95, help="stop a run at this Cross-SR (<= 0: never)")
+    parser.add_argument("--threads", type=int, default=2, help="torch threads")
+    parser.add_argument("--device", default="cpu")
+    parser.add_argument("--out-dir", default=RESULTS, help="folder of the curve CSVs")
+    parser.add_argument("--doc", default=DOC, help="markdown file --summarise writes")
+    parser.add_argument("--summarise", "--summarize", action="store_true", help="only write the summary table")
+    parser.add_argument("--list", action="store_true", help="list the settings and exit")
+    args = parser.parse_args(argv)
+
+    if args.list:
+        for name, setting in SETTINGS.items():
+            print(f"{name:>18}  {setting['description']}")
+        return 0
+    if args.summarise:
+        print(summarise(args.out_dir, args.doc))
+        return 0
+    names = list(SETTINGS) if args.settings == ["all"] else args.settings
+    unknown = [n for n in names if n not in SETTINGS]
+    if unknown:
+        parser.error(f"unknown settings {unknown}; see --list")
+    import torch
+
+    torch.set_num_threads(args.threads)
+    for name in names:
+        for seed in args.seeds:
+            start = time.perf_counter()
+            try:
+                rows = run_setting(name, seed, int(args.budget), args.eval_every, args.eval_episodes,
+                                   args.stop_at if args.stop_at > 0 else None, args.out_dir, args.device)
+            except KeyboardInterrupt:
+                print(f"interrupted during {name} seed {seed}; its curve so far is in "
+                      f"{curve_path(args.out_dir, name, seed)}")
+                return 130
+            best = max((r["cross_sr"] for r in rows), default=float("nan"))
+            print(f"{name} seed {seed}: {rows[-1]['env_steps'] if rows else 0} env steps, best Cross-SR {best:.3f}, "
+                  f"{time.perf_counter() - start:.0f} s -> {curve_path(args.out_dir, name, seed)}", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

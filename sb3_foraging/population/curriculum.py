@@ -1,0 +1,202 @@
+"""T_max curriculum: the games' ``max_steps`` as a function of training progress.
+
+Issue 6: the authors' later code trained ScoreG with ``T_max = 30`` (more time to find the partner
+and the items, so a fresh population sees successes more often) and the paper evaluates at 10.
+A :class:`MaxStepsSchedule` gives T_max for a training progress ``p`` = (steps per agent so far) /
+(planned steps per agent), in [0, 1]; :class:`MaxStepsCurriculumCallback` applies it at every turn
+boundary to every agent's training game (``game.configure(max_steps=...)``). Evaluation games are
+built separately from the run's ``env_kwargs``, whose ``max_steps`` is the schedule's **final**
+value, so evaluations always use the final T_max.
+
+Syntax (``max_steps_schedule`` in a YAML entry, ``-params max_steps_schedule:...`` or
+``train.py --max-steps-schedule ...``)::
+
+    "10"                    constant 10 (same as no schedule with max_steps 10)
+    "30->10@0.5"            30 until half of the budget, then 10
+    "30->20@0.3->10@0.6"    30, 20 from p = 0.3, 10 from p = 0.6
+    "30->10@0.2:0.8"        30 until p = 0.2, then linearly (rounded to whole steps) to 10 at p = 0.8
+    [[0, 30], [0.5, 10]]    a list of (fraction, value) pairs: value from that fraction on
+                            (the first fraction must be 0)
+
+Fractions lie in [0, 1] and increase along the string; values are integers >= 1. A change
+applies to the episodes in progress too: an episode already past a new, shorter T_max ends at its
+next step as a timeout (nothing in the observation shows T_max, only the reward's time bonus).
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any, Optional, Sequence
+
+from sb3_foraging.population.callbacks import TurnCallback
+
+if TYPE_CHECKING:  # pragma: no cover
+    from sb3_foraging.population.driver import TurnDriver
+
+__all__ = ["MaxStepsSchedule", "parse_max_steps_schedule", "MaxStepsCurriculumCallback", "SCHEDULE_KEY"]
+
+#: the hyperparameter / config key that holds the schedule
+SCHEDULE_KEY = "max_steps_schedule"
+
+_NUMBER = r"(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][-+]?\d+)?"
+_CHANGE = re.compile(rf"^\s*(\d+)\s*@\s*({_NUMBER})\s*(?::\s*({_NUMBER}))?\s*$")
+
+
+@dataclass(frozen=True)
+class MaxStepsSchedule:
+    """T_max over training progress: ``initial``, then ``changes`` ``(start, end, value)``.
+
+    A change with ``start == end`` is a step to ``value`` at ``start``; with ``start < end`` the
+    value moves linearly from the previous value to ``value`` between the two fractions.
+    """
+
+    initial: int
+    changes: tuple[tuple[float, float, int], ...] = ()
+
+    def __post_init__(self) -> None:
+        _check_value(self.initial, str(self))
+        last = 0.0
+        for start, end, value in self.changes:
+            _check_value(value, str(self))
+            if not (0.0 <= start <= end <= 1.0) or start < last:
+                raise ValueError(
+                    f"max_steps_schedule={str(self)!r}: fractions must lie in [0, 1] and increase, "
+                    f"got a change at {start}" + (f":{end}" if end != start else "")
+                )
+            last = end
+
+    @property
+    def final(self) -> int:
+        """T_max at the end of training (the evaluation T_max)."""
+        return self.changes[-1][2] if self.changes else self.initial
+
+    @property
+    def values(self) -> tuple[int, ...]:
+        """Every value the schedule names (the knots)."""
+        return (self.initial, *(value for _, _, value in self.changes))
+
+    def value(self, progress: float) -> int:
+        """T_max at training progress ``progress`` (clipped to [0, 1])."""
+        p = min(max(float(progress), 0.0), 1.0)
+        current = float(self.initial)
+        for start, end, target in self.changes:
+            if p >= end:
+                current = float(target)
+            elif p > start:  # inside a ramp (start < end)
+                current += (target - current) * (p - start) / (end - start)
+                break
+            else:
+                break
+        return int(round(current))
+
+    def __str__(self) -> str:
+        text = str(self.initial)
+        for start, end, value in self.changes:
+            text += f"->{value}@{start:g}" + (f":{end:g}" if end != start else "")
+        return text
+
+
+def _check_value(value: Any, spec: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ValueError(f"max_steps_schedule={spec!r}: T_max values must be integers >= 1, got {value!r}")
+    return value
+
+
+def _parse_string(spec: str) -> MaxStepsSchedule:
+    parts = spec.split("->")
+    head = parts[0].strip()
+    if not head.isdigit():
+        raise ValueError(
+            f"max_steps_schedule={spec!r}: must start with an integer T_max, e.g. '30->10@0.5' "
+            "(value->value@fraction[:end_fraction]...)"
+        )
+    changes = []
+    for part in parts[1:]:
+        match = _CHANGE.match(part)
+        if match is None:
+            raise ValueError(
+                f"max_steps_schedule={spec!r}: cannot read {part!r}; each change is "
+                "'->value@fraction' (a step) or '->value@start:end' (a linear ramp), e.g. '30->10@0.5'"
+            )
+        value, start, end = int(match.group(1)), float(match.group(2)), match.group(3)
+        end = start if end is None else float(end)
+        if end < start:
+            raise ValueError(f"max_steps_schedule={spec!r}: ramp {part.strip()!r} ends before it starts")
+        changes.append((start, end, value))
+    return _build(spec, int(head), changes)
+
+
+def _build(spec: Any, initial: int, changes: list) -> MaxStepsSchedule:
+    """The schedule, with validation errors quoting the user's own ``spec``."""
+    try:
+        return MaxStepsSchedule(initial, tuple(changes))
+    except ValueError as exc:
+        reason = str(exc).split(": ", 1)[-1]
+        raise ValueError(f"max_steps_schedule={spec!r}: {reason}") from None
+
+
+def _parse_pairs(spec: Sequence[Any]) -> MaxStepsSchedule:
+    pairs = []
+    for item in spec:
+        if not isinstance(item, (list, tuple)) or len(item) != 2:
+            raise ValueError(f"max_steps_schedule={spec!r}: a list must hold (fraction, value) pairs, got {item!r}")
+        fraction, value = item
+        if isinstance(fraction, bool) or not isinstance(fraction, (int, float)):
+            raise ValueError(f"max_steps_schedule={spec!r}: fraction {fraction!r} is not a number")
+        pairs.append((float(fraction), value))
+    if not pairs or pairs[0][0] != 0.0:
+        raise ValueError(f"max_steps_schedule={spec!r}: the first (fraction, value) pair must start at fraction 0")
+    return _build(spec, pairs[0][1], [(f, f, v) for f, v in pairs[1:]])
+
+
+def parse_max_steps_schedule(spec: Any) -> Optional[MaxStepsSchedule]:
+    """A :class:`MaxStepsSchedule` from the syntax of the module docstring (``None`` -> ``None``)."""
+    if spec is None or isinstance(spec, MaxStepsSchedule):
+        return spec
+    if isinstance(spec, bool):
+        raise ValueError(f"max_steps_schedule={spec!r} must be a string such as '30->10@0.5' or (fraction, value) pairs")
+    if isinstance(spec, int):
+        return MaxStepsSchedule(_check_value(spec, str(spec)))
+    if isinstance(spec, str):
+        return _parse_string(spec)
+    if isinstance(spec, (list, tuple)):
+        return _parse_pairs(spec)
+    raise ValueError(f"max_steps_schedule={spec!r} must be a string such as '30->10@0.5' or (fraction, value) pairs")
+
+
+class MaxStepsCurriculumCallback(TurnCallback):
+    """Sets every training game's ``max_steps`` from the schedule at each turn boundary.
+
+    Progress is ``driver.min_steps / driver.total_timesteps_per_agent`` (the same budget the
+    learning-rate schedules follow). The value is applied when ``driver.learn`` starts (so a
+    resumed run continues where its schedule was) and after every turn, and recorded as
+    ``curriculum/max_steps`` on the driver's population logger; ``current`` holds it.
+    """
+
+    def __init__(self, schedule: Any, verbose: int = 0) -> None:
+        self.schedule = parse_max_steps_schedule(schedule)
+        if self.schedule is None:
+            raise ValueError("MaxStepsCurriculumCallback needs a schedule, got None")
+        self.verbose = verbose
+        self.current: Optional[int] = None
+
+    def _apply(self, driver: "TurnDriver") -> None:
+        total = driver.total_timesteps_per_agent or 1
+        value = self.schedule.value(driver.min_steps / total)
+        if value != self.current:
+            for vec in driver.vec_envs:
+                vec.game.configure(max_steps=value)
+            if self.verbose and self.current is not None:
+                print(f"Curriculum: T_max {self.current} -> {value} at {driver.min_steps} steps per agent")
+            self.current = value
+        if driver.logger is not None:
+            driver.logger.record("curriculum/max_steps", value)
+
+    def init_callback(self, driver: "TurnDriver") -> None:
+        super().init_callback(driver)
+        self._apply(driver)
+
+    def on_turn_end(self, driver: "TurnDriver") -> bool:
+        self._apply(driver)
+        return True

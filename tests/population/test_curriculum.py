@@ -1,0 +1,116 @@
+"""T_max curriculum: syntax, validation, application at turn boundaries, evaluation at the final T_max."""
+
+import numpy as np
+import pytest
+import yaml
+
+from sb3_foraging.games import make_game
+from sb3_foraging.population.callbacks import PopulationEvalCallback
+from sb3_foraging.population.curriculum import MaxStepsCurriculumCallback, MaxStepsSchedule, parse_max_steps_schedule
+from sb3_foraging.population.experiment import ExperimentConfig, build_driver, load_entry, run_experiment
+
+ROLLOUT = 64
+
+
+def tiny_config(tmp_path=None, **kwargs):
+    entry, where = load_entry("ScoreG-v0")
+    entry.update(dict(n_envs=8, n_steps=8, batch_size=32, n_epochs=1), **kwargs.pop("hyperparams", {}))
+    defaults = dict(env_id="ScoreG-v0", hyperparams=entry, hyperparams_source=where, population_size=2, seed=3,
+                    n_timesteps=4 * ROLLOUT, device="cpu", verbose=0, eval_episodes=4, final_eval=False,
+                    diagnostics=False, log_path=str(tmp_path) if tmp_path is not None else None)
+    defaults.update(kwargs)
+    return ExperimentConfig(**defaults)
+
+
+@pytest.mark.parametrize("spec, final, values", [
+    ("10", 10, [10, 10, 10, 10]),
+    ("30->10@0.5", 10, [30, 30, 10, 10]),
+    ("30->20@0.3->10@0.6", 10, [30, 20, 20, 10]),
+    ("30->10@0.2:0.8", 10, [30, 23, 20, 10]),  # ramp: 30 - 20 * (0.4 - 0.2) / 0.6 = 23.3
+    ([[0, 30], [0.5, 10]], 10, [30, 30, 10, 10]),
+    (12, 12, [12, 12, 12, 12]),
+])
+def test_schedule_values(spec, final, values):
+    schedule = parse_max_steps_schedule(spec)
+    assert schedule.final == final
+    assert [schedule.value(p) for p in (0.0, 0.4, 0.5, 1.0)] == values
+    assert parse_max_steps_schedule(str(schedule)) == schedule  # canonical text round-trips
+
+
+@pytest.mark.parametrize("spec, match", [
+    ("abc", "must start with an integer"),
+    ("30->10", "cannot read"),
+    ("30->10@1.5", "fractions must lie in"),
+    ("30->10@0.6->20@0.3", "increase"),
+    ("30->0@0.5", "integers >= 1"),
+    ("30->10@0.8:0.2", "ends before it starts"),
+    ([[0.2, 30]], "fraction 0"),
+    ([[0, 30, 1]], "pairs"),
+    (2.5, "must be a string"),
+])
+def test_schedule_errors_name_the_option(spec, match):
+    with pytest.raises(ValueError, match="max_steps_schedule") as info:
+        parse_max_steps_schedule(spec)
+    assert match in str(info.value)
+
+
+def test_configure_max_steps_applies_to_episodes_in_progress():
+    game = make_game("ScoreG", num_envs=3, seed=0, max_steps=30)
+    game.reset()
+    idle = np.zeros((3, 2, 2), np.int64)  # everyone moves up: no pick-up
+    for _ in range(12):
+        _, _, terminated, _ = game.step(idle)
+        assert not terminated.any()
+    game.configure(max_steps=10)
+    _, rewards, terminated, info = game.step(idle)
+    assert terminated.all() and (info["outcome"] == 4).all() and (rewards == -1).all()
+    with pytest.raises(ValueError, match="max_steps"):
+        game.configure(max_steps=0)
+    with pytest.raises(ValueError, match="cannot be changed"):
+        game.configure(grid_size=6)
+
+
+def test_curriculum_switches_at_turn_boundaries_and_evaluates_at_the_final_value(tmp_path):
+    cfg = tiny_config(tmp_path, max_steps_schedule="30->10@0.5", eval_freq=ROLLOUT)
+    driver, _ = build_driver(cfg)
+    curriculum = [cb for cb in driver.turn_callbacks if isinstance(cb, MaxStepsCurriculumCallback)]
+    evaluation = [cb for cb in driver.turn_callbacks if isinstance(cb, PopulationEvalCallback)]
+    assert len(curriculum) == 1 and evaluation[0].env_kwargs["max_steps"] == 10
+    assert driver.manifest.env_kwargs["max_steps"] == 10
+    seen = []
+
+    class Probe:
+        def init_callback(self, drv):
+            pass
+
+        def on_turn_end(self, drv):  # runs after the curriculum: the T_max of the next turn
+            seen.append([vec.game.max_steps for vec in drv.vec_envs])
+
+        def on_training_end(self, drv):
+            pass
+
+    driver.turn_callbacks.append(Probe())
+    assert all(vec.game.max_steps == 10 for vec in driver.vec_envs)  # before learn: the built value
+    driver.learn(max_turns=1)
+    assert seen == [[30, 30]]  # progress 1/4 < 0.5
+    driver.learn(max_turns=3)
+    assert seen == [[30, 30], [10, 10], [10, 10], [10, 10]]  # switched once progress reached 0.5
+    driver.close()
+
+
+def test_schedule_from_the_yaml_entry_is_saved_and_conflicts_are_errors(tmp_path):
+    result = run_experiment(tiny_config(tmp_path, n_timesteps=ROLLOUT, hyperparams={"max_steps_schedule": "20->10@0.5"}))
+    saved = yaml.safe_load(open(tmp_path / "config.yml"))["ScoreG-v0"]
+    assert saved["max_steps_schedule"] == "20->10@0.5"
+    assert yaml.safe_load(open(tmp_path / "population.yml"))["env_kwargs"] == {"max_steps": 10}
+    assert result.driver.steps_per_agent == [ROLLOUT, ROLLOUT]
+    with pytest.raises(ValueError, match="conflicts with max_steps_schedule"):
+        tiny_config(max_steps_schedule="30->10@0.5", env_kwargs={"max_steps": 20}).validate()
+    with pytest.raises(ValueError, match="max_steps_schedule"):
+        tiny_config(max_steps_schedule="30->").validate()
+    with pytest.raises(ValueError, match="max_steps must be > freeze_steps"):  # every knot is checked on the game
+        cfg = tiny_config(max_steps_schedule="5->20@0.5")
+        cfg.env_id = "TemporalG-v0"
+        cfg.hyperparams, _ = load_entry("TemporalG-v0")
+        cfg.validate()
+    assert MaxStepsSchedule(10).final == 10

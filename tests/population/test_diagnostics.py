@@ -1,0 +1,253 @@
+"""Language diagnostics: known answers on hand-made speakers / listeners, and a tiny real run."""
+
+import csv
+import os
+
+import numpy as np
+import pytest
+import torch as th
+from stable_baselines3.common.logger import Logger
+
+from sb3_foraging.agents import ForagingLstmPolicy
+from sb3_foraging.analysis.decoding import score_bins
+from sb3_foraging.analysis.language import entropy
+from sb3_foraging.population.diagnostics import (
+    LanguageDiagnosticsCallback,
+    PopulationDiagnosticsCallback,
+    format_summary,
+    message_sensitivity,
+    outcome_shares,
+    private_information,
+    token_information,
+)
+from sb3_foraging.population.experiment import ExperimentConfig, build_driver, load_entry, run_experiment
+from sb3_foraging.population.vec_env import PartnerVecEnv
+
+from population_fakes import FakeBank
+
+TINY = dict(n_envs=8, n_steps=8, batch_size=32, n_epochs=1)
+ROLLOUT = 64
+
+
+def tiny_config(tmp_path=None, **kwargs):
+    entry, where = load_entry("ScoreG-v0")
+    entry.update(TINY)
+    defaults = dict(env_id="ScoreG-v0", hyperparams=entry, hyperparams_source=where, population_size=2, seed=3,
+                    n_timesteps=2 * ROLLOUT, device="cpu", verbose=0, eval_episodes=4, final_eval=False,
+                    log_path=str(tmp_path) if tmp_path is not None else None)
+    defaults.update(kwargs)
+    return ExperimentConfig(**defaults)
+
+
+# --------------------------------------------------------------------------- speaker information
+def test_token_equal_to_its_bin_gives_mi_equal_to_the_bin_entropy():
+    rng = np.random.default_rng(0)
+    bins = rng.integers(0, 10, 5000)
+    goal = rng.integers(0, 2, 5000)
+    step = rng.integers(0, 5, 5000)
+    info = token_information(bins, bins, goal, step)
+    assert info["mi_bin"] == pytest.approx(entropy(bins)) == pytest.approx(info["h_bin"])
+    assert info["mi_bin_first"] == pytest.approx(entropy(bins[step == 0]))
+    assert info["mi_goal"] < 0.01 and info["mi_bin_chance"] < 0.05  # goal independent of the token; chance low
+    # the token is the goal bit: 1 bit about "my item is the higher one"
+    info = token_information(goal, bins, goal, step)
+    assert info["mi_goal"] == pytest.approx(entropy(goal)) and info["mi_goal"] > 0.99
+    assert info["n_tokens"] == 5000 and info["n_first"] == int((step == 0).sum())
+
+
+def test_first_and_later_tokens_are_split_and_invalid_samples_dropped():
+    rng = np.random.default_rng(1)
+    n = 4000
+    bins = rng.integers(0, 4, n)
+    step = np.tile([0, 1, 2, 3], n // 4)
+    tokens = np.where(step == 0, bins, rng.integers(0, 4, n))  # informative first token only
+    bins_with_invalid = bins.copy()
+    bins_with_invalid[::7] = -1  # seats that see no score are left out
+    info = token_information(tokens, bins_with_invalid, np.zeros(n, int), step)
+    keep = bins_with_invalid >= 0
+    assert info["mi_bin_first"] == pytest.approx(entropy(bins[keep & (step == 0)]))
+    assert info["mi_bin_later"] < 0.01
+    assert info["n_tokens"] == int(keep.sum())
+    empty = token_information(np.zeros(3, int), -np.ones(3, int), np.zeros(3, int), np.zeros(3, int))
+    assert np.isnan(empty["mi_bin"]) and empty["n_tokens"] == 0
+    with pytest.raises(ValueError, match="same length"):
+        token_information(np.zeros(3), np.zeros(4), np.zeros(3), np.zeros(3))
+
+
+def test_private_information_of_hand_semantics():
+    semantics = {
+        "scores": np.array([[30, 200], [5, 250], [0, 0]]),
+        "seen_item": np.array([[1, 0], [0, 1], [-1, -1]]),
+        "goal_item": np.array([1, 1, -1]),
+        "spawn_times": np.array([[3, 1], [2, 5], [0, 0]]),
+    }
+    seats = np.array([0, 0, 1])
+    attribute, goal = private_information(semantics, seats, "ScoreG")
+    assert attribute.tolist() == [score_bins(200), score_bins(5), -1] == [7, 0, -1]
+    assert goal.tolist() == [1, 0, -1]
+    attribute, goal = private_information(semantics, seats, "TemporalG", env_indices=np.array([0, 1]))
+    assert attribute.tolist() == [1, 2] and goal.tolist() == [1, 0]
+
+
+def test_outcome_shares_and_summary_line():
+    shares = outcome_shares(np.array([0, 3, 1, 0, 4]), ("none", "success", "wrong_item", "wrong_order", "timeout"))
+    assert shares == {"share_success": 0.375, "share_wrong_item": 0.125, "share_wrong_order": 0.0,
+                      "share_timeout": 0.5, "episodes": 8}
+    line = format_summary({"mi_bin": 0.5, **shares})
+    assert "MI(token; score bin) 0.500" in line and "0.38/0.12/0.50" in line and "\n" not in line
+
+
+# --------------------------------------------------------------------------- listener sensitivity
+class _Categorical:
+    def __init__(self, probs):
+        self.probs = probs
+
+
+class _Dist:
+    def __init__(self, *heads):
+        self.distribution = [_Categorical(p) for p in heads]
+
+
+class _CopyListener:
+    """Acts on the received token: action = token (one-hot); nothing received -> uniform. Message constant."""
+
+    device = th.device("cpu")
+
+    def __init__(self, copy=True):
+        self.copy = copy
+
+    def get_distribution(self, obs, states, starts):
+        message = obs["message"].long().reshape(-1)
+        n = message.shape[0]
+        actions = th.full((n, 5), 0.2)
+        if self.copy:
+            real = message < 4
+            actions[real] = th.nn.functional.one_hot(message[real], 5).float()
+        return _Dist(actions, th.full((n, 4), 0.25)), states
+
+
+def _rows(n=6, vocab=4, seed=0):
+    rng = np.random.default_rng(seed)
+    grid = rng.random((n, 2, 3, 3)).astype(np.float32)
+    position = rng.random((n, 2)).astype(np.float32)
+    message = rng.integers(0, vocab, n)
+    states = (rng.standard_normal((1, n, 128)).astype(np.float32) * 0.1,
+              rng.standard_normal((1, n, 128)).astype(np.float32) * 0.1)
+    return grid, position, message, states
+
+
+def test_a_listener_that_ignores_messages_scores_zero_and_a_copier_scores_high():
+    grid, position, message, states = _rows()
+    ignore = message_sensitivity(_CopyListener(copy=False), grid, position, message, states, vocab_size=4)
+    assert ignore["sens_action_tv_nothing"] == 0.0 and ignore["sens_action_tv_token"] == 0.0
+    copier = message_sensitivity(_CopyListener(copy=True), grid, position, message, states, vocab_size=4)
+    assert copier["sens_action_tv_nothing"] == pytest.approx(0.8)  # one-hot vs uniform over 5
+    assert copier["sens_action_tv_token"] == pytest.approx(1.0)  # another token: another action
+    assert copier["sens_message_tv_nothing"] == 0.0 and copier["n_sensitivity"] == 6
+    with pytest.raises(ValueError, match="received tokens"):
+        message_sensitivity(_CopyListener(), grid, position, np.full(6, 4), states, vocab_size=4)
+
+
+def _policy():
+    from gymnasium import spaces
+
+    obs_space = spaces.Dict({"grid": spaces.Box(0, 1, (2, 3, 3), np.float32),
+                             "position": spaces.Box(0, 1, (2,), np.float32), "message": spaces.Discrete(5)})
+    return ForagingLstmPolicy(obs_space, spaces.MultiDiscrete([5, 4]), lambda _: 1e-3)
+
+
+def test_real_policy_with_a_blind_message_encoder_is_insensitive():
+    th.manual_seed(0)
+    policy = _policy()
+    grid, position, message, states = _rows()
+    base = message_sensitivity(policy, grid, position, message, states, vocab_size=4)
+    assert base["sens_action_tv_nothing"] > 0.0
+    with th.no_grad():
+        policy.features_extractor.message_embedding.weight.zero_()
+    blind = message_sensitivity(policy, grid, position, message, states, vocab_size=4)
+    assert blind["sens_action_tv_nothing"] == 0.0 and blind["sens_action_tv_token"] == 0.0
+
+
+# --------------------------------------------------------------------------- the callback
+class _StubModel:
+    """What BaseCallback needs: an env, a logger, n_steps (no buffer: sensitivity is skipped)."""
+
+    def __init__(self, env, n_steps):
+        self.env, self.n_steps, self.num_timesteps = env, n_steps, 0
+        self.logger = Logger(folder=None, output_formats=[])
+        self.policy, self.rollout_buffer = None, None
+
+    def get_env(self):
+        return self.env
+
+
+def test_callback_follows_episode_semantics_across_resets():
+    """A speaker whose token is the score bin of its seat's item: MI = H(bin) through the callback."""
+    n_envs, n_steps = 16, 40
+    vec = PartnerVecEnv("ScoreG", num_envs=n_envs, seed=0, vocab_size=10, bank=FakeBank(2))
+    vec.assign_partners(np.arange(n_envs), np.ones(n_envs, np.int64))
+    model = _StubModel(vec, n_steps)
+    callback = LanguageDiagnosticsCallback(n_samples=0)
+    callback.init_callback(model)
+    vec.reset()
+    callback.on_training_start({}, {})
+    callback.on_rollout_start()
+    rng = np.random.default_rng(0)
+    episodes, ar = 0, np.arange(n_envs)
+    for _ in range(n_steps):
+        semantics = vec.game.semantics()
+        seen = semantics["seen_item"][ar, vec.seats]
+        actions = np.stack([rng.integers(0, 5, n_envs), score_bins(semantics["scores"][ar, seen])], axis=1)
+        _, _, dones, infos = vec.step(actions)
+        episodes += int(dones.sum())
+        callback.update_locals({"actions": actions, "dones": dones, "infos": infos})
+        callback.on_step()
+    callback.on_rollout_end()
+    callback.on_training_end()
+    row = callback.last_turn
+    assert episodes > n_envs  # several resets happened
+    assert row["mi_bin"] == pytest.approx(row["h_bin"]) and row["h_bin"] > 2.5
+    assert row["n_tokens"] == n_envs * n_steps and row["episodes"] == episodes
+    assert sum(row[k] for k in ("share_success", "share_wrong_item", "share_timeout")) == pytest.approx(1.0)
+    assert np.isnan(row["sens_action_tv_nothing"]) and callback.turn_time_s > 0
+
+
+def test_diagnostics_in_the_logger_and_csv_of_a_tiny_run(tmp_path):
+    result = run_experiment(tiny_config(tmp_path))
+    population = list(csv.DictReader(open(os.path.join(tmp_path, "population.progress.csv"))))
+    assert len(population) == 2  # one row per turn
+    for key in ("diag/mi_bin", "diag/mi_goal", "diag/sens_action_tv_nothing", "diag/share_success",
+                "diag/share_timeout", "diag/overhead_s"):
+        assert key in population[0], key
+    assert float(population[-1]["diag/steps_per_agent"]) == 2 * ROLLOUT
+    assert 0.0 <= float(population[-1]["diag/sens_action_tv_nothing"]) <= 1.0  # computed, not NaN
+    agent = list(csv.DictReader(open(os.path.join(tmp_path, "agent_0.progress.csv"))))
+    assert "diag/mi_bin_first" in agent[0] and "diag/sens_message_tv_token" in agent[0]
+    diag = [cb for cb in result.driver.turn_callbacks if isinstance(cb, PopulationDiagnosticsCallback)]
+    assert len(diag) == 1 and len(diag[0].history) == 2
+
+
+def test_diagnostics_do_not_change_training():
+    weights = []
+    for on in (True, False):
+        driver, _ = build_driver(tiny_config(diagnostics=on))
+        driver.learn(max_turns=2)
+        weights.append(driver.models[1].policy.state_dict())
+    assert all(th.equal(weights[0][k], weights[1][k]) for k in weights[0])
+
+
+def test_fast_path_of_the_paper_policy_equals_get_distribution():
+    from sb3_foraging.population import diagnostics
+
+    th.manual_seed(1)
+    policy = _policy()
+    grid, position, message, states = _rows(n=5)
+    k = 5
+    fast = diagnostics._all_message_probs(policy, th.as_tensor(grid), th.as_tensor(position),
+                                          tuple(th.as_tensor(s).repeat_interleave(k, dim=1) for s in states), k)
+    obs = {"grid": th.as_tensor(grid).repeat_interleave(k, 0), "position": th.as_tensor(position).repeat_interleave(k, 0),
+           "message": th.arange(k).repeat(5)}
+    slow = diagnostics._distribution_probs(policy, obs, tuple(th.as_tensor(s).repeat_interleave(k, dim=1) for s in states),
+                                           th.zeros(5 * k))
+    for a, b in zip(fast, slow):
+        assert th.allclose(a, b, atol=1e-6)
