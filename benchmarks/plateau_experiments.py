@@ -87,6 +87,12 @@ SETTINGS: dict[str, dict[str, Any]] = {
                      "hyperparams": {"n_envs": 512, "n_steps": 30, "batch_size": 3840, "learning_rate": "lin_2.5e-4"},
                      "policy_kwargs": {"message_ent_coef": 0.001, "value_grad_to_lstm": True},
                      "max_steps_schedule": "30->10@0.75"},
+    "authors_spawn": {"description": "authors_like + agents spawn on random cells (evaluated on the spec's "
+                                     "near spawn at T_max 10)",
+                      "hyperparams": {"n_envs": 512, "n_steps": 30, "batch_size": 3840, "learning_rate": "lin_2.5e-4"},
+                      "policy_kwargs": {"message_ent_coef": 0.001, "value_grad_to_lstm": True},
+                      "max_steps_schedule": "30->10@0.75",
+                      "env_kwargs": {"agent_spawn": "random"}, "eval_env_kwargs": {"agent_spawn": "near"}},
 }
 
 #: curve columns (the diagnostics are the population means of the last turn before the evaluation)
@@ -148,7 +154,8 @@ def run_setting(name: str, seed: int, budget: int, eval_every: int, eval_episode
     cfg = build_config(name, seed, budget, device=device)
     driver, _ = build_driver(cfg)
     diag = next((cb for cb in driver.turn_callbacks if isinstance(cb, PopulationDiagnosticsCallback)), None)
-    curve = PopulationEvalCallback(eval_every, cfg.env_id, driver.manifest.env_kwargs, eval_episodes,
+    eval_kwargs = {**driver.manifest.env_kwargs, **SETTINGS[name].get("eval_env_kwargs", {})}
+    curve = PopulationEvalCallback(eval_every, cfg.env_id, eval_kwargs, eval_episodes,
                                    seed=10_000 + seed, stop_cross_sr=stop_at, verbose=0, eval_at_start=True)
     path = curve_path(out_dir, name, seed)
     os.makedirs(out_dir, exist_ok=True)

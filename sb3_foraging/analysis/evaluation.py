@@ -56,8 +56,6 @@ ATTRIBUTES = {
     "ScoreRG": ("score_bin", "row", "col"),
     "TemporalG": ("spawn_time", "row", "col"),
 }
-#: Score bins of ScoreG: ``min(score // 25, 9)`` (10 bins of 25 over 0..250).
-SCORE_BIN_WIDTH, N_SCORE_BINS = 25, 10
 #: Copies per batched game (2 rows each): bounds memory (~0.5 GB with the paper network).
 DEFAULT_MAX_BATCH = 1 << 15
 
@@ -266,7 +264,7 @@ def pair_matrix(
 def item_attributes(semantics: dict, seat, game: str) -> dict:
     """Attributes of the item seat ``seat`` (int or ``(E,)``) sees: name -> ``(E,)`` int64.
 
-    ScoreG / ScoreRG: ``score_bin`` (``min(score // 25, 9)``), ``row``, ``col``; TemporalG:
+    ScoreG / ScoreRG: ``score_bin`` (:func:`~sb3_foraging.analysis.decoding.score_bins`: 1-25, ..., 226-250), ``row``, ``col``; TemporalG:
     ``spawn_time``, ``row``, ``col``. Raises for games without a seen item (IndividualG).
     """
     if game not in ATTRIBUTES:
@@ -281,7 +279,7 @@ def item_attributes(semantics: dict, seat, game: str) -> dict:
     out = {}
     if "score_bin" in ATTRIBUTES[game]:
         score = np.asarray(semantics["scores"])[e, item]
-        out["score_bin"] = np.minimum(score // SCORE_BIN_WIDTH, N_SCORE_BINS - 1).astype(np.int64)
+        out["score_bin"] = _decoding.score_bins(score)
     if "spawn_time" in ATTRIBUTES[game]:
         out["spawn_time"] = np.asarray(semantics["spawn_times"])[e, item].astype(np.int64)
     out["row"] = cells[:, 0].astype(np.int64)

@@ -140,91 +140,48 @@ def evaluate_cross_sr(
     deterministic: bool = True,
     score_split: Optional[str] = "test",
 ) -> dict:
-    """Success rates of every pair of ``models`` over the same seeded initial states.
+    """Success rates of every ordered pair of ``models`` (self-pairs included) during training.
 
-    Every ordered pair ``(i, j)`` (agent ``i`` in seat 0, ``j`` in seat 1, ``i == j`` included)
-    plays ``n_episodes`` episodes: copy ``b`` of each pair's game starts from the same state
-    (same ``seed``, same copy index), and each episode counts once, to completion. Partners'
-    inference goes through one batched ``PolicyBank.act`` per step over all pairs and seats.
+    A thin view of :func:`sb3_foraging.analysis.evaluation.pair_matrix` (same seeded initial
+    states for every pair, both seats, every episode counted to completion, one batched forward
+    per agent per step) that records no messages.
 
-    :param score_split: set on games that have scores (``"test"``: held-out scores); ``None``
-        keeps ``env_kwargs``'s choice.
-    :return: ``sr`` (N, N) symmetric (mean of both seatings), ``sr_ordered`` (seat 0 = row),
-        ``self_sr``, ``cross_sr``, ``ic`` (Self-SR / Cross-SR), ``mean_return`` (cross pairs,
-        mean over both seats), ``outcome_shares`` (cross pairs, outcome name -> share),
-        ``n_episodes``.
+    :param score_split: ``"test"`` (held-out scores) by default; ``None`` keeps ``env_kwargs``'s.
+    :return: ``sr`` (N, N) symmetric (mean of both seatings), ``sr_ordered``, ``self_sr``,
+        ``cross_sr``, ``ic``, ``mean_return`` (cross pairs, both seats), ``outcome_shares``
+        (cross pairs, outcome name -> share), ``n_episodes``.
     """
     from sb3_foraging.agents import PolicyBank
-    from sb3_foraging.games import GAMES, make_game
-    from sb3_foraging.population.vec_env import _outcome_names, resolve_game_name
+    from sb3_foraging.analysis.evaluation import pair_matrix
+    from sb3_foraging.analysis.metrics import OUTCOMES
+    from sb3_foraging.population.vec_env import resolve_game_name
 
     n_agents = len(models)
     if n_agents < 1:
         raise ValueError("models must hold at least one model")
     if isinstance(n_episodes, bool) or int(n_episodes) != n_episodes or n_episodes < 1:
         raise ValueError(f"n_episodes={n_episodes!r} must be an integer >= 1")
-    n_episodes = int(n_episodes)
-    game_name = resolve_game_name(env_id)
-    kwargs = dict(env_kwargs or {})
-    if score_split is not None and "score_split" in getattr(GAMES[game_name], "DEFAULTS", {}):
-        kwargs["score_split"] = score_split
     if bank is None:
         bank = PolicyBank(models, device=device, seed=seed)
     else:
         bank.refresh(models)
-
-    pairs = np.array([(i, j) for i in range(n_agents) for j in range(n_agents)], dtype=np.int64)
-    n_pairs, rows = len(pairs), len(pairs) * n_episodes
-    games = [make_game(game_name, num_envs=n_episodes, seed=seed, **kwargs) for _ in range(n_pairs)]
-    outcome_names = _outcome_names(games[0])
-    observations = [game.reset() for game in games]
-    ids = np.concatenate([np.repeat(pairs[:, 0], n_episodes), np.repeat(pairs[:, 1], n_episodes)])
-    state = bank.initial_state(2 * rows)
-    starts = np.ones(2 * rows, dtype=bool)
-    finished = np.zeros((n_pairs, n_episodes), dtype=bool)
-    success = np.zeros((n_pairs, n_episodes), dtype=bool)
-    outcome = np.zeros((n_pairs, n_episodes), dtype=np.int64)
-    returns = np.zeros((n_pairs, n_episodes, 2), dtype=np.float64)
-    max_iterations = int(getattr(games[0], "max_steps", 1000)) + 1
-    for _ in range(max_iterations):
-        if finished.all():
-            break
-        stacked = {
-            key: np.concatenate([obs[key][:, seat] for seat in (0, 1) for obs in observations])
-            for key in observations[0]
-        }
-        actions, state = bank.act(stacked, ids, state, starts, deterministic=deterministic)
-        starts[:] = False
-        seat0 = actions[:rows].reshape(n_pairs, n_episodes, 2)
-        seat1 = actions[rows:].reshape(n_pairs, n_episodes, 2)
-        for p, game in enumerate(games):
-            obs, rewards, terminated, info = game.step(np.stack([seat0[p], seat1[p]], axis=1))
-            observations[p] = obs
-            live = ~finished[p]
-            returns[p][live] += np.asarray(rewards)[live]
-            ended = np.asarray(terminated, dtype=bool) & live
-            success[p][ended] = np.asarray(info["success"])[ended]
-            outcome[p][ended] = np.asarray(info["outcome"])[ended]
-            finished[p] |= ended
-    if not finished.all():  # pragma: no cover - the games end every episode at T_max
-        raise RuntimeError(f"{(~finished).sum()} evaluation episodes did not end within {max_iterations} steps")
-
-    sr_ordered = success.mean(axis=1).reshape(n_agents, n_agents)
-    sr = 0.5 * (sr_ordered + sr_ordered.T)
-    cross = pairs[:, 0] != pairs[:, 1]
+    result = pair_matrix(bank, n_agents, resolve_game_name(env_id), dict(env_kwargs or {}), int(n_episodes),
+                         seed=seed, score_split=score_split, deterministic=deterministic, record=())
+    sr = result.sr_symmetric
+    cross = result.agent_i != result.agent_j if n_agents > 1 else np.ones(len(result.log), dtype=bool)
     self_sr = float(np.mean(np.diag(sr)))
     cross_sr = float(sr[~np.eye(n_agents, dtype=bool)].mean()) if n_agents > 1 else float("nan")
-    codes = outcome[cross] if n_agents > 1 else outcome
-    shares = {name: float(np.mean(codes == k)) for k, name in enumerate(outcome_names) if name != "none"}
+    codes = result.log.outcome[cross]
+    shares = {name: float(np.mean(codes == k)) for k, name in enumerate(OUTCOMES) if name != "none"}
     return {
         "sr": sr,
-        "sr_ordered": sr_ordered,
+        "sr_ordered": result.sr,
         "self_sr": self_sr,
         "cross_sr": cross_sr,
         "ic": self_sr / cross_sr if cross_sr and np.isfinite(cross_sr) else float("nan"),
-        "mean_return": float(returns[cross].mean()) if n_agents > 1 else float(returns.mean()),
+        "mean_return": float(result.log.returns[cross].mean()),
         "outcome_shares": shares,
-        "n_episodes": n_episodes,
+        "n_episodes": int(n_episodes),
     }
 
 

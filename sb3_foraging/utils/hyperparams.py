@@ -39,7 +39,7 @@ __all__ = [
 ]
 
 #: Keys that may hold a ``lin_<x>`` schedule string.
-SCHEDULE_KEYS = ("learning_rate", "clip_range", "clip_range_vf")
+SCHEDULE_KEYS = ("learning_rate", "clip_range", "clip_range_vf", "action_ent_coef", "message_ent_coef")
 #: Keys that are not algorithm constructor arguments.
 SPECIAL_KEYS = ("n_timesteps", "n_envs", "policy", "env_kwargs", "turn_timesteps")
 

@@ -119,8 +119,8 @@ def test_topsim_report_of_the_scripted_language(dialect_matrix):
 def test_item_attributes():
     sem = {"seen_item": np.array([[0, 1], [1, 0]]), "item_cells": np.array([[[0, 2], [4, 1]], [[0, 3], [4, 0]]]),
            "scores": np.array([[249, 24], [50, 100]]), "spawn_times": np.array([[1, 4], [2, 3]])}
-    a = ev.item_attributes(sem, 0, "ScoreG")
-    assert a["score_bin"].tolist() == [9, 4] and a["row"].tolist() == [0, 4] and a["col"].tolist() == [2, 0]
+    a = ev.item_attributes(sem, 0, "ScoreG")  # bins 1-25, ..., 76-100, ..., 226-250
+    assert a["score_bin"].tolist() == [9, 3] and a["row"].tolist() == [0, 4] and a["col"].tolist() == [2, 0]
     b = ev.item_attributes(sem, np.array([1, 1]), "TemporalG")
     assert list(b) == ["spawn_time", "row", "col"] and b["spawn_time"].tolist() == [4, 2]
     with pytest.raises(ValueError, match="game"):

@@ -108,9 +108,11 @@ def test_xpsp_self_partner_uses_the_turn_start_snapshot():
 
 
 class _MoveUpBank(FakeBank):
-    def act(self, obs, policy_ids, state, episode_starts, deterministic=False):
+    def act(self, obs, policy_ids, state, episode_starts, deterministic=False, return_embeddings=False):
         actions, state = super().act(obs, policy_ids, state, episode_starts, deterministic)
         actions[:, 0] = 0  # up: never picks anything up
+        if return_embeddings:
+            return actions, state, np.zeros((len(actions), 16), np.float32)
         return actions, state
 
 
