@@ -17,7 +17,7 @@ from sb3_foraging.population.callbacks import (
 )
 from sb3_foraging.population.driver import TurnDriver, make_logger
 from sb3_foraging.population.manifest import PopulationManifest
-from sb3_foraging.population.networks import NETWORKS, make_network, neighbours, shortest_path_lengths
+from sb3_foraging.population.networks import NETWORKS, make_network, neighbours
 from sb3_foraging.population.sampling import REGIMES, PartnerSampler
 from sb3_foraging.population.vec_env import PartnerVecEnv
 
@@ -38,5 +38,4 @@ __all__ = [
     "make_logger",
     "make_network",
     "neighbours",
-    "shortest_path_lengths",
 ]

@@ -24,12 +24,11 @@ For N = 2 every network is the single edge (0, 1).
 
 from __future__ import annotations
 
-from collections import deque
 from typing import Iterable, Optional
 
 import numpy as np
 
-__all__ = ["NETWORKS", "make_network", "neighbours", "is_connected", "shortest_path_lengths", "edges_to_list"]
+__all__ = ["NETWORKS", "make_network", "neighbours", "is_connected", "edges_to_list"]
 
 #: Network names accepted by :func:`make_network`.
 NETWORKS = ("fc", "ring", "clq", "ws", "lrc")
@@ -149,25 +148,11 @@ def neighbours(edges: Iterable, n: int) -> list[np.ndarray]:
     return [np.array(sorted(a), dtype=np.int64) for a in adjacency]
 
 
-def shortest_path_lengths(edges: Iterable, n: int) -> np.ndarray:
-    """``(n, n)`` hop distances by breadth-first search (-1 where unreachable)."""
-    nbrs = neighbours(edges, n)
-    dist = np.full((n, n), -1, dtype=np.int64)
-    for source in range(n):
-        dist[source, source] = 0
-        queue = deque([source])
-        while queue:
-            u = queue.popleft()
-            for v in nbrs[u]:
-                if dist[source, v] < 0:
-                    dist[source, v] = dist[source, u] + 1
-                    queue.append(int(v))
-    return dist
-
-
 def is_connected(edges: Iterable, n: int) -> bool:
     """Whether every agent can reach every other through ``edges``."""
-    return bool(np.all(shortest_path_lengths(edges, n)[0] >= 0))
+    from sb3_foraging.analysis.social import shortest_path_lengths
+
+    return bool(np.all(shortest_path_lengths(n, edges)[0] >= 0))
 
 
 def edges_to_list(edges: Iterable) -> list[list[int]]:

@@ -3,6 +3,8 @@
 import numpy as np
 import pytest
 
+from sb3_foraging.analysis.social import shortest_path_lengths
+
 from sb3_foraging.population.networks import (
     NETWORKS,
     _ws,
@@ -10,7 +12,6 @@ from sb3_foraging.population.networks import (
     is_connected,
     make_network,
     neighbours,
-    shortest_path_lengths,
 )
 
 
@@ -38,7 +39,7 @@ def test_ring():
     edges = make_network("ring", 15)
     assert len(edges) == 15 and (0, 14) in edges
     assert (degrees(edges, 15) == 2).all()
-    assert shortest_path_lengths(edges, 15).max() == 7
+    assert shortest_path_lengths(15, edges).max() == 7
 
 
 def test_clq_paper_triangles_for_15_and_generalisation():
