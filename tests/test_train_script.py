@@ -129,3 +129,10 @@ def test_optimize_runs_a_real_three_trial_study_and_writes_its_report(tmp_path):
     best = yaml.safe_load((out / "best_hyperparams.yml").read_text(encoding="utf-8"))
     assert "ScoreG-v0" in best and "learning_rate" in best["ScoreG-v0"]
     assert (out / "optimization_history.png").stat().st_size > 0
+
+
+def test_continuing_with_another_vocabulary_names_both_sizes(trained, capsys):
+    folder, _ = trained
+    err = run_main(["-f", str(folder / "other"), "-i", str(folder / "logs" / "ppo_lstm" / "ScoreG-v0_1"),
+                    "--env-kwargs", "vocab_size:8"], capsys)
+    assert "vocabulary mismatch: agent vocab_size=4, env vocab_size=8" in err

@@ -166,6 +166,29 @@ def _vocab_of(observation_space: spaces.Space, action_space: spaces.Space) -> in
     return None
 
 
+def check_agent_spaces(path: str | Path, observation_space: Any, action_space: Any) -> None:
+    """Raise ``ValueError`` unless the zip at ``path`` was saved for these spaces.
+
+    The message names both vocabulary sizes (the usual cause: an agent trained with
+    ``vocab_size=4`` loaded for a ``vocab_size=8`` game) and both spaces.
+    """
+    data, _, _ = load_from_zip_file(path, device="cpu", load_data=True, print_system_info=False)
+    if data is None or "observation_space" not in data or "action_space" not in data:
+        raise ValueError(f"{path} is not an SB3 agent zip (no saved spaces)")
+    saved_obs, saved_act = data["observation_space"], data["action_space"]
+    if saved_obs != observation_space or saved_act != action_space:
+        saved_vocab, env_vocab = _vocab_of(saved_obs, saved_act), _vocab_of(observation_space, action_space)
+        reason = (
+            f"vocabulary mismatch: agent vocab_size={saved_vocab}, env vocab_size={env_vocab}"
+            if saved_vocab != env_vocab
+            else f"space mismatch (agent vocab_size={saved_vocab}, env vocab_size={env_vocab})"
+        )
+        raise ValueError(
+            f"cannot load {path} for this env: {reason}; agent observation_space={saved_obs}, "
+            f"action_space={saved_act}; env observation_space={observation_space}, action_space={action_space}"
+        )
+
+
 def load_agent(
     path: str | Path,
     env: Any = None,
@@ -178,21 +201,6 @@ def load_agent(
     A mismatch raises ``ValueError`` naming both vocabulary sizes (the usual cause: an agent
     trained with ``vocab_size=4`` evaluated on a ``vocab_size=8`` game) and both spaces.
     """
-    data, _, _ = load_from_zip_file(path, device=device, load_data=True, print_system_info=False)
-    if data is None or "observation_space" not in data or "action_space" not in data:
-        raise ValueError(f"{path} is not an SB3 agent zip (no saved spaces)")
     if env is not None:
-        saved_obs, saved_act = data["observation_space"], data["action_space"]
-        env_obs, env_act = env.observation_space, env.action_space
-        if saved_obs != env_obs or saved_act != env_act:
-            saved_vocab, env_vocab = _vocab_of(saved_obs, saved_act), _vocab_of(env_obs, env_act)
-            reason = (
-                f"vocabulary mismatch: agent vocab_size={saved_vocab}, env vocab_size={env_vocab}"
-                if saved_vocab != env_vocab
-                else f"space mismatch (agent vocab_size={saved_vocab}, env vocab_size={env_vocab})"
-            )
-            raise ValueError(
-                f"cannot load {path} for this env: {reason}; agent observation_space={saved_obs}, "
-                f"action_space={saved_act}; env observation_space={env_obs}, action_space={env_act}"
-            )
+        check_agent_spaces(path, env.observation_space, env.action_space)
     return cls.load(path, env=env, device=device, **kwargs)

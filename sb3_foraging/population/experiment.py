@@ -195,8 +195,6 @@ class ExperimentConfig:
             raise ValueError(f"eval_episodes={self.eval_episodes!r} must be >= 1")
         if self.trained_agent is not None and not os.path.isdir(self.trained_agent):
             raise ValueError(f"trained_agent={self.trained_agent!r} is not a folder")
-        if self.trained_agent is not None:
-            PopulationManifest.load(self.trained_agent)
         if isinstance(self.diagnostics_samples, bool) or int(self.diagnostics_samples) != self.diagnostics_samples \
                 or self.diagnostics_samples < 0:
             raise ValueError(f"diagnostics_samples={self.diagnostics_samples!r} must be an integer >= 0")
@@ -205,10 +203,20 @@ class ExperimentConfig:
         from sb3_foraging.games import make_game
         from sb3_foraging.population.vec_env import resolve_game_name
 
-        env_kwargs = _with_schedule({**resolved.env_kwargs, **self.env_kwargs}, schedule)
+        manifest = PopulationManifest.load(self.trained_agent) if self.trained_agent is not None else None
+        base_kwargs = manifest.env_kwargs if manifest is not None else resolved.env_kwargs
+        env_kwargs = _with_schedule({**base_kwargs, **self.env_kwargs}, schedule)
         for value in (schedule.values if schedule is not None else (None,)):
             kwargs = env_kwargs if value is None else {**env_kwargs, "max_steps": value}
-            make_game(resolve_game_name(self.env_id), num_envs=1, seed=0, **kwargs)
+            game = make_game(resolve_game_name(self.env_id), num_envs=1, seed=0, **kwargs)
+        if manifest is not None:  # a zip from another vocabulary (or other spaces) fails here, clearly
+            from sb3_foraging.agents.algorithm import check_agent_spaces
+
+            for name in manifest.agent_files:
+                path = os.path.join(self.trained_agent, name)
+                if not os.path.isfile(path):
+                    raise ValueError(f"trained_agent={self.trained_agent!r} lacks {name}")
+                check_agent_spaces(path, game.observation_space, game.action_space)
         return self
 
 
