@@ -44,7 +44,7 @@ __all__ = [
     "BIAS_KWARGS",
     "positive_signalling_loss",
     "total_variation",
-    "evaluate_actions_with_biases",
+    "bias_loss",
     "pop_bias_stats",
 ]
 
@@ -156,22 +156,14 @@ def pop_bias_stats(policy: Any) -> dict[str, float]:
     return {key: total / count for key, (total, count) in stats.items() if count}
 
 
-def evaluate_actions_with_biases(policy: Any, obs: Any, actions: th.Tensor, lstm_states: Any,
-                                 episode_starts: th.Tensor) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
-    """``ForagingLstmPolicy.evaluate_actions`` with the bias losses folded into the entropy.
+def bias_loss(policy: Any, obs: Any, distribution: Any, entropies: th.Tensor, lstm_states: Any,
+              episode_starts: th.Tensor) -> th.Tensor:
+    """Per-sample bias loss of ``policy.biases`` for one minibatch (zeros when none is active).
 
-    Values and log-probabilities are computed by the policy's own trunk (``_latents``), exactly
-    as without biases; the third output is ``weighted_entropy - bias_loss`` per sample.
+    ``ForagingLstmPolicy.evaluate_actions`` subtracts it from the weighted entropy it returns, so
+    with ``ent_coef=1`` RecurrentPPO's loss gains ``+mean(bias_loss)`` and nothing else changes.
     """
     config: BiasConfig = policy.biases
-    latent_pi, latent_vf, _ = policy._latents(obs, lstm_states.pi, episode_starts)
-    distribution = policy._get_action_dist_from_latent(latent_pi)
-    log_prob = distribution.log_prob(actions)
-    values = policy.value_net(latent_vf)
-    entropies = policy.head_entropies(distribution)
-    policy.last_entropies = entropies.detach()
-    if policy.entropy_log is not None:
-        policy.entropy_log.append(policy.last_entropies)
     bias = th.zeros_like(entropies[:, 0])
     n_actions, vocab_size = policy.head_sizes
     if config.positive_signalling_coef > 0.0:
@@ -191,4 +183,4 @@ def evaluate_actions_with_biases(policy: Any, obs: Any, actions: th.Tensor, lstm
         tv = total_variation(distribution.distribution[0].probs, silent_probs)
         bias = bias - config.positive_listening_coef * tv
         _add_stats(policy, positive_listening_tv=tv.detach().mean())
-    return values, log_prob, policy.weighted_entropy(entropies) - bias
+    return bias

@@ -36,7 +36,7 @@ from stable_baselines3.common.distributions import Distribution
 from stable_baselines3.common.type_aliases import Schedule
 from torch import nn
 
-from sb3_foraging.agents.biases import BiasConfig, evaluate_actions_with_biases
+from sb3_foraging.agents.biases import BiasConfig, bias_loss
 from sb3_foraging.agents.extractor import ForagingExtractor
 
 
@@ -242,10 +242,8 @@ class ForagingLstmPolicy(RecurrentActorCriticPolicy):
         """Values, joint log-prob and the **weighted** entropy (use with ``ent_coef=1.0``).
 
         With a communication bias active the entropy output also carries ``-bias_loss`` per sample
-        (:func:`~sb3_foraging.agents.biases.evaluate_actions_with_biases`).
+        (:func:`~sb3_foraging.agents.biases.bias_loss`).
         """
-        if self.biases.active:
-            return evaluate_actions_with_biases(self, obs, actions, lstm_states, episode_starts)
         latent_pi, latent_vf, _ = self._latents(obs, lstm_states.pi, episode_starts)
         distribution = self._get_action_dist_from_latent(latent_pi)
         log_prob = distribution.log_prob(actions)
@@ -254,7 +252,10 @@ class ForagingLstmPolicy(RecurrentActorCriticPolicy):
         self.last_entropies = entropies.detach()
         if self.entropy_log is not None:
             self.entropy_log.append(self.last_entropies)
-        return values, log_prob, self.weighted_entropy(entropies)
+        weighted = self.weighted_entropy(entropies)
+        if self.biases.active:
+            weighted = weighted - bias_loss(self, obs, distribution, entropies, lstm_states, episode_starts)
+        return values, log_prob, weighted
 
     # --------------------------------------------------------------- helpers
     def initial_state(self, n: int) -> tuple[th.Tensor, th.Tensor]:
