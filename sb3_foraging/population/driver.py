@@ -1,8 +1,10 @@
 """``TurnDriver``: trains a population of RecurrentPPO agents in turns against frozen partners.
 
-A *turn*: the :class:`PolicyBank` copies every agent's current weights (so partners, and the
-XP+SP self-snapshot, are as of the turn start), then each agent in order calls
-``model.learn(turn_timesteps, reset_num_timesteps=False)`` on its **own** env. Because SB3 keeps
+A *turn* (``driver.turn`` counts rounds over all agents): each agent in order gets fresh
+snapshots — the :class:`PolicyBank` copies every agent's current weights, so its partners (and
+its XP+SP self-snapshot) are as of the start of its turn, including what the agents before it
+learned this round — then calls ``model.learn(turn_timesteps, reset_num_timesteps=False)`` on
+its **own** env. Because SB3 keeps
 ``_last_obs``, ``_last_episode_starts`` and ``_last_lstm_states`` across ``learn`` calls with
 ``reset_num_timesteps=False``, and the env keeps its copies, seats, partners and partner LSTM
 states, every agent's episodes simply continue where its previous turn stopped: no rollout is
@@ -238,11 +240,13 @@ class TurnDriver:
             while any(m.num_timesteps < self.total_timesteps_per_agent for m in self.models):
                 if max_turns is not None and turns_here >= max_turns:
                     break
-                self.bank.refresh(self.models)
                 for i, model in enumerate(self.models):
                     remaining = self.total_timesteps_per_agent - model.num_timesteps
                     if remaining <= 0:
                         continue
+                    # each agent's turn starts from snapshots of everyone as they are now
+                    # (including the agents that learned earlier in this round, and itself for SP)
+                    self.bank.refresh(self.models)
                     start = time.perf_counter()
                     model.learn(
                         min(self.turn_timesteps, remaining),

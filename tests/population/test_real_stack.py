@@ -98,13 +98,16 @@ def test_learning_rate_follows_the_population_budget_not_the_turn():
 
 
 def test_xpsp_self_partner_uses_the_turn_start_snapshot():
+    """Snapshots are taken at each agent's turn start: agent 1 played against agent 0 as agent 0
+    was after its own turn, and against itself as it was before its turn."""
     driver, _ = build_driver(tiny_config(regime="xpsp", population_size=2))
     driver.learn(max_turns=1)
-    bank_weights = driver.bank.policies[0].state_dict()
-    live = driver.models[0].policy.state_dict()
-    assert any(not th.equal(bank_weights[k], live[k]) for k in bank_weights)  # agent 0 trained since
+    snap = [p.state_dict() for p in driver.bank.policies]
+    live = [m.policy.state_dict() for m in driver.models]
+    assert all(th.equal(snap[0][k], live[0][k]) for k in live[0])  # agent 0: refreshed before agent 1's turn
+    assert any(not th.equal(snap[1][k], live[1][k]) for k in snap[1])  # agent 1 trained since its snapshot
     driver.bank.refresh(driver.models)
-    assert all(th.equal(driver.bank.policies[0].state_dict()[k], live[k]) for k in live)
+    assert all(th.equal(driver.bank.policies[1].state_dict()[k], live[1][k]) for k in live[1])
 
 
 class _MoveUpBank(FakeBank):

@@ -113,7 +113,7 @@ def make_driver(seed=0, n_agents=2, turn_timesteps=None, **kwargs):
 def test_turns_keep_each_agents_env_and_episodes_running():
     driver, games, bank = make_driver(total_timesteps_per_agent=5 * N_ENVS * N_STEPS)
     driver.learn()
-    assert driver.turn == 5 and bank.refreshes == 5  # snapshots refreshed at every turn start
+    assert driver.turn == 5 and bank.refreshes == 5 * 2  # fresh snapshots at each agent's turn start
     assert driver.steps_per_agent == [5 * N_ENVS * N_STEPS] * 2
     for game in games:
         full = [r for r in game.reset_log if len(r) == game.num_envs and np.array_equal(r, np.arange(game.num_envs))]
