@@ -8,7 +8,6 @@ import json
 import os
 
 import numpy as np
-import pytest
 
 from sb3_foraging.analysis.report import condition_tag, evaluate_run, load_population, to_jsonable
 
