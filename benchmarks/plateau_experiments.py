@@ -245,6 +245,10 @@ def _fmt_steps(value: float) -> str:
     return "not reached" if math.isinf(value) else f"{value:.3g}"
 
 
+#: everything from this line on in the summary doc is kept when the table is regenerated
+NOTES_MARKER = "<!-- notes: kept by --summarise -->"
+
+
 def summarise(out_dir: str = RESULTS, doc: str = DOC) -> str:
     """Write the markdown summary table of all curves to ``doc``; return its text."""
     curves = load_curves(out_dir)
@@ -286,6 +290,11 @@ def summarise(out_dir: str = RESULTS, doc: str = DOC) -> str:
     if not curves:
         lines.append("| (no curves yet) | | | | | | | | |")
     text = "\n".join(lines) + "\n"
+    if os.path.isfile(doc):  # hand-written findings below the marker survive a re-summary
+        with open(doc, encoding="utf-8") as handle:
+            previous = handle.read()
+        if NOTES_MARKER in previous:
+            text += "\n" + previous[previous.index(NOTES_MARKER):]
     os.makedirs(os.path.dirname(os.path.abspath(doc)), exist_ok=True)
     with open(doc, "w", encoding="utf-8") as handle:
         handle.write(text)
