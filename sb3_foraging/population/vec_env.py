@@ -174,8 +174,9 @@ class PartnerVecEnv(VecEnv):
         self.partner_time = 0.0
         self.game_time = 0.0
         self.partner_calls = 0
-        env_id = {"ScoreG": "ScoreG-v0", "TemporalG": "TemporalG-v0", "IndividualG": "IndividualG-v0",
-                  "ScoreRG": "ScoreRG-v0"}.get(self.game_name)
+        from sb3_foraging.envs.registration import ENV_IDS
+
+        env_id = next((i for i, name in ENV_IDS.items() if name == self.game_name), None)
         self.spec = gym.spec(env_id) if env_id is not None and env_id in gym.registry else None
         super().__init__(n, self.game.observation_space, self.game.action_space)
         if bank is not None:
