@@ -77,6 +77,11 @@ SETTINGS: dict[str, dict[str, Any]] = {
     "n2_xpsp": {"description": "N=2 XP+SP", "population_size": 2, "regime": "xpsp"},
     "turn_x4": {"description": "turns of 4 rollouts per agent", "turn_rollouts": 4},
     "turn_x16": {"description": "turns of 16 rollouts per agent", "turn_rollouts": 16},
+    "partner_exp": {"description": "owners also train on their snapshots' partner-seat episodes (every env step "
+                                   "trains two agents, as in the paper's pair updates)",
+                    "hyperparams": {"partner_experience": True}},
+    "partner_exp_lr_1e-3": {"description": "partner_exp + learning rate lin_1e-3",
+                            "hyperparams": {"partner_experience": True, "learning_rate": "lin_1e-3"}},
     "pos_signalling": {"description": "positive-signalling bias 0.01 (not reward-only)",
                        "policy_kwargs": {"positive_signalling_coef": 0.01}},
     "pos_listening": {"description": "positive-listening bias 0.01 (not reward-only)",

@@ -16,7 +16,12 @@ What differs from ``RecurrentPPO`` (nothing of ``train`` is copied):
   the policy pads only inside the LSTM call, so the extractor and heads process the ~1024 real
   rows instead of ~1.5-1.7x as many (same samples, same sequence cuts; equal to the stock path
   within float rounding, tested);
-* ``num_threads`` (default ``None``: leave torch's setting; scripts choose it, see below).
+* ``num_threads`` (default ``None``: leave torch's setting; scripts choose it, see below);
+* ``partner_experience`` (default False): each ``train()`` also uses the complete episodes this
+  agent's frozen snapshots played as other learners' partners since its last update (on-policy:
+  same weights), fetched through ``partner_experience_source`` (the population driver sets it;
+  see :mod:`sb3_foraging.population.experience`). Their minibatches follow the rollout's own in
+  each epoch of the stock ``train()``.
 
 Saved zips are ordinary ``RecurrentPPO`` zips: ``RecurrentPPO.load(path)`` works (the policy class
 is pickled by reference to ``sb3_foraging.agents.policy``).
@@ -36,7 +41,7 @@ from sb3_contrib.common.recurrent.buffers import RecurrentDictRolloutBuffer
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.save_util import load_from_zip_file
 
-from sb3_foraging.agents.buffer import FastRecurrentDictRolloutBuffer
+from sb3_foraging.agents.buffer import FastRecurrentDictRolloutBuffer, experience_buffer
 from sb3_foraging.agents.policy import ForagingLstmPolicy
 
 Coef = float | Callable[[float], float] | None
@@ -58,6 +63,8 @@ class ForagingRPPO(RecurrentPPO):
         (OpenMP threads spin-wait), and the thread count can change float rounding.
     :param compact_minibatches: train on unpadded minibatches (needs ``ForagingLstmPolicy``; the
         LSTM still runs on the padded layout, extractor / heads / losses on real rows only).
+    :param partner_experience: also train on this agent's partner-seat episodes (see module
+        docstring); needs a ``ForagingLstmPolicy`` and a driver that records them.
     Other arguments are ``RecurrentPPO``'s; with a ``ForagingLstmPolicy`` ``ent_coef`` must be 1.0
     (the default; with any other recurrent policy it defaults to RecurrentPPO's 0.0).
     """
@@ -77,6 +84,7 @@ class ForagingRPPO(RecurrentPPO):
         message_ent_coef: Coef = None,
         num_threads: int | None = None,
         compact_minibatches: bool = True,
+        partner_experience: bool = False,
         **kwargs: Any,
     ) -> None:
         policy_class = self.policy_aliases.get(policy, policy) if isinstance(policy, str) else policy
@@ -101,6 +109,11 @@ class ForagingRPPO(RecurrentPPO):
         self.action_ent_coef = action_ent_coef
         self.message_ent_coef = message_ent_coef
         self.compact_minibatches = bool(compact_minibatches)
+        if partner_experience and not foraging_policy:
+            raise ValueError("partner_experience=True needs a ForagingLstmPolicy")
+        self.partner_experience = bool(partner_experience)
+        #: ``f(version) -> rows or None``: this agent's partner episodes played with weights ``version``
+        self.partner_experience_source: Callable[[int], dict | None] | None = None
         super().__init__(policy, env, ent_coef=ent_coef, **kwargs)
 
     def _setup_model(self) -> None:
@@ -133,9 +146,28 @@ class ForagingRPPO(RecurrentPPO):
             if value is not None and hasattr(self.policy, name):
                 setattr(self.policy, name, float(value(self._current_progress_remaining) if callable(value) else value))
 
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "partner_experience_source"]
+
+    def _attach_partner_experience(self) -> int:
+        """Hang this agent's partner episodes under the rollout buffer; returns their row count."""
+        source = getattr(self, "partner_experience_source", None)
+        if not getattr(self, "partner_experience", False) or source is None:
+            return 0
+        data = source(int(self._n_updates))
+        if data is None or len(data["rewards"]) == 0:
+            return 0
+        lstm = self.policy.lstm_actor
+        self.rollout_buffer.extra = experience_buffer(
+            data, self.observation_space, self.action_space, lstm.num_layers, lstm.hidden_size, self.device,
+            self.gamma, self.gae_lambda,
+        )
+        return int(len(data["rewards"]))
+
     def train(self) -> None:
-        """Stock ``RecurrentPPO.train`` plus per-head entropy logging over real (unpadded) rows."""
+        """Stock ``RecurrentPPO.train`` plus partner experience and per-head entropy logging."""
         self._apply_entropy_schedules()
+        extra_rows = self._attach_partner_experience()
         policy, buffer = self.policy, self.rollout_buffer
         record = isinstance(policy, ForagingLstmPolicy) and isinstance(buffer, FastRecurrentDictRolloutBuffer)
         if record:
@@ -147,6 +179,10 @@ class ForagingRPPO(RecurrentPPO):
         finally:
             if record:
                 policy.entropy_log, buffer.mask_log = None, None
+            if isinstance(buffer, FastRecurrentDictRolloutBuffer):
+                buffer.extra = None
+        if getattr(self, "partner_experience", False):
+            self.logger.record("train/partner_experience_rows", extra_rows)
         if record and entropies and len(entropies) == len(masks):
             weights = th.cat(masks)
             sums = (th.cat(entropies) * weights[:, None]).sum(dim=0) / weights.sum()

@@ -6,7 +6,10 @@ rows that use it (index-select, forward, scatter back) and samples all rows at o
 environment instead costs ~100x more (measured in ``benchmarks/bench_policy.py``).
 
 Copies are refreshed in place (``load_state_dict`` into the existing tensors, no re-allocation),
-never trained (``requires_grad=False``, eval mode, ``torch.no_grad``).
+never trained (``requires_grad=False``, eval mode, ``torch.no_grad``). ``versions[slot]`` names the
+weights a slot holds: the source model's update counter (``_n_updates``) when refreshed from a
+model, so experience a partner gathered can later be matched to the learner it came from
+(:mod:`sb3_foraging.population.experience`).
 """
 
 from __future__ import annotations
@@ -87,8 +90,10 @@ class PolicyBank:
         self.n_messages = int(self.observation_space["message"].n)
         self.embed_dim = template.features_extractor.embed_dim
         self.generator = th.Generator(device=self.device)
+        #: per slot: the update counter of the model the weights came from (-1: refreshed from a policy)
+        self.versions = np.full(len(self.policies), -1, dtype=np.int64)
         self.seed(seed)
-        self.refresh(sources)
+        self.refresh(policies)
 
     @property
     def n_policies(self) -> int:
@@ -121,6 +126,7 @@ class PolicyBank:
             if not 0 <= int(slot) < self.n_policies:
                 raise ValueError(f"bank slot {slot} out of range [0, {self.n_policies})")
             self.policies[int(slot)].load_state_dict(_as_policy(source).state_dict())
+            self.versions[int(slot)] = int(getattr(source, "_n_updates", -1))
 
     def initial_state(self, n: int) -> State:
         """Zero LSTM state ``(n_layers, n, hidden)``."""
@@ -154,7 +160,8 @@ class PolicyBank:
         episode_starts: np.ndarray,
         deterministic: bool = False,
         return_embeddings: bool = False,
-    ) -> tuple[np.ndarray, State] | tuple[np.ndarray, State, np.ndarray]:
+        return_extras: bool = False,
+    ) -> tuple:
         """Actions for M rows, each from its own policy.
 
         :param obs: dict of NumPy arrays with leading dim M (one seat's observations).
@@ -163,7 +170,10 @@ class PolicyBank:
         :param episode_starts: ``(M,)`` bool; those rows start from a zero state.
         :param deterministic: argmax per head instead of sampling.
         :param return_embeddings: also return the received-message embeddings ``(M, embed_dim)``.
-        :return: actions ``(M, 2)`` int64 NumPy, new state, [embeddings float32 NumPy].
+        :param return_extras: also return each row's joint log-probability of its action and its
+            value estimate (float32 ``(M,)`` each), what a rollout buffer stores for PPO.
+        :return: actions ``(M, 2)`` int64 NumPy, new state, [embeddings float32 NumPy],
+            [log-probabilities, values].
         """
         tensors = self._preprocess(obs)
         n_rows = tensors["grid"].shape[0]
@@ -182,13 +192,18 @@ class PolicyBank:
         if starts.shape[0] != n_rows:
             raise ValueError(f"episode_starts has {starts.shape[0]} rows, obs has {n_rows}")
         if n_rows == 0:
-            empty = np.empty((0, 2), dtype=np.int64)
-            return (empty, (h, c), np.empty((0, self.embed_dim), np.float32)) if return_embeddings else (empty, (h, c))
+            out: tuple = (np.empty((0, 2), dtype=np.int64), (h, c))
+            if return_embeddings:
+                out += (np.empty((0, self.embed_dim), np.float32),)
+            if return_extras:
+                out += (np.empty(0, np.float32), np.empty(0, np.float32))
+            return out
         keep = 1.0 - th.as_tensor(starts, dtype=th.float32, device=self.device).reshape(1, -1, 1)
         h, c = h * keep, c * keep
         logits = th.empty((n_rows, sum(self.head_sizes)), device=self.device)
         new_h, new_c = th.empty_like(h), th.empty_like(c)
         embeddings = th.empty((n_rows, self.embed_dim), device=self.device) if return_embeddings else None
+        values = th.empty(n_rows, device=self.device) if return_extras else None
         for slot in np.unique(ids):
             policy = self.policies[int(slot)]
             if (ids == slot).all():
@@ -202,21 +217,32 @@ class PolicyBank:
             features, embedding = policy.features_extractor.forward_with_embedding(part)
             output, (h_k, c_k) = _lstm_step(policy.lstm_actor, features, h_k, c_k)
             logits_k = policy.action_net(policy.mlp_extractor.forward_actor(output))
+            values_k = policy.value_net(policy.mlp_extractor.forward_critic(output)).reshape(-1) if return_extras else None
             if rows is None:
                 logits, new_h, new_c = logits_k, h_k, c_k
                 if embeddings is not None:
                     embeddings = embedding
+                if values is not None:
+                    values = values_k
             else:
                 logits[rows], new_h[:, rows], new_c[:, rows] = logits_k, h_k, c_k
                 if embeddings is not None:
                     embeddings[rows] = embedding
+                if values is not None:
+                    values[rows] = values_k
         actions = np.empty((n_rows, 2), dtype=np.int64)
+        log_prob = th.zeros(n_rows, device=self.device) if return_extras else None
         for head, head_logits in enumerate(th.split(logits, list(self.head_sizes), dim=1)):
             if deterministic:
                 choice = head_logits.argmax(dim=1)
             else:
                 choice = th.multinomial(th.softmax(head_logits, dim=1), 1, generator=self.generator).reshape(-1)
             actions[:, head] = choice.cpu().numpy()
+            if log_prob is not None:
+                log_prob += th.log_softmax(head_logits, dim=1).gather(1, choice.reshape(-1, 1)).reshape(-1)
+        out = (actions, (new_h, new_c))
         if return_embeddings:
-            return actions, (new_h, new_c), embeddings.cpu().numpy()
-        return actions, (new_h, new_c)
+            out += (embeddings.cpu().numpy(),)
+        if return_extras:
+            out += (log_prob.cpu().numpy().astype(np.float32), values.cpu().numpy().astype(np.float32))
+        return out

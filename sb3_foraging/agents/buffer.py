@@ -74,13 +74,19 @@ class FastRecurrentDictRolloutBuffer(RecurrentDictRolloutBuffer):
 
     While ``mask_log`` is a list, every yielded minibatch's mask is appended to it (``ForagingRPPO``
     uses it to average the per-head entropies over real rows only).
+
+    ``extra``: another filled buffer (the partner experience ``ForagingRPPO`` builds, see
+    :func:`experience_buffer`) whose minibatches ``get`` yields after this buffer's own, so one
+    stock ``train()`` epoch covers both; ``reset`` drops it.
     """
 
     mask_log: list[th.Tensor] | None = None
     compact: bool = False
+    extra: "FastRecurrentDictRolloutBuffer | None" = None
 
     def reset(self) -> None:
         super().reset()
+        self.extra = None
         self._torch: dict[str, th.Tensor] = {}
         self._torch_obs: dict[str, th.Tensor] = {}
 
@@ -120,6 +126,9 @@ class FastRecurrentDictRolloutBuffer(RecurrentDictRolloutBuffer):
             batch_inds = indices[start_idx : start_idx + batch_size]
             yield self._get_samples_from_flags(batch_inds, episode_starts[batch_inds])
             start_idx += batch_size
+        if self.extra is not None:
+            self.extra.compact, self.extra.mask_log = self.compact, self.mask_log
+            yield from self.extra.get(batch_size)
 
     def _get_samples(self, batch_inds: np.ndarray, env_change: np.ndarray, env=None) -> RecurrentDictRolloutBufferSamples:  # type: ignore[override]
         """Stock signature (``env_change`` float flags per flattened row), vectorised body."""
@@ -168,3 +177,40 @@ class FastRecurrentDictRolloutBuffer(RecurrentDictRolloutBuffer):
         if self.mask_log is not None:
             self.mask_log.append(samples.mask)
         return samples
+
+
+def experience_buffer(
+    data: dict,
+    observation_space,
+    action_space,
+    n_layers: int,
+    hidden_size: int,
+    device: th.device | str,
+    gamma: float,
+    gae_lambda: float,
+) -> FastRecurrentDictRolloutBuffer:
+    """A filled one-column buffer of complete episodes (partner experience) with GAE computed.
+
+    :param data: flat rows in time order as :func:`sb3_foraging.population.experience.gather_partner_experience`
+        returns them (``obs`` dict, ``actions``, ``log_probs``, ``values``, ``rewards``,
+        ``episode_starts``, ``hidden`` / ``cell`` ``(rows, n_layers, hidden)``). Every episode is
+        complete, so the last row ends one and nothing is bootstrapped.
+    """
+    rows = int(len(data["rewards"]))
+    shape = (rows, n_layers, 1, hidden_size)
+    buffer = FastRecurrentDictRolloutBuffer(rows, observation_space, action_space, shape, device,
+                                            gamma=gamma, gae_lambda=gae_lambda, n_envs=1)
+    for key, array in buffer.observations.items():
+        array[:, 0] = np.asarray(data["obs"][key], dtype=array.dtype).reshape(array.shape[0], *array.shape[2:])
+    buffer.actions[:, 0] = np.asarray(data["actions"]).reshape(rows, -1)
+    buffer.rewards[:, 0] = data["rewards"]
+    buffer.episode_starts[:, 0] = data["episode_starts"]
+    buffer.values[:, 0] = data["values"]
+    buffer.log_probs[:, 0] = data["log_probs"]
+    for kind in ("hidden", "cell"):
+        states = np.asarray(data[kind], dtype=np.float32).reshape(rows, n_layers, hidden_size)
+        buffer.__dict__[f"{kind}_states_pi"][:, :, 0] = states
+        buffer.__dict__[f"{kind}_states_vf"][:, :, 0] = states
+    buffer.pos, buffer.full = rows, True
+    buffer.compute_returns_and_advantage(th.zeros(1), np.ones(1, dtype=np.float32))
+    return buffer

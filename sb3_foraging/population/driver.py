@@ -11,7 +11,10 @@ states, every agent's episodes simply continue where its previous turn stopped: 
 cut or corrupted by the turn structure. ``learn`` collects whole rollouts, so a turn is rounded up
 to whole rollouts (default: one rollout, ``n_steps * n_envs``).
 
-Each agent learns only on its seat's transitions (the env returns only the learner seat), with
+Each agent learns on its seat's transitions (the env returns only the learner seat) and, when its
+model has ``partner_experience=True``, also on the complete episodes its frozen snapshots played
+in the other agents' envs since its last update (recorded by the envs, popped at its ``train()``:
+the same weights, so on-policy; :mod:`sb3_foraging.population.experience`). Each agent has
 its own logger set once (``set_logger``) so that ``learn`` does not rebuild writers every turn.
 The learning-rate / clip schedules follow the agent's whole budget through
 ``ForagingRPPO.progress_total_timesteps``.
@@ -23,6 +26,7 @@ step counts intact.
 
 from __future__ import annotations
 
+import functools
 import os
 import sys
 import time
@@ -33,6 +37,7 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.logger import CSVOutputFormat, HumanOutputFormat, Logger, TensorBoardOutputFormat
 
 from sb3_foraging.population.callbacks import PopulationSamplingCallback, RolloutTimingCallback, TurnCallback
+from sb3_foraging.population.experience import gather_partner_experience
 from sb3_foraging.population.manifest import PopulationManifest, agent_filename
 from sb3_foraging.population.sampling import PartnerSampler
 from sb3_foraging.utils.io import atomic_save_model
@@ -160,6 +165,12 @@ class TurnDriver:
             raise ValueError(f"got {len(loggers)} loggers for {n} models")
         for model, agent_logger in zip(self.models, loggers):
             model.set_logger(agent_logger)
+        #: partner-seat recorders (one per env) when any model trains on partner experience
+        self.partner_recorders: list[Any] = []
+        if any(getattr(m, "partner_experience", False) for m in self.models):
+            self.partner_recorders = [vec.record_partner_experience() for vec in self.vec_envs]
+            for i, model in enumerate(self.models):
+                model.partner_experience_source = functools.partial(self._partner_experience, i)
         self.turn = int(manifest.turns) if manifest is not None else 0
         self.learn_time = np.zeros(n)
         self._wall_time_before = float(manifest.wall_time_s) if manifest is not None else 0.0
@@ -216,6 +227,10 @@ class TurnDriver:
         }
 
     # ------------------------------------------------------------------ training
+    def _partner_experience(self, agent: int, version: int) -> Optional[dict]:
+        """Agent ``agent``'s partner-seat episodes played with weights ``version`` (popped)."""
+        return gather_partner_experience(self.partner_recorders, agent, version)
+
     def _set_progress_budget(self, total: int) -> None:
         for model in self.models:
             if hasattr(model, "progress_total_timesteps"):
@@ -255,6 +270,8 @@ class TurnDriver:
                         log_interval=1,
                     )
                     self.learn_time[i] += time.perf_counter() - start
+                    if self.partner_recorders and not getattr(model, "partner_experience", False):
+                        self._partner_experience(i, version=-2)  # not used by this agent: drop it
                 self.turn += 1
                 turns_here += 1
                 if self.verbose >= 2:

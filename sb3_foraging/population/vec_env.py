@@ -11,7 +11,10 @@ episode start). Per step:
 2. learner and partner actions are scattered into the joint ``(B, 2, 2)`` array with NumPy;
 3. ``game.step``; the learner seat's observations and rewards are returned, so the learner's
    rollout buffer only ever holds its own seat's transitions;
-4. finished copies get ``terminal_observation`` (learner seat), ``TimeLimit.truncated=False`` (T_max
+4. with :meth:`record_partner_experience` on, the partner seat's transitions go to a
+   :class:`~sb3_foraging.population.experience.PartnerExperienceRecorder` (see there: they are
+   on-policy data for the partner's owner);
+5. finished copies get ``terminal_observation`` (learner seat), ``TimeLimit.truncated=False`` (T_max
    is a rule of the game: a terminal failure, nothing to bootstrap), ``is_success`` (SB3's success
    rate), ``success``, ``outcome``, ``bumps`` (episode total, both seats), ``episode_steps``,
    ``partner_id`` and ``seat``; then ``game.reset(mask)`` and a new seat.
@@ -170,6 +173,8 @@ class PartnerVecEnv(VecEnv):
         self._views = [CopyView(self, i) for i in range(n)]
         self.bank = None
         self._partner_state = None
+        #: records the partner seat's transitions when set (see record_partner_experience)
+        self.partner_recorder = None
         #: cumulative seconds in partner inference (``bank.act``) and in ``game.step``/``reset``
         self.partner_time = 0.0
         self.game_time = 0.0
@@ -192,6 +197,20 @@ class PartnerVecEnv(VecEnv):
         self.bank = bank
         self._partner_state = bank.initial_state(self.num_envs)
         self._partner_starts[:] = True
+
+    def record_partner_experience(self) -> Any:
+        """Start recording the partner seat's transitions; returns the recorder.
+
+        Only sampled partner actions are on-policy for their owners, so deterministic partners
+        cannot be recorded.
+        """
+        from sb3_foraging.population.experience import PartnerExperienceRecorder
+
+        if self.partner_deterministic:
+            raise ValueError("partner experience needs sampled partner actions: this env has partner_deterministic=True")
+        if self.partner_recorder is None:
+            self.partner_recorder = PartnerExperienceRecorder(self.num_envs)
+        return self.partner_recorder
 
     def assign_partners(self, env_indices: Iterable[int], ids: Iterable[int]) -> None:
         """Set the partner of copies ``env_indices`` to population ids ``ids``.
@@ -250,10 +269,18 @@ class PartnerVecEnv(VecEnv):
 
         start = time.perf_counter()
         partner_obs = {key: value[ar, partner_seats] for key, value in self._obs.items()}
-        partner_actions, self._partner_state = self.bank.act(
-            partner_obs, self.partner_ids, self._partner_state, self._partner_starts,
-            deterministic=self.partner_deterministic,
-        )
+        recorder = self.partner_recorder
+        if recorder is not None:
+            state_in, starts_in, ids_in = self._partner_state, self._partner_starts.copy(), self.partner_ids.copy()
+            versions = self.bank.versions.copy()
+            partner_actions, self._partner_state, log_probs, values = self.bank.act(
+                partner_obs, self.partner_ids, self._partner_state, self._partner_starts, return_extras=True,
+            )
+        else:
+            partner_actions, self._partner_state = self.bank.act(
+                partner_obs, self.partner_ids, self._partner_state, self._partner_starts,
+                deterministic=self.partner_deterministic,
+            )
         self.partner_calls += 1
         self._partner_starts[:] = False
         mid = time.perf_counter()
@@ -267,6 +294,9 @@ class PartnerVecEnv(VecEnv):
         learner_obs = self._learner_obs(obs)
         learner_rewards = np.asarray(rewards)[ar, seats].astype(np.float32)
         dones = np.asarray(terminated, dtype=bool).copy()
+        if recorder is not None:
+            recorder.record(partner_obs, partner_actions, log_probs, values, state_in, starts_in, ids_in, versions,
+                            np.asarray(rewards)[ar, partner_seats], dones)
         infos: list[dict] = [{} for _ in range(self.num_envs)]
         if dones.any():
             done_idx = np.flatnonzero(dones)
