@@ -31,6 +31,8 @@ def main(argv=None) -> dict:
     parser.add_argument("--threads", type=int, default=2, help="torch.set_num_threads")
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--partner-experience", action="store_true",
+                        help="owners also train on their snapshots' partner episodes (partner_experience=True)")
     args = parser.parse_args(argv)
 
     import torch
@@ -40,6 +42,8 @@ def main(argv=None) -> dict:
 
     entry, where = load_entry(args.env, entry=args.conf_entry)
     entry.update(n_envs=args.n_envs, n_steps=args.n_steps, batch_size=min(args.batch_size, args.n_envs * args.n_steps))
+    if args.partner_experience:
+        entry["partner_experience"] = True
     cfg = ExperimentConfig(env_id=args.env, hyperparams=entry, hyperparams_source=where,
                            population_size=args.agents, regime=args.regime, network=args.network, seed=args.seed,
                            n_timesteps=10**9, device=args.device, verbose=0)
@@ -64,7 +68,7 @@ def main(argv=None) -> dict:
         "other_s": wall - split["learn"],
     }
     print(f"{args.agents} agents, {args.env} {args.regime}/{args.network}, {args.n_envs} envs x {args.n_steps} steps, "
-          f"torch threads {args.threads}, device {args.device}")
+          f"torch threads {args.threads}, device {args.device}, partner experience {args.partner_experience}")
     print(f"{steps} env steps in {wall:.2f} s: {result['steps_per_s']:.0f} env steps/s")
     print(f"  rollout  {split['rollout']:7.2f} s ({100 * split['rollout'] / wall:4.1f} %)"
           f"  of which partner inference {split['partner']:.2f} s, game core {split['game']:.2f} s")

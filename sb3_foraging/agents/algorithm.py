@@ -155,7 +155,7 @@ class ForagingRPPO(RecurrentPPO):
         if not getattr(self, "partner_experience", False) or source is None:
             return 0
         data = source(int(self._n_updates))
-        if data is None or len(data["rewards"]) == 0:
+        if data is None or len(data["rewards"]) < 2:  # a 1-row minibatch has no advantage std
             return 0
         lstm = self.policy.lstm_actor
         self.rollout_buffer.extra = experience_buffer(

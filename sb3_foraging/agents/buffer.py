@@ -50,6 +50,17 @@ def padded_layout(seq_start: np.ndarray) -> tuple[np.ndarray, np.ndarray, int, i
     return heads, seq_id * max_len + offset, n_seq, max_len
 
 
+def balanced_batch_size(rows: int, batch_size: int | None) -> int:
+    """Minibatch size splitting ``rows`` into ``round(rows / batch_size)`` near-equal parts.
+
+    A buffer whose size is not a multiple of ``batch_size`` (partner experience) would otherwise
+    end in a short tail minibatch, down to one row, whose advantage std is NaN.
+    """
+    if not batch_size or rows <= batch_size:
+        return rows
+    return -(-rows // max(1, round(rows / batch_size)))
+
+
 class SequenceLayout(NamedTuple):
     """Where the rows of a compact minibatch sit in the padded ``(n_seq, max_len)`` LSTM layout."""
 
@@ -128,7 +139,7 @@ class FastRecurrentDictRolloutBuffer(RecurrentDictRolloutBuffer):
             start_idx += batch_size
         if self.extra is not None:
             self.extra.compact, self.extra.mask_log = self.compact, self.mask_log
-            yield from self.extra.get(batch_size)
+            yield from self.extra.get(balanced_batch_size(self.extra.buffer_size * self.extra.n_envs, batch_size))
 
     def _get_samples(self, batch_inds: np.ndarray, env_change: np.ndarray, env=None) -> RecurrentDictRolloutBufferSamples:  # type: ignore[override]
         """Stock signature (``env_change`` float flags per flattened row), vectorised body."""

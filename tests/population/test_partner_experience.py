@@ -146,3 +146,12 @@ def test_deterministic_partners_cannot_be_recorded():
     env = PartnerVecEnv("ScoreG", num_envs=2, partner_deterministic=True)
     with pytest.raises(ValueError, match="partner_deterministic=True"):
         env.record_partner_experience()
+
+
+def test_partner_minibatches_have_no_short_tail():
+    from sb3_foraging.agents.buffer import balanced_batch_size
+
+    for rows, batch in [(1025, 1024), (1500, 1024), (1600, 1024), (3073, 1024), (10, 1024), (2049, 1024)]:
+        size = balanced_batch_size(rows, batch)
+        parts = [min(size, rows - start) for start in range(0, rows, size)]
+        assert sum(parts) == rows and min(parts) >= min(rows, batch // 2), (rows, parts)
