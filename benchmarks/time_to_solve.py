@@ -10,6 +10,7 @@ Prints the curve (env steps, wall seconds, Cross-SR, Self-SR) and writes it as C
     python benchmarks/time_to_solve.py [--budget 3e7] [--eval-every 100000] [--seed 0]
         [--conf-entry ScoreG-v0-paper] [-params learning_rate:lin_1e-3] [--threads 2]
         [--log-path logs/tts]   # also keep the population (resumable with train.py -i)
+        [--max-wall-s 2700]     # also stop at the issue's 45-minute limit
 """
 
 from __future__ import annotations
@@ -41,6 +42,8 @@ def main(argv=None) -> list:
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--log-path", default=None, help="save the population here")
     parser.add_argument("--out", default=None, help="CSV path of the curve")
+    parser.add_argument("--max-wall-s", type=float, default=None,
+                        help="also stop after this many training seconds (the issue's 45 min: 2700)")
     args = parser.parse_args(argv)
 
     import torch
@@ -73,7 +76,7 @@ def main(argv=None) -> list:
                       f" {row.get('share_wrong_item', 0):>8.3f} {row.get('share_timeout', 0):>8.3f}", flush=True)
                 self.printed += 1
             write(curve.history)
-            return True
+            return not (args.max_wall_s and drv.wall_time >= args.max_wall_s)
 
     def write(rows):
         if rows:
@@ -83,7 +86,12 @@ def main(argv=None) -> list:
                 writer.writerows(rows)
 
     printer = Printer()
-    driver.turn_callbacks = [curve, printer]
+    # evaluation and printer after the diagnostics, before a T_max curriculum (which sets the next turn)
+    from sb3_foraging.population.curriculum import MaxStepsCurriculumCallback
+
+    callbacks = list(driver.turn_callbacks)
+    at = next((i for i, cb in enumerate(callbacks) if isinstance(cb, MaxStepsCurriculumCallback)), len(callbacks))
+    driver.turn_callbacks = [*callbacks[:at], curve, printer, *callbacks[at:]]
     print(f"{args.env} N={args.population_size} {args.regime}/{args.network}, seed {args.seed}, from {where}; "
           f"budget {int(args.budget)} env steps, target Cross-SR {args.target}")
     print(f"{'env_steps':>11} {'wall_s':>9} {'cross_sr':>8} {'self_sr':>8} {'wrong':>8} {'timeout':>8}")

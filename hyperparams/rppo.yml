@@ -9,9 +9,12 @@
 # - turn_timesteps (optional): env steps per agent per turn; default one rollout (n_steps * n_envs).
 #
 # The "<env>-paper" entries hold the paper's PPO values (Table of hyperparameters) and stay
-# unchanged; the plain "<env>" entries are the defaults, currently equal to the paper's values
-# apart from a training budget that fits one machine. Tuned defaults (issue 6) go into the plain
-# entries; run the paper's configuration with  --conf-entry ScoreG-v0-paper.
+# unchanged; run them with  --conf-entry ScoreG-v0-paper. The plain "<env>" entries are the
+# defaults: the paper's values, a training budget that fits one machine, and (ScoreG-v0,
+# TemporalG-v0) partner_experience: True, the fastest reward-only setting of the issue-6
+# experiments (docs/plateau.md): every agent also trains on the complete episodes its frozen
+# snapshots played as the other learners' partners, so each env step trains both seats, as the
+# paper's simultaneous pair updates do.
 
 ScoreG-v0-paper: &paper
   n_timesteps: !!float 2e8
@@ -42,10 +45,12 @@ ScoreRG-v0-paper:
 ScoreG-v0:
   <<: *paper
   n_timesteps: !!float 1e7
+  partner_experience: True
 
 TemporalG-v0:
   <<: *paper
   n_timesteps: !!float 1e7
+  partner_experience: True
 
 IndividualG-v0:
   <<: *paper
