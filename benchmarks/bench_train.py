@@ -50,7 +50,10 @@ def main(argv=None) -> dict:
     driver, _ = build_driver(cfg)
     if args.warmup:
         driver.learn(max_turns=args.warmup)
-    before, steps_before = driver.timing(), driver.total_steps
+    def partner_rows() -> int:
+        return sum(getattr(m, "partner_experience_rows", 0) for m in driver.models)
+
+    before, steps_before, rows_before = driver.timing(), driver.total_steps, partner_rows()
     start = time.perf_counter()
     driver.learn(max_turns=args.turns)
     wall = time.perf_counter() - start
@@ -74,6 +77,10 @@ def main(argv=None) -> dict:
           f"  of which partner inference {split['partner']:.2f} s, game core {split['game']:.2f} s")
     print(f"  train    {split['train']:7.2f} s ({100 * split['train'] / wall:4.1f} %)")
     print(f"  other    {result['other_s']:7.2f} s (bank refresh, driver)")
+    if args.partner_experience:
+        result["partner_rows"] = partner_rows() - rows_before
+        print(f"  partner-experience rows trained on: {result['partner_rows']} "
+              f"({result['partner_rows'] / steps:.2f} per own env step)")
     driver.close()
     return result
 

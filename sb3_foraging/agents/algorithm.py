@@ -112,6 +112,8 @@ class ForagingRPPO(RecurrentPPO):
         if partner_experience and not foraging_policy:
             raise ValueError("partner_experience=True needs a ForagingLstmPolicy")
         self.partner_experience = bool(partner_experience)
+        #: partner-experience rows trained on so far (own rollout rows are num_timesteps)
+        self.partner_experience_rows = 0
         #: ``f(version) -> rows or None``: this agent's partner episodes played with weights ``version``
         self.partner_experience_source: Callable[[int], dict | None] | None = None
         super().__init__(policy, env, ent_coef=ent_coef, **kwargs)
@@ -182,6 +184,7 @@ class ForagingRPPO(RecurrentPPO):
             if isinstance(buffer, FastRecurrentDictRolloutBuffer):
                 buffer.extra = None
         if getattr(self, "partner_experience", False):
+            self.partner_experience_rows = getattr(self, "partner_experience_rows", 0) + extra_rows
             self.logger.record("train/partner_experience_rows", extra_rows)
         if record and entropies and len(entropies) == len(masks):
             weights = th.cat(masks)
