@@ -90,8 +90,9 @@ class PolicyBank:
         self.n_messages = int(self.observation_space["message"].n)
         self.embed_dim = template.features_extractor.embed_dim
         self.generator = th.Generator(device=self.device)
-        #: per slot: the update counter of the model the weights came from (-1: refreshed from a policy)
+        #: per slot: the update counter of the model the weights came from (negative: from a bare policy)
         self.versions = np.full(len(self.policies), -1, dtype=np.int64)
+        self._anonymous_refreshes = 0
         self.seed(seed)
         self.refresh(policies)
 
@@ -126,7 +127,11 @@ class PolicyBank:
             if not 0 <= int(slot) < self.n_policies:
                 raise ValueError(f"bank slot {slot} out of range [0, {self.n_policies})")
             self.policies[int(slot)].load_state_dict(_as_policy(source).state_dict())
-            self.versions[int(slot)] = int(getattr(source, "_n_updates", -1))
+            if hasattr(source, "_n_updates"):
+                self.versions[int(slot)] = int(source._n_updates)
+            else:  # a bare policy has no update counter: a fresh negative number, never equal to an old one
+                self._anonymous_refreshes += 1
+                self.versions[int(slot)] = -self._anonymous_refreshes
 
     def initial_state(self, n: int) -> State:
         """Zero LSTM state ``(n_layers, n, hidden)``."""

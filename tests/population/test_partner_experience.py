@@ -155,3 +155,15 @@ def test_partner_minibatches_have_no_short_tail():
         size = balanced_batch_size(rows, batch)
         parts = [min(size, rows - start) for start in range(0, rows, size)]
         assert sum(parts) == rows and min(parts) >= min(rows, batch // 2), (rows, parts)
+
+
+def test_bank_versions_follow_model_updates_and_bare_policies_never_repeat():
+    driver, _ = build_driver(_config())
+    bank, models = driver.bank, driver.models
+    models[1]._n_updates = 12
+    bank.refresh(models)
+    assert bank.versions.tolist() == [m._n_updates for m in models]
+    bank.refresh([m.policy for m in models])
+    first = bank.versions.copy()
+    bank.refresh([m.policy for m in models])
+    assert (first < 0).all() and (bank.versions < 0).all() and not set(first) & set(bank.versions)
