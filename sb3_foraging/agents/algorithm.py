@@ -184,7 +184,7 @@ class ForagingRPPO(RecurrentPPO):
             if isinstance(buffer, FastRecurrentDictRolloutBuffer):
                 buffer.extra = None
         if getattr(self, "partner_experience", False):
-            self.partner_experience_rows = getattr(self, "partner_experience_rows", 0) + extra_rows
+            self.partner_experience_rows += extra_rows
             self.logger.record("train/partner_experience_rows", extra_rows)
         if record and entropies and len(entropies) == len(masks):
             weights = th.cat(masks)

@@ -95,9 +95,9 @@ class PartnerExperienceRecorder:
         spoiled = (self._ep_pid != pids) | (self._ep_version != now)
         self._ep_start[spoiled] = -1
         done_rows = np.flatnonzero(np.asarray(dones, dtype=bool).reshape(-1))
-        for b in done_rows:
-            if self._ep_start[b] >= 0:
-                self.episodes.append((int(b), int(self._ep_start[b]), t, int(self._ep_pid[b]), int(self._ep_version[b])))
+        kept = done_rows[self._ep_start[done_rows] >= 0]
+        self.episodes.extend(zip(kept.tolist(), self._ep_start[kept].tolist(), [t] * kept.size,
+                                 self._ep_pid[kept].tolist(), self._ep_version[kept].tolist()))
         self._ep_start[done_rows] = -1
         self._t += 1
 
