@@ -20,7 +20,9 @@ Conventions (binding for every game, see the spec "Common to all games"):
 - Occupancy codes, scaled by 1/4: empty 0, item 0.25, wall/outside 0.5, self 0.75, partner 1.0
   (partner only when ``partner_visible``; otherwise its cell reads as empty).
 - Stepping a finished copy is a documented no-op: its state is unchanged, its reward is 0,
-  ``terminated`` is False and ``outcome`` is ``OUTCOME_NONE``. Call ``reset(mask)``.
+  ``terminated`` is False and ``outcome`` is ``OUTCOME_NONE``. Call ``reset(mask)``. Stepping
+  before a copy's first ``reset`` (or ``set_state``) raises ``RuntimeError``, as the Gymnasium
+  and PettingZoo views do: there is no episode to step yet.
 
 Randomness: three counter-based per-copy streams (:mod:`sb3_foraging.games.rng`): layouts
 (a fixed number of draws per reset, so episode ``e`` of copy ``b`` has the same initial state
@@ -163,6 +165,9 @@ class ForagingGame(StateMixin):
         self.sender = np.full(B, -1, dtype=np.int64)
         self.t = np.zeros(B, dtype=np.int64)
         self.done = np.ones(B, dtype=bool)  # nothing to step before the first reset
+        #: copies with no episode yet (never reset): step() raises until every copy has one
+        self._never_reset = np.ones(B, dtype=bool)
+        self._all_started = False
         self.delivered = np.full((B, 2), self.vocab_size, dtype=np.int64)
         self.sent = np.full((B, 2), -1, dtype=np.int64)
         self.listen = np.zeros((B, 2), dtype=bool)
@@ -288,6 +293,7 @@ class ForagingGame(StateMixin):
         # the sender is drawn also when unused, so that both directions share layouts
         self.sender[idx] = (u[:, 0] < 0.5) if self.direction == "one_way" else -1
         self.start[idx] = self.apos[idx]
+        self._never_reset[idx] = False
         self.alive[idx] = True
         self.collected_by[idx] = -1
         self.t[idx] = 0
@@ -380,6 +386,8 @@ class ForagingGame(StateMixin):
 
     def step(self, actions) -> tuple:
         """Step all copies with ``actions (B, 2, 2)``; returns (obs, rewards, terminated, info)."""
+        if not self._all_started:
+            self._check_started()
         actions = self._check_actions(actions)
         # (2, B, 2) copy: contiguous env actions and tokens make every later op cheaper
         a, tok = actions.transpose(2, 0, 1).copy()
@@ -409,6 +417,13 @@ class ForagingGame(StateMixin):
             "picked": picked,
         }
         return self.observe(), rewards, terminated, info
+
+    def _check_started(self) -> None:
+        never = np.flatnonzero(self._never_reset)
+        if len(never):
+            which = "any copy" if len(never) == self.num_envs else f"copies {never[:8].tolist()}"
+            raise RuntimeError(f"step() called before the first reset() of {which}: call reset() first")
+        self._all_started = True
 
     def _move(self, a: np.ndarray, act: np.ndarray) -> np.ndarray:
         """Simultaneous moves (module docstring); returns the (B, 2) bool bumps."""

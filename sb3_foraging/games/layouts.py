@@ -43,8 +43,14 @@ def _inside(r: int, c: int, G: int) -> bool:
 @functools.lru_cache(maxsize=32)
 def scoreg_table(G: int, h: int) -> LayoutTable:
     """ScoreG: item 0 on a random column of row 0, item 1 on a random column of row G-1; a
-    random permutation says which item each seat sees (``seen0`` = item seen by seat 0); seat 0
-    then seat 1 start on a uniformly random free cell at Manhattan 1 from their seen item.
+    random permutation says which item each seat sees (``seen0`` = item seen by seat 0); the
+    two seats' start cells are a uniformly random pair of distinct free cells, each at
+    Manhattan 1 from the item its seat sees.
+
+    The pair is drawn jointly so that no seat is favoured: on a 3x3 grid both items can share
+    a neighbour, and drawing seat 0 first would give it that cell more often. From
+    ``grid_size >= 4`` on the two neighbourhoods never meet, the joint draw is two independent
+    uniform draws, and the table is the one of the sequential definition, bit for bit.
 
     Rows: ``(item0, item1, seen0, agent0, agent1)`` as padded flat cells (``P = G + 2h``).
     """
@@ -53,31 +59,36 @@ def scoreg_table(G: int, h: int) -> LayoutTable:
     for c0 in range(G):
         for c1 in range(G):
             items = [(0, c0), (G - 1, c1)]
-            for seen0 in (0, 1):
-                def free_nbrs(item, taken):
-                    r, c = item
-                    out = []
-                    for dr, dc in ((-1, 0), (1, 0), (0, -1), (0, 1)):
-                        cell = (r + dr, c + dc)
-                        if _inside(*cell, G) and cell not in items and cell not in taken:
-                            out.append(cell)
-                    return out
 
-                cand0 = free_nbrs(items[seen0], [])
-                for a0 in cand0:
-                    cand1 = free_nbrs(items[1 - seen0], [a0])
-                    for a1 in cand1:
-                        rows.append((_flat(*items[0], h, P), _flat(*items[1], h, P), seen0,
-                                     _flat(*a0, h, P), _flat(*a1, h, P)))
-                        probs.append(1.0 / (G * G * 2 * len(cand0) * len(cand1)))
+            def free_nbrs(item):
+                r, c = item
+                out = []
+                for dr, dc in ((-1, 0), (1, 0), (0, -1), (0, 1)):
+                    cell = (r + dr, c + dc)
+                    if _inside(*cell, G) and cell not in items:
+                        out.append(cell)
+                return out
+
+            for seen0 in (0, 1):
+                pairs = [(a0, a1) for a0 in free_nbrs(items[seen0]) for a1 in free_nbrs(items[1 - seen0])
+                         if a1 != a0]
+                for a0, a1 in pairs:
+                    rows.append((_flat(*items[0], h, P), _flat(*items[1], h, P), seen0,
+                                 _flat(*a0, h, P), _flat(*a1, h, P)))
+                    probs.append(1.0 / (G * G * 2 * len(pairs)))
     return LayoutTable(rows, probs)
 
 
 @functools.lru_cache(maxsize=32)
 def temporalg_table(G: int, h: int) -> LayoutTable:
     """TemporalG: a random seat on row 0 (the other on row G-1), columns uniform in 1..G-2;
-    item ``s`` uniform on a free cell of the 3x3 block around seat ``s``; item 1 additionally
-    at Manhattan distance >= 2 from item 0.
+    the two items are a uniformly random pair of cells, item ``s`` on a free cell of the 3x3
+    block around seat ``s``, the items at Manhattan distance >= 2.
+
+    The pair is drawn jointly so that neither item is favoured: on a 4x4 grid the blocks meet
+    and drawing item 0 first would leave item 1 the constrained draw. From ``grid_size >= 5``
+    on the distance rule never binds, the joint draw is two independent uniform draws, and the
+    table is the one of the sequential definition, bit for bit.
 
     Rows: ``(agent0, agent1, item0, item1)`` as padded flat cells.
     """
@@ -91,23 +102,20 @@ def temporalg_table(G: int, h: int) -> LayoutTable:
                 r0, r1 = (0, G - 1) if top else (G - 1, 0)
                 agents = [(r0, c0), (r1, c1)]
 
-                def free_ring(agent, extra_ok):
+                def free_ring(agent):
                     out = []
                     for dr, dc in ring:
                         cell = (agent[0] + dr, agent[1] + dc)
-                        if _inside(*cell, G) and cell not in agents and extra_ok(cell):
+                        if _inside(*cell, G) and cell not in agents:
                             out.append(cell)
                     return out
 
-                cand0 = free_ring(agents[0], lambda cell: True)
-                for i0 in cand0:
-                    cand1 = free_ring(
-                        agents[1], lambda cell: abs(cell[0] - i0[0]) + abs(cell[1] - i0[1]) >= 2
-                    )
-                    for i1 in cand1:
-                        rows.append((_flat(*agents[0], h, P), _flat(*agents[1], h, P),
-                                     _flat(*i0, h, P), _flat(*i1, h, P)))
-                        probs.append(1.0 / (2 * ncol * ncol * len(cand0) * len(cand1)))
+                pairs = [(i0, i1) for i0 in free_ring(agents[0]) for i1 in free_ring(agents[1])
+                         if abs(i1[0] - i0[0]) + abs(i1[1] - i0[1]) >= 2]
+                for i0, i1 in pairs:
+                    rows.append((_flat(*agents[0], h, P), _flat(*agents[1], h, P),
+                                 _flat(*i0, h, P), _flat(*i1, h, P)))
+                    probs.append(1.0 / (2 * ncol * ncol * len(pairs)))
     return LayoutTable(rows, probs)
 
 

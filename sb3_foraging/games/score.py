@@ -4,7 +4,9 @@ Placement (default): item 0 on a random column of row 0, item 1 on a random colu
 row; two distinct scores drawn from the ``score_split`` set (item 0 gets the first draw, so
 which item is the goal is random); seat ``s`` sees the score of item ``seen_item[s]`` (a random
 permutation: each seat sees a different item) and starts on a free cell at Manhattan distance 1
-from it. With ``unseen_positions="train"/"test"`` (5x5 only) the two item cells are a uniformly
+from it; the two start cells are drawn as one uniformly random valid pair, so no seat is drawn
+first (on a 3x3 grid the items can share a neighbour; from 4x4 on this is two independent
+uniform draws). With ``unseen_positions="train"/"test"`` (5x5 only) the two item cells are a uniformly
 drawn ordered pair of the 17 training / 8 held-out cells at Chebyshev distance > 1, agents start
 on random free cells, and ``view_size`` defaults to 5. ``agent_spawn="random"`` (not in the paper; the
 authors' later code did it) starts the agents on random free cells instead of next to their item.

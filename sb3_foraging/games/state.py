@@ -95,6 +95,7 @@ class StateMixin:
                 arr = getattr(self, attrs[key])
                 arr[...] = value.astype(arr.dtype)
         idx = np.arange(B)
+        self._never_reset[...] = False  # a hand-built state is an episode to step
         self.visible[...] = self.alive & (self.spawn <= self.t[:, None] + 1)
         self._rebuild_grids(idx)
         self._update_listen(idx)

@@ -16,11 +16,18 @@ Placement: one seat (random) starts on row 0, the other on the last row, each on
 ``1 .. grid_size - 2``; item ``s`` belongs to seat ``s`` (``seen_item[s] = s``) and lies on a
 free cell of the 3x3 block around seat ``s``'s start, items at Manhattan distance >= 2.
 
-Rules: pick-up as in ScoreG (both seats, Chebyshev 1, same step). Every lift gives both seats
-``lift_reward``; lifting an item while an earlier-spawned one is still uncollected is
-``OUTCOME_WRONG_ORDER`` (-1, plus that lift's ``lift_reward``) and ends the episode; collecting
-the last item in order is success (``1 + (T_max - t)/T_max``, plus ``lift_reward``). Messages
-pass only when the agents are within Chebyshev ``comm_range`` after the move (None: always).
+Placement on a 4x4 grid, where the two 3x3 blocks meet: the two item cells are drawn as one
+uniformly random valid pair, so neither item's cell is drawn under the other's constraint (from
+5x5 on the distance rule never binds and this is two independent uniform draws).
+
+Rules: pick-up as in ScoreG (both seats, Chebyshev 1, same step). Every lift **in order** gives
+both seats ``lift_reward``; lifting an item while an earlier-spawned one is still uncollected is
+``OUTCOME_WRONG_ORDER`` and ends the episode with exactly -1 (a failure pays -1 like a timeout:
+the failing lift earns no ``lift_reward``, spec "TemporalG"); collecting the last item in order
+is success (``1 + (T_max - t)/T_max``, plus that lift's ``lift_reward``). A lift in order on
+the step that reaches ``max_steps`` keeps its ``lift_reward`` and the timeout adds -1, as it
+would one step later. Messages pass only when the agents are within Chebyshev ``comm_range``
+after the move (None: always).
 """
 
 from __future__ import annotations
@@ -104,7 +111,8 @@ class TemporalGame(ForagingGame):
         in_order = item == np.argmin(pending, 1)
         self._collect(idx, item, 2)
         picked[idx] = item[:, None]
-        rewards[idx] += np.float32(self.lift_reward)
+        # only a lift in order pays lift_reward: a wrong-order failure is exactly -1 (spec)
+        rewards[idx[in_order]] += np.float32(self.lift_reward)
         finished = in_order & ~self.alive[idx].any(1)
         end = ~in_order | finished
         if end.any():

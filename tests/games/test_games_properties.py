@@ -5,7 +5,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from sb3_foraging.games import OUTCOME_NONE, OUTCOME_SUCCESS, PICK_UP, make_game
+from sb3_foraging.games import OUTCOME_NONE, OUTCOME_SUCCESS, OUTCOME_WRONG_ORDER, PICK_UP, make_game
 
 CONFIGS = [
     ("ScoreG", {}),
@@ -35,14 +35,17 @@ def random_actions(game, rng, n_steps, pick_prob):
     return np.stack([env, tok], -1)
 
 
-def allowed_rewards(game, t):
-    """Set of per-seat reward values the rule set can give at episode step t."""
+def allowed_rewards(game, t, outcome=None):
+    """Set of per-seat reward values the rule set can give at episode step t (and outcome)."""
     T = game.max_steps
     if game.name == "IndividualG":
         return {0.0, 1.0}
     succ = 1.0 + (T - t) / T if game.kwargs.get("time_bonus") else 1.0
     if game.name == "TemporalG":
         lift = game.lift_reward
+        if outcome == OUTCOME_WRONG_ORDER:
+            return {-1.0}  # exactly -1: the failing lift earns no lift_reward
+        # a lift in order on the last step, then the timeout: lift - 1
         return {0.0, -1.0, lift, lift - 1.0, lift + succ}
     return {0.0, -1.0, succ}
 
@@ -97,7 +100,7 @@ def check_invariants(game, obs, rewards, terminated, info):
     if game.cooperative:
         np.testing.assert_array_equal(rewards[:, 0], rewards[:, 1])
     for b in range(game.num_envs):
-        ok = allowed_rewards(game, int(info["t"][b]))
+        ok = allowed_rewards(game, int(info["t"][b]), int(info["outcome"][b]))
         for r in rewards[b]:
             assert any(abs(r - v) < 1e-5 for v in ok), (game.name, r, ok)
     assert rewards.dtype == np.float32 and terminated.dtype == bool

@@ -91,7 +91,7 @@ def test_order_rule_wrong_order_fails():
     g.step(acts([[DOWN, DOWN]]))  # next to item 1 at (3,2)
     _, r, term, info = g.step(acts([[PICK, PICK]]))
     assert term[0] and info["outcome"][0] == OUTCOME_WRONG_ORDER
-    assert r[0] == pytest.approx([-1 + 0.05] * 2)
+    assert r[0].tolist() == [-1.0, -1.0]  # exactly -1: the failing lift earns no lift_reward
 
 
 def test_both_items_qualify_random_lift_then_success():
@@ -103,7 +103,7 @@ def test_both_items_qualify_random_lift_then_success():
     right = info["picked"][:, 0] == 1
     assert 0.35 < right.mean() < 0.65
     assert (info["outcome"][~right] == OUTCOME_WRONG_ORDER).all() and term[~right].all()
-    assert r[~right] == pytest.approx(np.full(((~right).sum(), 2), -0.95))
+    assert (r[~right] == -1.0).all()
     assert (info["outcome"][right] == OUTCOME_NONE).all() and not term[right].any()
     assert r[right] == pytest.approx(np.full((right.sum(), 2), 0.05))
     _, r, term, info = g.step(acts(np.full((n, 2), PICK)))
