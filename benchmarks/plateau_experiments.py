@@ -131,6 +131,8 @@ def build_config(name: str, seed: int, budget: int, env_id: str = "ScoreG-v0", d
         raise ValueError(f"unknown setting {name!r}; settings: {sorted(SETTINGS)}")
     setting = SETTINGS[name]
     entry, where = load_entry(env_id, None, setting.get("conf_entry", f"{env_id}-paper"))
+    # these curves were measured with SB3's joint ratio clip, before ForagingRPPO.train had per-head clipping
+    entry["clip_per_head"] = False
     entry.update(copy.deepcopy(setting.get("hyperparams", {})))
     if "policy_kwargs" in setting:
         pk = entry.get("policy_kwargs") or {}

@@ -31,6 +31,8 @@ ScoreG-v0-paper: &paper
   learning_rate: lin_2.5e-4
   vf_coef: 0.5
   max_grad_norm: 0.5
+  # the paper's objective J_a + J_m: each head's ratio clipped on its own (False: SB3's joint clip)
+  clip_per_head: True
   policy_kwargs: "dict(optimizer_kwargs=dict(eps=1e-5), action_ent_coef=0.01, message_ent_coef=0.002, value_grad_to_lstm=True)"
 
 TemporalG-v0-paper:

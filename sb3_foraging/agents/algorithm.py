@@ -29,7 +29,8 @@ is pickled by reference to ``sb3_foraging.agents.policy``).
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import contextlib
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -40,9 +41,17 @@ from sb3_contrib import RecurrentPPO
 from sb3_contrib.common.recurrent.buffers import RecurrentDictRolloutBuffer
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.save_util import load_from_zip_file
+from stable_baselines3.common.utils import explained_variance
 
-from sb3_foraging.agents.buffer import FastRecurrentDictRolloutBuffer, experience_buffer
+from sb3_foraging.agents.biases import bias_loss
+from sb3_foraging.agents.buffer import (
+    FastRecurrentDictRolloutBuffer,
+    ForagingRolloutSamples,
+    balanced_batch_size,
+    experience_buffer,
+)
 from sb3_foraging.agents.policy import ForagingLstmPolicy
+from sb3_foraging.agents.precision import PRECISIONS, autocast, resolve_precision
 
 Coef = float | Callable[[float], float] | None
 
@@ -85,6 +94,8 @@ class ForagingRPPO(RecurrentPPO):
         num_threads: int | None = None,
         compact_minibatches: bool = True,
         partner_experience: bool = False,
+        clip_per_head: bool = False,
+        precision: str = "fp32",
         **kwargs: Any,
     ) -> None:
         policy_class = self.policy_aliases.get(policy, policy) if isinstance(policy, str) else policy
@@ -105,6 +116,12 @@ class ForagingRPPO(RecurrentPPO):
             if int(num_threads) < 1:
                 raise ValueError(f"num_threads must be >= 1, got {num_threads!r}")
             th.set_num_threads(int(num_threads))
+        if not isinstance(clip_per_head, (bool, np.bool_)):
+            raise ValueError(f"clip_per_head must be True or False, got {clip_per_head!r}")
+        self.clip_per_head = bool(clip_per_head)
+        #: the precision asked for ("fp32" | "bf16") and the one used here (bf16 falls back to fp32 without support)
+        self.precision_requested = precision
+        self.precision = resolve_precision(precision)
         self.progress_total_timesteps = progress_total_timesteps
         self.action_ent_coef = action_ent_coef
         self.message_ent_coef = message_ent_coef
@@ -120,6 +137,8 @@ class ForagingRPPO(RecurrentPPO):
 
     def _setup_model(self) -> None:
         super()._setup_model()
+        # a zip saved with precision="bf16" and loaded on a CPU without bf16 falls back here
+        self.precision = resolve_precision(getattr(self, "precision_requested", "fp32"))
         stock = self.rollout_buffer
         if type(stock) is RecurrentDictRolloutBuffer:
             self.rollout_buffer = FastRecurrentDictRolloutBuffer(
@@ -151,49 +170,161 @@ class ForagingRPPO(RecurrentPPO):
     def _excluded_save_params(self) -> list[str]:
         return [*super()._excluded_save_params(), "partner_experience_source"]
 
-    def _attach_partner_experience(self) -> int:
-        """Hang this agent's partner episodes under the rollout buffer; returns their row count."""
+    def _partner_experience_buffer(self) -> FastRecurrentDictRolloutBuffer | None:
+        """This agent's partner episodes played with its current weights, as a filled buffer (or None)."""
         source = getattr(self, "partner_experience_source", None)
         if not getattr(self, "partner_experience", False) or source is None:
-            return 0
+            return None
         data = source(int(self._n_updates))
         if data is None or len(data["rewards"]) < 2:  # a 1-row minibatch has no advantage std
-            return 0
+            return None
         lstm = self.policy.lstm_actor
-        self.rollout_buffer.extra = experience_buffer(
+        buffer = experience_buffer(
             data, self.observation_space, self.action_space, lstm.num_layers, lstm.hidden_size, self.device,
             self.gamma, self.gae_lambda,
         )
-        return int(len(data["rewards"]))
+        buffer.compact = self.rollout_buffer.compact
+        return buffer
+
+    def _autocast(self) -> contextlib.AbstractContextManager:
+        """bf16 autocast for the forward passes when ``precision="bf16"`` (a no-op context otherwise)."""
+        return autocast(self.precision, self.device)
+
+    def _minibatches(self, buffers: list[FastRecurrentDictRolloutBuffer]) -> Iterator[ForagingRolloutSamples]:
+        """One epoch: the rollout's own minibatches, then the partner experience's (balanced sizes)."""
+        yield from buffers[0].get(self.batch_size)
+        for extra in buffers[1:]:
+            yield from extra.get(balanced_batch_size(extra.buffer_size * extra.n_envs, self.batch_size))
+
+    @th.no_grad()
+    def _store_old_head_log_probs(self, buffer: FastRecurrentDictRolloutBuffer) -> None:
+        """Per-head log-probs of the stored actions under the weights that collected them.
+
+        ``train`` runs before any weight change of this update, so these are the behaviour
+        policy's (as the stored joint log-probs are, but per head and in the update's precision).
+        """
+        policy, rows = self.policy, buffer.buffer_size * buffer.n_envs
+        values = th.zeros((rows + 1, 2), device=self.device)
+        for data in buffer.get(self.batch_size, shuffle=False):
+            with self._autocast():
+                out = policy.evaluate_heads(data.observations, data.actions, data.lstm_states, data.episode_starts)
+            values[data.rows] = out.log_probs.float()
+        buffer.set_old_head_log_probs(values[:rows])
+
+    def _minibatch_loss(self, data: ForagingRolloutSamples, clip_range: float, clip_range_vf: float | None) -> tuple:
+        """PPO loss of one minibatch and its parts (see the class docstring for the terms)."""
+        policy = self.policy
+        mask = data.mask > 1e-8
+        with self._autocast():
+            out = policy.evaluate_heads(data.observations, data.actions, data.lstm_states, data.episode_starts)
+        advantages = data.advantages
+        if self.normalize_advantage:
+            advantages = (advantages - advantages[mask].mean()) / (advantages[mask].std() + 1e-8)
+        if data.old_head_log_prob is not None:
+            log_ratio_heads = out.log_probs - data.old_head_log_prob
+            log_ratio = log_ratio_heads.sum(dim=1)
+        else:
+            log_ratio_heads, log_ratio = None, out.log_probs.sum(dim=1) - data.old_log_prob
+        if self.clip_per_head:
+            ratio = th.exp(log_ratio_heads)  # (rows, 2): J_a + J_m, each clipped on its own
+            surrogate = th.min(advantages[:, None] * ratio, advantages[:, None] * th.clamp(ratio, 1 - clip_range, 1 + clip_range))
+            policy_loss = -surrogate.sum(dim=1)[mask].mean()
+            clip_fraction = (th.abs(ratio - 1) > clip_range).float()[mask].mean(dim=0)
+        else:
+            ratio = th.exp(log_ratio)
+            surrogate = th.min(advantages * ratio, advantages * th.clamp(ratio, 1 - clip_range, 1 + clip_range))
+            policy_loss = -surrogate[mask].mean()
+            clip_fraction = (th.abs(ratio - 1) > clip_range).float()[mask].mean().reshape(1)
+        values = out.values
+        if clip_range_vf is not None:
+            values = data.old_values + th.clamp(values - data.old_values, -clip_range_vf, clip_range_vf)
+        value_loss = ((data.returns - values) ** 2)[mask].mean()
+        entropy_loss = -policy.weighted_entropy(out.entropies)[mask].mean()
+        loss = policy_loss + self.ent_coef * entropy_loss + self.vf_coef * value_loss
+        bias = None
+        if policy.biases.active:
+            bias = bias_loss(policy, data.observations, out.distribution, out.entropies, data.lstm_states,
+                             data.episode_starts)[mask].mean()
+            loss = loss + bias
+        with th.no_grad():
+            approx_kl = ((th.exp(log_ratio) - 1) - log_ratio)[mask].mean()
+            head_entropies = out.entropies[mask].mean(dim=0)
+        return loss, policy_loss, value_loss, entropy_loss, bias, approx_kl, clip_fraction, head_entropies
 
     def train(self) -> None:
-        """Stock ``RecurrentPPO.train`` plus partner experience and per-head entropy logging."""
+        """One PPO update, written here (see the class docstring); non-Foraging policies get the stock one."""
+        policy = self.policy
+        if not isinstance(policy, ForagingLstmPolicy) or not isinstance(self.rollout_buffer, FastRecurrentDictRolloutBuffer):
+            return super().train()
         self._apply_entropy_schedules()
-        extra_rows = self._attach_partner_experience()
-        policy, buffer = self.policy, self.rollout_buffer
-        record = isinstance(policy, ForagingLstmPolicy) and isinstance(buffer, FastRecurrentDictRolloutBuffer)
-        if record:
-            policy.entropy_log, buffer.mask_log = [], []
-        try:
-            super().train()
-            entropies = policy.entropy_log if record else None
-            masks = buffer.mask_log if record else None
-        finally:
-            if record:
-                policy.entropy_log, buffer.mask_log = None, None
-            if isinstance(buffer, FastRecurrentDictRolloutBuffer):
-                buffer.extra = None
+        policy.set_training_mode(True)
+        self._update_learning_rate(policy.optimizer)
+        clip_range = float(self.clip_range(self._current_progress_remaining))
+        clip_range_vf = None if self.clip_range_vf is None else float(self.clip_range_vf(self._current_progress_remaining))
+        extra = self._partner_experience_buffer()
+        buffers = [self.rollout_buffer] + ([extra] if extra is not None else [])
+        if self.clip_per_head or self.precision != "fp32":
+            for buffer in buffers:
+                self._store_old_head_log_probs(buffer)
+        logs: dict[str, list] = {key: [] for key in ("pg", "value", "entropy", "bias", "kl", "clip", "heads")}
+        continue_training = True
+        for epoch in range(self.n_epochs):
+            approx_kls = []
+            for data in self._minibatches(buffers):
+                loss, pg, value, entropy, bias, kl, clip, heads = self._minibatch_loss(data, clip_range, clip_range_vf)
+                logs["pg"].append(pg.item())
+                logs["value"].append(value.item())
+                logs["entropy"].append(entropy.item())
+                logs["clip"].append(clip.detach().cpu().numpy())
+                logs["heads"].append(heads.cpu().numpy())
+                if bias is not None:
+                    logs["bias"].append(bias.item())
+                approx_kls.append(kl.item())
+                if self.target_kl is not None and approx_kls[-1] > 1.5 * self.target_kl:
+                    continue_training = False
+                    if self.verbose >= 1:
+                        print(f"Early stopping at step {epoch} due to reaching max kl: {approx_kls[-1]:.2f}")
+                    break
+                policy.optimizer.zero_grad()
+                loss.backward()
+                th.nn.utils.clip_grad_norm_(policy.parameters(), self.max_grad_norm)
+                policy.optimizer.step()
+            logs["kl"] = approx_kls
+            self._n_updates += 1
+            if not continue_training:
+                break
+        self._record_update(logs, loss, clip_range, clip_range_vf, extra)
+
+    def _record_update(self, logs: dict, loss: th.Tensor, clip_range: float, clip_range_vf: float | None,
+                       extra: FastRecurrentDictRolloutBuffer | None) -> None:
+        """SB3's ``train/*`` keys, plus per-head entropies / clip fractions and partner-experience rows."""
+        buffer, record = self.rollout_buffer, self.logger.record
+        record("train/entropy_loss", float(np.mean(logs["entropy"])))
+        record("train/policy_gradient_loss", float(np.mean(logs["pg"])))
+        record("train/value_loss", float(np.mean(logs["value"])))
+        record("train/approx_kl", float(np.mean(logs["kl"])))
+        clip = np.mean(logs["clip"], axis=0)
+        record("train/clip_fraction", float(clip.mean()))
+        if self.clip_per_head:
+            record("train/clip_fraction_action", float(clip[0]))
+            record("train/clip_fraction_message", float(clip[1]))
+        record("train/loss", loss.item())
+        record("train/explained_variance", float(explained_variance(buffer.values.flatten(), buffer.returns.flatten())))
+        record("train/n_updates", self._n_updates, exclude="tensorboard")
+        record("train/clip_range", clip_range)
+        if clip_range_vf is not None:
+            record("train/clip_range_vf", clip_range_vf)
+        heads = np.mean(logs["heads"], axis=0)
+        record("train/action_entropy", float(heads[0]))
+        record("train/message_entropy", float(heads[1]))
+        record("train/action_ent_coef", self.policy.action_ent_coef)
+        record("train/message_ent_coef", self.policy.message_ent_coef)
+        if logs["bias"]:
+            record("train/bias_loss", float(np.mean(logs["bias"])))
         if getattr(self, "partner_experience", False):
-            self.partner_experience_rows += extra_rows
-            self.logger.record("train/partner_experience_rows", extra_rows)
-        if record and entropies and len(entropies) == len(masks):
-            weights = th.cat(masks)
-            sums = (th.cat(entropies) * weights[:, None]).sum(dim=0) / weights.sum()
-            self.logger.record("train/action_entropy", sums[0].item())
-            self.logger.record("train/message_entropy", sums[1].item())
-        if isinstance(policy, ForagingLstmPolicy):
-            self.logger.record("train/action_ent_coef", policy.action_ent_coef)
-            self.logger.record("train/message_ent_coef", policy.message_ent_coef)
+            rows = 0 if extra is None else extra.buffer_size
+            self.partner_experience_rows += rows
+            record("train/partner_experience_rows", rows)
 
 
 def _vocab_of(observation_space: spaces.Space, action_space: spaces.Space) -> int | None:

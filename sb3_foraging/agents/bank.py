@@ -23,6 +23,7 @@ from torch.nn import functional as F
 
 from sb3_foraging.agents.extractor import ForagingExtractor
 from sb3_foraging.agents.policy import ForagingLstmPolicy
+from sb3_foraging.agents.precision import autocast, resolve_precision
 
 State = tuple[th.Tensor, th.Tensor]
 
@@ -61,9 +62,16 @@ class PolicyBank:
     :param policies: K ``ForagingLstmPolicy`` objects or models (``model.policy``).
     :param device: torch device of the copies.
     :param seed: seed of the bank's own sampling generator (``None``: nondeterministic).
+    :param precision: ``"fp32"`` or ``"bf16"`` (autocast for the forward, see
+        :mod:`sb3_foraging.agents.precision`); ``None``: ``"bf16"`` when every source is a model
+        trained with ``precision="bf16"``, else ``"fp32"``.
     """
 
-    def __init__(self, policies: Sequence[Any], device: th.device | str = "cpu", seed: int | None = None) -> None:
+    def __init__(self, policies: Sequence[Any], device: th.device | str = "cpu", seed: int | None = None,
+                 precision: str | None = None) -> None:
+        if precision is None:
+            precision = "bf16" if policies and all(getattr(p, "precision", None) == "bf16" for p in policies) else "fp32"
+        self.precision = resolve_precision(precision)
         sources = [_as_policy(p) for p in policies]
         if not sources:
             raise ValueError("policies must hold at least one policy, got an empty sequence")
@@ -209,32 +217,33 @@ class PolicyBank:
         new_h, new_c = th.empty_like(h), th.empty_like(c)
         embeddings = th.empty((n_rows, self.embed_dim), device=self.device) if return_embeddings else None
         values = th.empty(n_rows, device=self.device) if return_extras else None
-        for slot in np.unique(ids):
-            policy = self.policies[int(slot)]
-            if (ids == slot).all():
-                rows = None
-                part = tensors
-                h_k, c_k = h, c
-            else:
-                rows = th.as_tensor(np.flatnonzero(ids == slot), device=self.device)
-                part = {key: value.index_select(0, rows) for key, value in tensors.items()}
-                h_k, c_k = h.index_select(1, rows), c.index_select(1, rows)
-            features, embedding = policy.features_extractor.forward_with_embedding(part)
-            output, (h_k, c_k) = _lstm_step(policy.lstm_actor, features, h_k, c_k)
-            logits_k = policy.action_net(policy.mlp_extractor.forward_actor(output))
-            values_k = policy.value_net(policy.mlp_extractor.forward_critic(output)).reshape(-1) if return_extras else None
-            if rows is None:
-                logits, new_h, new_c = logits_k, h_k, c_k
-                if embeddings is not None:
-                    embeddings = embedding
-                if values is not None:
-                    values = values_k
-            else:
-                logits[rows], new_h[:, rows], new_c[:, rows] = logits_k, h_k, c_k
-                if embeddings is not None:
-                    embeddings[rows] = embedding
-                if values is not None:
-                    values[rows] = values_k
+        with autocast(self.precision, self.device):
+            for slot in np.unique(ids):
+                policy = self.policies[int(slot)]
+                if (ids == slot).all():
+                    rows = None
+                    part = tensors
+                    h_k, c_k = h, c
+                else:
+                    rows = th.as_tensor(np.flatnonzero(ids == slot), device=self.device)
+                    part = {key: value.index_select(0, rows) for key, value in tensors.items()}
+                    h_k, c_k = h.index_select(1, rows), c.index_select(1, rows)
+                features, embedding = policy.features_extractor.forward_with_embedding(part)
+                output, (h_k, c_k) = _lstm_step(policy.lstm_actor, features, h_k, c_k)
+                logits_k = policy.action_net(policy.mlp_extractor.forward_actor(output)).float()
+                values_k = policy.value_net(policy.mlp_extractor.forward_critic(output)).float().reshape(-1) if return_extras else None
+                if rows is None:
+                    logits, new_h, new_c = logits_k, h_k, c_k
+                    if embeddings is not None:
+                        embeddings = embedding.float()
+                    if values is not None:
+                        values = values_k
+                else:
+                    logits[rows], new_h[:, rows], new_c[:, rows] = logits_k, h_k, c_k
+                    if embeddings is not None:
+                        embeddings[rows] = embedding
+                    if values is not None:
+                        values[rows] = values_k
         actions = np.empty((n_rows, 2), dtype=np.int64)
         log_prob = th.zeros(n_rows, device=self.device) if return_extras else None
         for head, head_logits in enumerate(th.split(logits, list(self.head_sizes), dim=1)):

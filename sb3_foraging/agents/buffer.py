@@ -17,7 +17,7 @@ from typing import NamedTuple
 import numpy as np
 import torch as th
 from sb3_contrib.common.recurrent.buffers import RecurrentDictRolloutBuffer
-from sb3_contrib.common.recurrent.type_aliases import RecurrentDictRolloutBufferSamples, RNNStates
+from sb3_contrib.common.recurrent.type_aliases import RNNStates
 
 _FLAT_FIELDS = (
     "actions",
@@ -70,6 +70,22 @@ class SequenceLayout(NamedTuple):
     max_len: int
 
 
+class ForagingRolloutSamples(NamedTuple):
+    """The stock ``RecurrentDictRolloutBufferSamples`` fields, then the buffer rows and old per-head log-probs."""
+
+    observations: dict
+    actions: th.Tensor
+    old_values: th.Tensor
+    old_log_prob: th.Tensor
+    advantages: th.Tensor
+    returns: th.Tensor
+    lstm_states: RNNStates
+    episode_starts: th.Tensor
+    mask: th.Tensor
+    rows: th.Tensor
+    old_head_log_prob: th.Tensor | None
+
+
 class FastRecurrentDictRolloutBuffer(RecurrentDictRolloutBuffer):
     """``RecurrentDictRolloutBuffer`` whose ``get`` assembles minibatches by index arithmetic.
 
@@ -83,21 +99,15 @@ class FastRecurrentDictRolloutBuffer(RecurrentDictRolloutBuffer):
     unchanged: it passes ``episode_starts`` untouched to ``policy.evaluate_actions``. Only a policy
     that understands the layout may consume compact minibatches (``ForagingRPPO`` checks).
 
-    While ``mask_log`` is a list, every yielded minibatch's mask is appended to it (``ForagingRPPO``
-    uses it to average the per-head entropies over real rows only).
-
-    ``extra``: another filled buffer (the partner experience ``ForagingRPPO`` builds, see
-    :func:`experience_buffer`) whose minibatches ``get`` yields after this buffer's own, so one
-    stock ``train()`` epoch covers both; ``reset`` drops it.
+    Every minibatch also carries ``rows`` (the flat buffer row of each sample; the zero row for
+    padding) and, once :meth:`set_old_head_log_probs` has stored them, ``old_head_log_prob``
+    ``(rows, 2)`` (``ForagingRPPO.train`` needs per-head old log-probabilities for per-head clipping).
     """
 
-    mask_log: list[th.Tensor] | None = None
     compact: bool = False
-    extra: "FastRecurrentDictRolloutBuffer | None" = None
 
     def reset(self) -> None:
         super().reset()
-        self.extra = None
         self._torch: dict[str, th.Tensor] = {}
         self._torch_obs: dict[str, th.Tensor] = {}
 
@@ -119,7 +129,10 @@ class FastRecurrentDictRolloutBuffer(RecurrentDictRolloutBuffer):
         self._torch["ones"] = with_zero_row(np.ones_like(self.returns))
         self._torch_obs = {key: with_zero_row(obs) for key, obs in self.observations.items()}
 
-    def get(self, batch_size: int | None = None) -> Generator[RecurrentDictRolloutBufferSamples, None, None]:
+    def get(
+        self, batch_size: int | None = None, shuffle: bool = True
+    ) -> Generator[ForagingRolloutSamples, None, None]:
+        """Minibatches as the stock buffer cuts them; ``shuffle=False``: split at row 0, no RNG draw."""
         assert self.full, "Rollout buffer must be full before sampling from it"
         if not self.generator_ready:
             self._prepare()
@@ -127,7 +140,7 @@ class FastRecurrentDictRolloutBuffer(RecurrentDictRolloutBuffer):
         if batch_size is None:
             batch_size = total
         # Same draw and same "split in two" shuffle as the stock buffer.
-        split_index = np.random.randint(total)
+        split_index = np.random.randint(total) if shuffle else 0
         indices = np.concatenate((np.arange(split_index, total), np.arange(split_index)))
         # env-major flattening: a new environment starts every buffer_size rows
         env_change = (np.arange(total) % self.buffer_size) == 0
@@ -137,18 +150,21 @@ class FastRecurrentDictRolloutBuffer(RecurrentDictRolloutBuffer):
             batch_inds = indices[start_idx : start_idx + batch_size]
             yield self._get_samples_from_flags(batch_inds, episode_starts[batch_inds])
             start_idx += batch_size
-        if self.extra is not None:
-            self.extra.compact, self.extra.mask_log = self.compact, self.mask_log
-            yield from self.extra.get(balanced_batch_size(self.extra.buffer_size * self.extra.n_envs, batch_size))
 
-    def _get_samples(self, batch_inds: np.ndarray, env_change: np.ndarray, env=None) -> RecurrentDictRolloutBufferSamples:  # type: ignore[override]
+    def set_old_head_log_probs(self, values: th.Tensor) -> None:
+        """Store per-head log-probabilities ``(buffer_size * n_envs, 2)`` in flat row order."""
+        if not self.generator_ready:
+            self._prepare()
+        self._torch["head_log_probs"] = th.cat((values.detach().float(), values.new_zeros((1, values.shape[1]))))
+
+    def _get_samples(self, batch_inds: np.ndarray, env_change: np.ndarray, env=None) -> ForagingRolloutSamples:  # type: ignore[override]
         """Stock signature (``env_change`` float flags per flattened row), vectorised body."""
         if not self.generator_ready:
             self._prepare()
         flags = self.episode_starts.reshape(-1)[batch_inds].astype(bool) | env_change.reshape(-1)[batch_inds].astype(bool)
         return self._get_samples_from_flags(batch_inds, flags)
 
-    def _get_samples_from_flags(self, batch_inds: np.ndarray, seq_start: np.ndarray) -> RecurrentDictRolloutBufferSamples:
+    def _get_samples_from_flags(self, batch_inds: np.ndarray, seq_start: np.ndarray) -> ForagingRolloutSamples:
         seq_start = seq_start.copy()
         seq_start[0] = True
         heads, dest, n_seq, max_len = padded_layout(seq_start)
@@ -174,7 +190,8 @@ class FastRecurrentDictRolloutBuffer(RecurrentDictRolloutBuffer):
             episode_starts.sequence_layout = SequenceLayout(  # type: ignore[attr-defined]
                 th.as_tensor(dest, device=self.device), th.as_tensor(heads, device=self.device), n_seq, max_len
             )
-        samples = RecurrentDictRolloutBufferSamples(
+        head_log_probs = self._torch.get("head_log_probs")
+        return ForagingRolloutSamples(
             observations={key: obs[gather_t] for key, obs in self._torch_obs.items()},
             actions=field("actions"),
             old_values=field("values").flatten(),
@@ -184,10 +201,9 @@ class FastRecurrentDictRolloutBuffer(RecurrentDictRolloutBuffer):
             lstm_states=RNNStates(states("pi"), states("vf")),
             episode_starts=episode_starts,
             mask=field("ones").flatten(),
+            rows=gather_t,
+            old_head_log_prob=None if head_log_probs is None else head_log_probs[gather_t],
         )
-        if self.mask_log is not None:
-            self.mask_log.append(samples.mask)
-        return samples
 
 
 def experience_buffer(

@@ -25,7 +25,7 @@ settings; ``False`` stays available for the controlled experiment.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import torch as th
@@ -38,6 +38,15 @@ from torch import nn
 
 from sb3_foraging.agents.biases import BiasConfig, bias_loss
 from sb3_foraging.agents.extractor import ForagingExtractor
+
+
+class HeadEvaluation(NamedTuple):
+    """What one minibatch forward gives the update: per row, per head (column 0 action, 1 message)."""
+
+    values: th.Tensor  # (rows,)
+    log_probs: th.Tensor  # (rows, 2) log-probability of the taken action / token
+    entropies: th.Tensor  # (rows, 2) raw entropies (nats)
+    distribution: Distribution
 
 
 class ForagingLstmPolicy(RecurrentActorCriticPolicy):
@@ -103,10 +112,6 @@ class ForagingLstmPolicy(RecurrentActorCriticPolicy):
         if kwargs.get("optimizer_kwargs") is None and kwargs.get("optimizer_class", th.optim.Adam) is th.optim.Adam:
             # paper: Adam eps 1e-5 (SB3's default too); the fused kernel saves ~3% of train() here
             kwargs["optimizer_kwargs"] = {"eps": 1e-5, "fused": True}
-        #: per-head entropies (rows, 2) recorded by evaluate_actions while a list is set here
-        self.entropy_log: list[th.Tensor] | None = None
-        #: last per-head entropies (rows, 2) seen by evaluate_actions (detached)
-        self.last_entropies: th.Tensor | None = None
         super().__init__(
             observation_space,
             action_space,
@@ -236,26 +241,37 @@ class ForagingLstmPolicy(RecurrentActorCriticPolicy):
         """``action_ent_coef * H_a + message_ent_coef * H_m`` per row."""
         return self.action_ent_coef * entropies[:, 0] + self.message_ent_coef * entropies[:, 1]
 
+    def _get_action_dist_from_latent(self, latent_pi: th.Tensor) -> Distribution:
+        """Stock head, with the logits in float32 (under a bf16 autocast the softmax stays fp32)."""
+        return self.action_dist.proba_distribution(action_logits=self.action_net(latent_pi).float())
+
+    def evaluate_heads(
+        self, obs: th.Tensor | dict[str, th.Tensor], actions: th.Tensor, lstm_states: RNNStates, episode_starts: th.Tensor
+    ) -> HeadEvaluation:
+        """Values, per-head log-probs and raw per-head entropies of a minibatch (``ForagingRPPO.train``)."""
+        latent_pi, latent_vf, _ = self._latents(obs, lstm_states.pi, episode_starts)
+        distribution = self._get_action_dist_from_latent(latent_pi)
+        heads = th.unbind(actions.long(), dim=1)
+        log_probs = th.stack([d.log_prob(a) for d, a in zip(distribution.distribution, heads, strict=True)], dim=1)
+        values = self.value_net(latent_vf).float().flatten()
+        return HeadEvaluation(values, log_probs, self.head_entropies(distribution), distribution)
+
     def evaluate_actions(
         self, obs: th.Tensor, actions: th.Tensor, lstm_states: RNNStates, episode_starts: th.Tensor
     ) -> tuple[th.Tensor, th.Tensor, th.Tensor]:
-        """Values, joint log-prob and the **weighted** entropy (use with ``ent_coef=1.0``).
+        """Stock protocol: values, joint log-prob and the **weighted** entropy (``ent_coef=1.0``).
 
-        With a communication bias active the entropy output also carries ``-bias_loss`` per sample
+        ``ForagingRPPO.train`` uses :meth:`evaluate_heads`; this method keeps a zip loaded with plain
+        ``RecurrentPPO`` training the paper's loss with the stock update. With a communication
+        bias active the entropy output also carries ``-bias_loss`` per sample
         (:func:`~sb3_foraging.agents.biases.bias_loss`).
         """
-        latent_pi, latent_vf, _ = self._latents(obs, lstm_states.pi, episode_starts)
-        distribution = self._get_action_dist_from_latent(latent_pi)
-        log_prob = distribution.log_prob(actions)
-        values = self.value_net(latent_vf)
-        entropies = self.head_entropies(distribution)
-        self.last_entropies = entropies.detach()
-        if self.entropy_log is not None:
-            self.entropy_log.append(self.last_entropies)
+        values, head_log_probs, entropies, distribution = self.evaluate_heads(obs, actions, lstm_states, episode_starts)
+        log_prob = head_log_probs.sum(dim=1)
         weighted = self.weighted_entropy(entropies)
         if self.biases.active:
             weighted = weighted - bias_loss(self, obs, distribution, entropies, lstm_states, episode_starts)
-        return values, log_prob, weighted
+        return values.unsqueeze(1), log_prob, weighted
 
     # --------------------------------------------------------------- helpers
     def initial_state(self, n: int) -> tuple[th.Tensor, th.Tensor]:

@@ -56,7 +56,7 @@ def test_zero_coefficients_leave_the_loss_unchanged_bit_for_bit():
     obs, actions, states, starts = minibatch()
     plain = make_policy()
     values, log_prob, returned = plain.evaluate_actions(obs, actions, states, starts)
-    reference = plain.weighted_entropy(plain.last_entropies)
+    reference = plain.weighted_entropy(plain.evaluate_heads(obs, actions, states, starts).entropies)
     assert th.equal(returned.detach(), reference)
     # explicit zeros = no kwargs, in the policy and through whole training runs
     assert make_policy(positive_signalling_coef=0.0, positive_listening_coef=0.0).biases == plain.biases

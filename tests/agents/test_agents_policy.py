@@ -72,10 +72,11 @@ def test_weighted_entropy_hand_case():
         policy.action_net.bias.copy_(th.as_tensor(np.concatenate([np.zeros(5), np.log(message_p)]), dtype=th.float32))
     n = 6
     actions = th.zeros((n, 2))
-    _, _, entropy = policy.evaluate_actions(random_obs(policy, n), actions, zero_states(policy, n), th.zeros(n))
+    obs, states = random_obs(policy, n), zero_states(policy, n)
+    _, _, entropy = policy.evaluate_actions(obs, actions, states, th.zeros(n))
     h_action, h_message = math.log(5), 1.75 * math.log(2)
     th.testing.assert_close(entropy, th.full((n,), 0.3 * h_action + 0.7 * h_message), atol=1e-6, rtol=0)
-    raw = policy.last_entropies
+    raw = policy.evaluate_heads(obs, actions, states, th.zeros(n)).entropies
     th.testing.assert_close(raw, th.tensor([[h_action, h_message]] * n, dtype=th.float32), atol=1e-6, rtol=0)
 
 

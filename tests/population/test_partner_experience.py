@@ -127,16 +127,16 @@ def test_more_minibatches_with_partner_experience():
     driver, _ = build_driver(_config())
     model = driver.models[1]
     counts = []
-    original = model.rollout_buffer.get
+    original = model._minibatches
 
-    def counting_get(batch_size=None):
+    def counting_minibatches(buffers):
         n = 0
-        for sample in original(batch_size):
+        for sample in original(buffers):
             n += 1
             yield sample
         counts.append(n)
 
-    model.rollout_buffer.get = counting_get
+    model._minibatches = counting_minibatches
     driver.learn(max_turns=1)
     # own rollout 128 rows / 64 = 2 minibatches per epoch; partner rows from agent 0's turn add more
     assert counts and all(c > 2 for c in counts)

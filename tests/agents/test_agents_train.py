@@ -1,0 +1,140 @@
+"""ForagingRPPO.train written here: per-head clipping, bf16 precision, logging, zips.
+
+(The joint-clipping update equal to stock RecurrentPPO's is tested in test_agents_fast_path.py.)
+"""
+
+import io
+import math
+
+import numpy as np
+import pytest
+import torch as th
+from foraging_dummy import CueEnv
+from sb3_contrib import RecurrentPPO
+from stable_baselines3.common.env_util import make_vec_env
+
+from sb3_foraging.agents import ForagingRPPO
+from sb3_foraging.agents.bank import PolicyBank
+from sb3_foraging.agents.precision import bf16_supported
+
+needs_bf16 = pytest.mark.skipif(not bf16_supported(), reason="this CPU has no native bf16")
+
+
+def make_model(**kwargs):
+    params = dict(n_steps=16, batch_size=32, n_epochs=2, learning_rate=1e-3, seed=0)
+    params.update(kwargs)
+    return ForagingRPPO("ForagingLstmPolicy", make_vec_env(CueEnv, n_envs=4, seed=0), **params)
+
+
+def fill(model):
+    _, callback = model._setup_learn(10**6, None)
+    model.collect_rollouts(model.env, callback, model.rollout_buffer, model.n_steps)
+
+
+def one_minibatch(model, message_ratio):
+    """A minibatch with exact old per-head log-probs, the message head's shifted so r_m = message_ratio."""
+    fill(model)
+    model._store_old_head_log_probs(model.rollout_buffer)
+    data = next(model.rollout_buffer.get(model.batch_size, shuffle=False))
+    old = data.old_head_log_prob.clone()
+    old[:, 1] -= math.log(message_ratio)
+    return data._replace(old_head_log_prob=old, advantages=th.ones_like(data.advantages))
+
+
+def test_old_head_log_probs_sum_to_the_stored_joint_ones():
+    model = make_model()
+    fill(model)
+    model._store_old_head_log_probs(model.rollout_buffer)
+    for data in model.rollout_buffer.get(32):
+        th.testing.assert_close(data.old_head_log_prob.sum(dim=1), data.old_log_prob, atol=2e-5, rtol=0)
+
+
+@pytest.mark.parametrize("per_head", [True, False])
+def test_only_the_head_outside_the_clip_range_is_clipped(per_head):
+    """r_a = 1, r_m = 1.5, advantage 1, clip 0.1: per head J = 1 + 1.1; joint J = min(1.5, 1.1)."""
+    model = make_model(clip_per_head=per_head, normalize_advantage=False, clip_range=0.1,
+                       policy_kwargs=dict(action_ent_coef=0.0, message_ent_coef=0.0))
+    data = one_minibatch(model, message_ratio=1.5)
+    loss, policy_loss, *_, clip_fraction, _ = model._minibatch_loss(data, 0.1, None)
+    if per_head:
+        assert policy_loss.item() == pytest.approx(-(1.0 + 1.1), abs=1e-4)
+        assert clip_fraction.tolist() == pytest.approx([0.0, 1.0])
+    else:
+        assert policy_loss.item() == pytest.approx(-1.1, abs=1e-4)
+        assert clip_fraction.tolist() == pytest.approx([1.0])
+    model.policy.optimizer.zero_grad()
+    policy_loss.backward()
+    grad = model.policy.action_net.weight.grad
+    n_actions = model.policy.head_sizes[0]
+    action_rows, message_rows = grad[:n_actions].abs().sum().item(), grad[n_actions:].abs().sum().item()
+    if per_head:  # the clipped message term has no gradient, the action term keeps its own
+        assert message_rows == 0.0 and action_rows > 0.0
+    else:  # the joint ratio is clipped: neither head moves
+        assert message_rows == 0.0 and action_rows == 0.0
+
+
+def test_per_head_training_runs_logs_and_saves_as_a_plain_zip():
+    model = make_model(clip_per_head=True)
+    model.learn(128)
+    logged = model.logger.name_to_value
+    for key in ("train/clip_fraction_action", "train/clip_fraction_message", "train/action_entropy", "train/loss"):
+        assert np.isfinite(logged[key]), key
+    stream = io.BytesIO()
+    model.save(stream)
+    stream.seek(0)
+    loaded = RecurrentPPO.load(stream)
+    assert loaded.clip_per_head is True
+    reloaded = ForagingRPPO.load(io.BytesIO(stream.getvalue()), env=model.env)
+    reloaded.learn(64)
+
+
+def test_bad_settings_name_the_value():
+    with pytest.raises(ValueError, match="precision"):
+        make_model(precision="fp16")
+    with pytest.raises(ValueError, match="clip_per_head"):
+        make_model(clip_per_head="yes")
+
+
+@needs_bf16
+def test_bf16_first_epoch_ratio_is_one_and_weights_stay_fp32():
+    model = make_model(precision="bf16", learning_rate=3e-3)
+    model.learn(256)  # leave the initial near-uniform policy
+    fill(model)
+    model._store_old_head_log_probs(model.rollout_buffer)
+    with th.no_grad():
+        for data in model.rollout_buffer.get(32):
+            loss, *_ = model._minibatch_loss(data, 0.1, None)
+            with model._autocast():
+                out = model.policy.evaluate_heads(data.observations, data.actions, data.lstm_states, data.episode_starts)
+            assert out.log_probs.dtype == th.float32 and out.values.dtype == th.float32 and loss.dtype == th.float32
+            ratio = th.exp(out.log_probs.sum(1) - data.old_head_log_prob.sum(1))
+            assert (ratio - 1).abs().max().item() < 1e-3
+    assert all(p.dtype == th.float32 for p in model.policy.parameters())
+    stream = io.BytesIO()
+    model.save(stream)
+    stream.seek(0)
+    loaded = RecurrentPPO.load(stream)
+    assert all(v.dtype == th.float32 for v in loaded.policy.state_dict().values())
+
+
+@needs_bf16
+def test_bank_follows_the_models_precision_and_stays_close_to_fp32():
+    models = [make_model(precision="bf16", seed=s) for s in (0, 1)]
+    bank, bank32 = PolicyBank(models, seed=0), PolicyBank(models, seed=0, precision="fp32")
+    assert bank.precision == "bf16" and bank32.precision == "fp32"
+    env = CueEnv()
+    obs = [env.reset(seed=i)[0] for i in range(6)]
+    batch = {k: np.stack([o[k] for o in obs]) for k in obs[0]}
+    ids = np.array([0, 1, 0, 1, 0, 1])
+    out16 = bank.act(batch, ids, bank.initial_state(6), np.ones(6, bool), return_extras=True)
+    out32 = bank32.act(batch, ids, bank32.initial_state(6), np.ones(6, bool), return_extras=True)
+    assert out16[2].dtype == np.float32
+    np.testing.assert_allclose(out16[3], out32[3], atol=2e-2)
+
+
+def test_no_bf16_falls_back_with_one_warning(monkeypatch):
+    import sb3_foraging.agents.precision as precision
+
+    monkeypatch.setattr(precision, "bf16_supported", lambda: False)
+    with pytest.warns(UserWarning, match="bf16"):
+        assert precision.resolve_precision("bf16") == "fp32"
