@@ -1,0 +1,68 @@
+"""Learnability probes: one ForagingRPPO learner against a scripted ScoreG partner.
+
+    python benchmarks/probes.py --probe leader|follower [--seed 0] [--steps 3e6]
+        [--conf-entry ScoreG-v0-paper] [-params key:value ...] [--env-kwargs key:value ...]
+        [--tag NAME] [--threads 1] [--out benchmarks/results/probes]
+
+``leader``: the partner knows both scores and says who should come (the learner must listen;
+ceiling ~1.0). ``follower``: the partner obeys the learner's first token (the learner must speak
+from its own score; ceiling ~0.75, a constant speaker 0.5). See
+``sb3_foraging/analysis/probe_partners.py``. Hyperparameters: the YAML entry (default the
+paper's values) with ``-params`` overrides, as in ``scripts/train.py``; schedules (``lin_``)
+run over the probe's ``--steps``. Writes ``<out>/<probe>_<tag>_seed<seed>.csv`` and prints a
+one-line summary (SR at 1e6 / 3e6 env steps, final MI and stay shares, wall time).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+
+
+def main(argv=None) -> dict:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--probe", required=True, choices=["leader", "follower"])
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--steps", type=float, default=3e6)
+    parser.add_argument("--conf-entry", default="ScoreG-v0-paper")
+    parser.add_argument("-conf", "--conf-file", default=None, help="hyperparameter YAML (default hyperparams/rppo.yml)")
+    parser.add_argument("-params", "--hyperparams", nargs="+", default=None, metavar="KEY:VALUE")
+    parser.add_argument("--env-kwargs", nargs="+", default=None, metavar="KEY:VALUE")
+    parser.add_argument("--tag", default=None, help="name of the setting in the file name (default: from -params)")
+    parser.add_argument("--threads", type=int, default=1, help="torch.set_num_threads (default 1)")
+    parser.add_argument("--log-every", type=int, default=20_480)
+    parser.add_argument("--out", default=os.path.join(HERE, "results", "probes"))
+    parser.add_argument("--verbose", type=int, default=1)
+    args = parser.parse_args(argv)
+
+    import torch
+
+    torch.set_num_threads(args.threads)
+    from sb3_foraging.population.experiment import load_entry
+    from sb3_foraging.population.probes import run_probe
+    from sb3_foraging.utils.hyperparams import parse_key_values
+
+    entry, where = load_entry("ScoreG-v0", conf_file=args.conf_file, entry=args.conf_entry)
+    entry.pop("n_timesteps", None)
+    entry["partner_experience"] = False
+    overrides = parse_key_values(args.hyperparams, "--hyperparams")
+    entry.update(overrides)
+    tag = args.tag or ("_".join(f"{k}-{v}" for k, v in overrides.items()) or "defaults").replace("/", "-")
+    csv_path = os.path.join(args.out, f"{args.probe}_{tag}_seed{args.seed}.csv")
+    start = time.perf_counter()
+    result = run_probe(args.probe, entry, seed=args.seed, steps=int(args.steps), log_every=args.log_every,
+                       csv_path=csv_path, env_kwargs=parse_key_values(args.env_kwargs, "--env-kwargs"),
+                       where=where, verbose=args.verbose - 1)
+    summary = {"probe": args.probe, "tag": tag, "seed": args.seed, **result.summary,
+               "wall_s": round(time.perf_counter() - start, 1), "csv": os.path.relpath(csv_path)}
+    print(json.dumps(summary), flush=True)
+    return summary
+
+
+if __name__ == "__main__":
+    sys.exit(0 if main() else 1)

@@ -1,0 +1,196 @@
+"""Learnability probes: ONE ForagingRPPO learner against a scripted ScoreG partner.
+
+Why: a population curve to 3e7 env steps costs an hour here; a probe isolates listening
+(:class:`~sb3_foraging.analysis.probe_partners.LeaderPartner`) or speaking
+(:class:`~sb3_foraging.analysis.probe_partners.FollowerPartner`) and answers in minutes whether
+a learning change helps. :func:`run_probe` trains the learner on a
+:class:`~sb3_foraging.population.vec_env.PartnerVecEnv` whose partner bank is the scripted
+partner, with any ForagingRPPO hyperparameters, and writes a curve: every ``log_every`` env
+steps, over the episodes finished since the last row, the training success rate, the mutual
+information (bits) between the learner's first token and its score bin (10 bins of 25,
+:func:`~sb3_foraging.analysis.decoding.score_bins`), the share of each first token, and the
+share of the follower's "stay" class (tokens ``>= vocab / 2``) among low-score (below the score
+set's median) and high-score first tokens.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+import time
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
+
+from sb3_foraging.analysis.decoding import score_bins
+from sb3_foraging.analysis.language import mutual_information
+from sb3_foraging.analysis.probe_partners import PROBES
+from sb3_foraging.games.scores import score_set
+from sb3_foraging.population.vec_env import PartnerVecEnv
+from sb3_foraging.utils.hyperparams import resolve_hyperparams
+from sb3_foraging.utils.io import atomic_write_text
+
+__all__ = ["ProbeCurveCallback", "ProbeResult", "make_probe", "run_probe", "curve_columns"]
+
+
+def curve_columns(vocab_size: int) -> list[str]:
+    """Column names of a probe curve CSV."""
+    return (["env_steps", "wall_s", "episodes", "sr", "mi_first_token_score_bin"]
+            + [f"first_token_{k}" for k in range(vocab_size)]
+            + ["stay_share_low_score", "stay_share_high_score"])
+
+
+class ProbeCurveCallback(BaseCallback):
+    """Per-episode first token, score and success of the learner seat; one curve row per ``log_every`` steps."""
+
+    def __init__(self, log_every: int, median_score: float, verbose: int = 0) -> None:
+        super().__init__(verbose)
+        self.log_every = int(log_every)
+        self.median_score = float(median_score)
+        self.rows: list[dict] = []
+        self._episodes: list[tuple[int, int, bool]] = []
+        self._last_log = 0
+        self._start = time.perf_counter()
+
+    def _learner_scores(self) -> np.ndarray:
+        vec = self.training_env
+        game = vec.game
+        rows = np.arange(game.num_envs)
+        return game.scores[rows, game.seen[rows, vec.seats]]
+
+    def _on_training_start(self) -> None:
+        n = self.training_env.num_envs
+        self._fresh = np.ones(n, dtype=bool)
+        self._token = np.zeros(n, dtype=np.int64)
+        self._score = self._learner_scores().copy()
+        self._start = time.perf_counter()
+        self._last_log = self.num_timesteps
+
+    def _on_step(self) -> bool:
+        actions = np.asarray(self.locals["actions"]).reshape(self.training_env.num_envs, -1)
+        dones = np.asarray(self.locals["dones"], dtype=bool)
+        infos = self.locals["infos"]
+        self._token[self._fresh] = actions[self._fresh, 1]
+        self._fresh[:] = False
+        for b in np.flatnonzero(dones):
+            self._episodes.append((int(self._token[b]), int(self._score[b]), bool(infos[b].get("success", False))))
+        if dones.any():
+            self._score[dones] = self._learner_scores()[dones]
+            self._fresh[dones] = True
+        if self.num_timesteps - self._last_log >= self.log_every:
+            self._log_row()
+        return True
+
+    def _on_training_end(self) -> None:
+        if self._episodes:
+            self._log_row()
+
+    def _log_row(self) -> None:
+        vocab = int(self.training_env.game.vocab_size)
+        episodes = np.asarray(self._episodes, dtype=np.int64).reshape(-1, 3)
+        self._episodes, self._last_log = [], self.num_timesteps
+        tokens, scores, success = episodes[:, 0], episodes[:, 1], episodes[:, 2].astype(bool)
+        stay = tokens >= vocab // 2
+        low = scores < self.median_score
+        row = {
+            "env_steps": int(self.num_timesteps),
+            "wall_s": round(time.perf_counter() - self._start, 2),
+            "episodes": int(len(tokens)),
+            "sr": float(success.mean()) if len(tokens) else float("nan"),
+            "mi_first_token_score_bin": mutual_information(tokens, score_bins(scores)) if len(tokens) > 1 else float("nan"),
+            **{f"first_token_{k}": float(np.mean(tokens == k)) if len(tokens) else float("nan") for k in range(vocab)},
+            "stay_share_low_score": float(stay[low].mean()) if low.any() else float("nan"),
+            "stay_share_high_score": float(stay[~low].mean()) if (~low).any() else float("nan"),
+        }
+        self.rows.append(row)
+        if self.verbose:
+            print(f"{row['env_steps']:>9d} steps  SR {row['sr']:.3f}  MI {row['mi_first_token_score_bin']:.3f} bits  "
+                  f"stay low/high {row['stay_share_low_score']:.2f}/{row['stay_share_high_score']:.2f}", flush=True)
+
+
+@dataclass
+class ProbeResult:
+    """What a probe run gives back: the curve rows, the trained model, and where the CSV is."""
+
+    rows: list[dict]
+    model: Any
+    csv_path: str | None = None
+    summary: dict = field(default_factory=dict)
+
+
+def make_probe(probe: str, hyperparams: Mapping[str, Any], seed: int, steps: int,
+               env_kwargs: Mapping[str, Any] | None = None, where: str = "probe hyperparameters",
+               verbose: int = 0) -> tuple[Any, PartnerVecEnv]:
+    """A ForagingRPPO learner on a PartnerVecEnv whose partner is the scripted ``probe`` partner."""
+    from sb3_foraging.agents import ForagingRPPO
+
+    if probe not in PROBES:
+        raise ValueError(f"unknown probe {probe!r}; valid probes: {sorted(PROBES)}")
+    if int(steps) < 1:
+        raise ValueError(f"steps must be >= 1, got {steps!r}")
+    resolved = resolve_hyperparams(dict(hyperparams), ForagingRPPO, where=where)
+    kwargs = dict(resolved.algo_kwargs)
+    if kwargs.pop("partner_experience", False):
+        raise ValueError("partner_experience needs a population; a probe's partner is scripted (set it False)")
+    game_kwargs = {**resolved.env_kwargs, **dict(env_kwargs or {})}
+    vec = PartnerVecEnv("ScoreG", num_envs=resolved.n_envs, seed=seed, **game_kwargs)
+    partner = PROBES[probe](vocab_size=int(vec.game.vocab_size)).bind(vec)
+    vec.set_bank(partner)
+    vec.assign_partners(np.arange(vec.num_envs), np.zeros(vec.num_envs, dtype=np.int64))
+    model = ForagingRPPO(resolved.policy, vec, seed=seed, progress_total_timesteps=int(steps), verbose=verbose,
+                         **kwargs)
+    return model, vec
+
+
+def run_probe(probe: str, hyperparams: Mapping[str, Any], seed: int = 0, steps: int = 3_000_000,
+              log_every: int = 20_480, csv_path: str | None = None, env_kwargs: Mapping[str, Any] | None = None,
+              where: str = "probe hyperparameters", verbose: int = 0) -> ProbeResult:
+    """Train one learner against the scripted ``probe`` partner for ``steps`` env steps; write the curve.
+
+    ``hyperparams`` is a ``hyperparams/rppo.yml``-style entry (``n_envs``, ``policy_kwargs``,
+    ``lin_`` schedules over the probe's ``steps``).
+    """
+    model, vec = make_probe(probe, hyperparams, seed, steps, env_kwargs, where)
+    median = float(np.median(score_set(vec.game.score_split)))
+    callback = ProbeCurveCallback(log_every, median, verbose=verbose)
+    model.learn(int(steps), callback=callback)
+    rows = callback.rows
+    if csv_path:
+        write_curve(csv_path, rows, int(vec.game.vocab_size))
+    return ProbeResult(rows=rows, model=model, csv_path=csv_path, summary=summarise(rows))
+
+
+def write_curve(path: str, rows: list[dict], vocab_size: int) -> None:
+    """The curve as CSV, written atomically."""
+    import io
+
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=curve_columns(vocab_size))
+    writer.writeheader()
+    writer.writerows(rows)
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    atomic_write_text(path, buffer.getvalue())
+
+
+def sr_at(rows: list[dict], steps: float) -> float:
+    """Training SR of the last curve row at or before ``steps`` env steps (nan if none)."""
+    before = [r for r in rows if r["env_steps"] <= steps]
+    if not before or rows[-1]["env_steps"] < 0.99 * steps:  # the run stopped short of ``steps``
+        return float("nan")
+    return float(before[-1]["sr"])
+
+
+def summarise(rows: list[dict]) -> dict:
+    """SR at 1e6 / 3e6 env steps, the final row's SR, MI and stay shares."""
+    if not rows:
+        return {}
+    last = rows[-1]
+    return {
+        "env_steps": last["env_steps"], "wall_s": last["wall_s"],
+        "sr_1e6": sr_at(rows, 1e6), "sr_3e6": sr_at(rows, 3e6), "sr_final": last["sr"],
+        "best_sr": max(r["sr"] for r in rows),
+        "mi_final": last["mi_first_token_score_bin"],
+        "stay_low": last["stay_share_low_score"], "stay_high": last["stay_share_high_score"],
+    }
