@@ -98,12 +98,23 @@ def check_env_id(env_id: str) -> str:
 
 
 def default_hyperparams_file(algo: str = "rppo") -> str:
-    """``hyperparams/<algo>.yml`` of the repository (``ppo_lstm`` uses ``rppo.yml``)."""
+    """The packaged ``sb3_foraging/hyperparams/<algo>.yml`` (``ppo_lstm`` uses ``rppo.yml``).
+
+    The repository's ``hyperparams/`` folder is the one place the defaults are edited; the
+    package's ``hyperparams`` is a symlink to it, which setuptools materialises as package data
+    in wheels and sdists, so an installed (non-editable) package finds its defaults too. A
+    checkout whose symlink did not survive (e.g. ``core.symlinks=false``) falls back to the
+    repository folder next to the package.
+    """
     import sb3_foraging
 
     name = "rppo" if algo in ALGOS else algo
-    root = os.path.dirname(os.path.dirname(os.path.abspath(sb3_foraging.__file__)))
-    return os.path.join(root, "hyperparams", f"{name}.yml")
+    package = os.path.dirname(os.path.abspath(sb3_foraging.__file__))
+    packaged = os.path.join(package, "hyperparams", f"{name}.yml")
+    if os.path.isfile(packaged):
+        return packaged
+    repository = os.path.join(os.path.dirname(package), "hyperparams", f"{name}.yml")
+    return repository if os.path.isfile(repository) else packaged
 
 
 def load_entry(env_id: str, conf_file: Optional[str] = None, entry: Optional[str] = None,

@@ -145,6 +145,9 @@ def test_failing_trials_are_recorded_and_all_failed_is_loud():
         run_study(make_objective(BASE, broken, 2), n_trials=2, sampler="random", pruner="none")
 
 
+HAS_PG_DRIVER = any(importlib.util.find_spec(m) is not None for m in ("psycopg", "psycopg2"))
+
+
 @pytest.mark.parametrize("storage, match", [
     ("foo://nowhere", "unknown database dialect"),
     ("not a url", "neither a journal file"),
@@ -152,12 +155,22 @@ def test_failing_trials_are_recorded_and_all_failed_is_loud():
     ("sqlite://", "in-memory SQLite"),
     ("postgresql://u:secret@host:bad_port/db", "not a valid database URL"),
     ("mysql://u@localhost/db", "driver"),
-    ("postgresql://sb3f:secret@127.0.0.1:1/optuna", "could not open storage"),
+    pytest.param("postgresql://sb3f:secret@127.0.0.1:1/optuna", "could not open storage",
+                 marks=pytest.mark.skipif(not HAS_PG_DRIVER, reason="no PostgreSQL driver (pip install -e '.[test]')")),
 ])
 def test_bad_storage_fails_with_clear_value_error(storage, match):
     with pytest.raises(ValueError, match=match) as info:
         make_storage(storage)
     assert "secret" not in str(info.value)  # passwords never printed
+
+
+def test_postgresql_without_a_driver_says_which_to_install(monkeypatch):
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec",
+                        lambda name, *a: None if name in ("psycopg", "psycopg2") else real(name, *a))
+    with pytest.raises(ValueError, match="needs a PostgreSQL driver: pip install psycopg2-binary") as info:
+        make_storage("postgresql://sb3f:secret@127.0.0.1:1/optuna")
+    assert "secret" not in str(info.value)
 
 
 @pytest.mark.parametrize("kind, maker", [("sampler", make_sampler), ("pruner", make_pruner)])
