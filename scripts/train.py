@@ -135,6 +135,10 @@ def _optimize(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     from sb3_foraging.population.experiment import make_train_fn
     from sb3_foraging.tuning.cli import optimize_from_args
 
+    if args.seed is None or args.seed < 0:  # zoo: draw a seed (the sampler's and every trial's) and say it
+        args.seed = int(np.random.randint(2**31 - 1))
+        if args.verbose:
+            print(f"Seed {args.seed} (drawn; pass --seed {args.seed} to repeat this sweep)", flush=True)
     try:
         cfg = config_from_args(args, log_path=None)
         cfg.verbose = max(0, args.verbose - 1)

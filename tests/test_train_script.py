@@ -136,3 +136,25 @@ def test_continuing_with_another_vocabulary_names_both_sizes(trained, capsys):
     err = run_main(["-f", str(folder / "other"), "-i", str(folder / "logs" / "ppo_lstm" / "ScoreG-v0_1"),
                     "--env-kwargs", "vocab_size:8"], capsys)
     assert "vocabulary mismatch: agent vocab_size=4, env vocab_size=8" in err
+
+
+def test_optimize_without_a_seed_draws_one_and_runs(tmp_path, monkeypatch, capsys):
+    """The README's sweep has no --seed: the -1 default must not reach Optuna's sampler."""
+    monkeypatch.chdir(tmp_path)
+    code = _main(["--algo", "rppo", "--env", "ScoreG-v0", "-optimize", "--n-trials", "1", "--n-jobs", "1",
+                  "--sampler", "tpe", "--pruner", "median", "--n-evaluations", "1", "-n", "64",
+                  "--population-size", "2", "--eval-episodes", "2", "--no-optim-plots", "--verbose", "1", *TINY])
+    out = capsys.readouterr().out
+    assert code == 0
+    seed = int(out.split("Seed ", 1)[1].split()[0])
+    assert 0 <= seed < 2**31 and f"--seed {seed}" in out
+    assert (tmp_path / "logs" / "rppo").is_dir()
+
+
+def _main(argv):
+    sys.path.insert(0, os.path.join(ROOT, "scripts"))
+    try:
+        import train as train_module
+    finally:
+        sys.path.pop(0)
+    return train_module.main(argv)
