@@ -96,6 +96,8 @@ class ForagingRPPO(RecurrentPPO):
         partner_experience: bool = False,
         clip_per_head: bool = False,
         precision: str = "fp32",
+        message_explore: float = 0.0,
+        message_explore_steps: int | None = None,
         **kwargs: Any,
     ) -> None:
         policy_class = self.policy_aliases.get(policy, policy) if isinstance(policy, str) else policy
@@ -116,6 +118,12 @@ class ForagingRPPO(RecurrentPPO):
             if int(num_threads) < 1:
                 raise ValueError(f"num_threads must be >= 1, got {num_threads!r}")
             th.set_num_threads(int(num_threads))
+        if isinstance(message_explore, bool) or not isinstance(message_explore, (int, float)) or not 0.0 <= message_explore <= 1.0:
+            raise ValueError(f"message_explore must be a number in [0, 1], got {message_explore!r}")
+        if message_explore_steps is not None and (isinstance(message_explore_steps, bool) or int(message_explore_steps) < 1):
+            raise ValueError(f"message_explore_steps must be None or an integer >= 1, got {message_explore_steps!r}")
+        self.message_explore = float(message_explore)
+        self.message_explore_steps = None if message_explore_steps is None else int(message_explore_steps)
         if not isinstance(clip_per_head, (bool, np.bool_)):
             raise ValueError(f"clip_per_head must be True or False, got {clip_per_head!r}")
         self.clip_per_head = bool(clip_per_head)
@@ -160,6 +168,25 @@ class ForagingRPPO(RecurrentPPO):
             self._current_progress_remaining = max(0.0, 1.0 - float(num_timesteps) / float(self.progress_total_timesteps))
         else:
             super()._update_current_progress_remaining(num_timesteps, total_timesteps)
+
+    def message_mix_now(self) -> float:
+        """Uniform-message weight for the next rollout: ``message_explore`` annealed linearly to 0 over
+        the agent's first ``message_explore_steps`` env steps (constant when that is None)."""
+        if self.message_explore <= 0.0:
+            return 0.0
+        if self.message_explore_steps is None:
+            return self.message_explore
+        return self.message_explore * max(0.0, 1.0 - self.num_timesteps / self.message_explore_steps)
+
+    def _set_message_mix(self) -> None:
+        """Write :meth:`message_mix_now` into the policy (rollouts, the update and snapshots use it)."""
+        if isinstance(self.policy, ForagingLstmPolicy):
+            self.policy.message_mix.fill_(self.message_mix_now())
+
+    def _setup_learn(self, *args: Any, **kwargs: Any):
+        result = super()._setup_learn(*args, **kwargs)
+        self._set_message_mix()
+        return result
 
     def _apply_entropy_schedules(self) -> None:
         for name in ("action_ent_coef", "message_ent_coef"):
@@ -294,6 +321,9 @@ class ForagingRPPO(RecurrentPPO):
             if not continue_training:
                 break
         self._record_update(logs, loss, clip_range, clip_range_vf, extra)
+        # the next rollout's mixture: set after the update, so the weights and the mixture of a
+        # snapshot taken now are exactly what this agent's next rollout and update use
+        self._set_message_mix()
 
     def _record_update(self, logs: dict, loss: th.Tensor, clip_range: float, clip_range_vf: float | None,
                        extra: FastRecurrentDictRolloutBuffer | None) -> None:
@@ -319,6 +349,8 @@ class ForagingRPPO(RecurrentPPO):
         record("train/message_entropy", float(heads[1]))
         record("train/action_ent_coef", self.policy.action_ent_coef)
         record("train/message_ent_coef", self.policy.message_ent_coef)
+        if self.message_explore > 0.0:
+            record("train/message_mix", float(self.policy.message_mix))
         if logs["bias"]:
             record("train/bias_loss", float(np.mean(logs["bias"])))
         if getattr(self, "partner_experience", False):

@@ -230,7 +230,7 @@ class PolicyBank:
                     h_k, c_k = h.index_select(1, rows), c.index_select(1, rows)
                 features, embedding = policy.features_extractor.forward_with_embedding(part)
                 output, (h_k, c_k) = _lstm_step(policy.lstm_actor, features, h_k, c_k)
-                logits_k = policy.action_net(policy.mlp_extractor.forward_actor(output)).float()
+                logits_k = policy.actor_logits(policy.mlp_extractor.forward_actor(output))
                 values_k = policy.value_net(policy.mlp_extractor.forward_critic(output)).float().reshape(-1) if return_extras else None
                 if rows is None:
                     logits, new_h, new_c = logits_k, h_k, c_k

@@ -25,6 +25,7 @@ settings; ``False`` stays available for the controlled experiment.
 
 from __future__ import annotations
 
+import math
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -47,6 +48,11 @@ class HeadEvaluation(NamedTuple):
     log_probs: th.Tensor  # (rows, 2) log-probability of the taken action / token
     entropies: th.Tensor  # (rows, 2) raw entropies (nats)
     distribution: Distribution
+
+
+def _default_message_mix(state_dict: dict, prefix: str, *args: Any) -> None:
+    """Zips saved before ``message_mix`` existed load with no mixture."""
+    state_dict.setdefault(prefix + "message_mix", th.zeros(()))
 
 
 class ForagingLstmPolicy(RecurrentActorCriticPolicy):
@@ -127,6 +133,10 @@ class ForagingLstmPolicy(RecurrentActorCriticPolicy):
             enable_critic_lstm=False,
             **kwargs,
         )
+        #: weight of the uniform distribution mixed into the message head (0: the paper's policy);
+        #: a buffer, so it travels with the weights into PolicyBank snapshots and zips
+        self.register_buffer("message_mix", th.zeros(()))
+        self._register_load_state_dict_pre_hook(_default_message_mix)
         if self.lstm_init:
             for name, param in self.lstm_actor.named_parameters():
                 if name.startswith("weight"):
@@ -241,9 +251,28 @@ class ForagingLstmPolicy(RecurrentActorCriticPolicy):
         """``action_ent_coef * H_a + message_ent_coef * H_m`` per row."""
         return self.action_ent_coef * entropies[:, 0] + self.message_ent_coef * entropies[:, 1]
 
+    def actor_logits(self, latent_pi: th.Tensor) -> th.Tensor:
+        """Float32 logits ``(rows, n_actions + vocab)`` of the action and message distributions.
+
+        With ``message_mix = w > 0`` the message part is ``log((1 - w) softmax(l) + w / vocab)``:
+        the policy's message distribution mixed with the uniform one (sampling, log-probs and
+        entropies all use the mixture, so PPO stays on-policy).
+        """
+        logits = self.action_net(latent_pi).float()
+        mix = float(self.message_mix)
+        if mix <= 0.0:
+            return logits
+        n_actions, vocab = self.head_sizes
+        message = th.log_softmax(logits[:, n_actions:], dim=1)
+        if mix >= 1.0:
+            message = th.full_like(message, -math.log(vocab))
+        else:
+            message = th.logaddexp(message + math.log1p(-mix), th.full_like(message, math.log(mix / vocab)))
+        return th.cat((logits[:, :n_actions], message), dim=1)
+
     def _get_action_dist_from_latent(self, latent_pi: th.Tensor) -> Distribution:
-        """Stock head, with the logits in float32 (under a bf16 autocast the softmax stays fp32)."""
-        return self.action_dist.proba_distribution(action_logits=self.action_net(latent_pi).float())
+        """Stock head on :meth:`actor_logits` (float32: under a bf16 autocast the softmax stays fp32)."""
+        return self.action_dist.proba_distribution(action_logits=self.actor_logits(latent_pi))
 
     def evaluate_heads(
         self, obs: th.Tensor | dict[str, th.Tensor], actions: th.Tensor, lstm_states: RNNStates, episode_starts: th.Tensor

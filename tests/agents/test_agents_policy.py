@@ -180,7 +180,7 @@ def test_no_value_grad_equals_sb3_shared_lstm():
         env.observation_space, env.action_space, lambda _: 1e-3, net_arch=[], features_extractor_class=ForagingExtractor,
         lstm_hidden_size=128, shared_lstm=True, enable_critic_lstm=False,
     )
-    stock.load_state_dict(ours.state_dict())
+    stock.load_state_dict({k: v for k, v in ours.state_dict().items() if k != "message_mix"})  # our one buffer
     n = 10
     obs, actions = random_obs(ours, n), th.tensor([[1.0, 2.0]] * n)
     starts = th.zeros(n)

@@ -138,3 +138,39 @@ def test_no_bf16_falls_back_with_one_warning(monkeypatch):
     monkeypatch.setattr(precision, "bf16_supported", lambda: False)
     with pytest.warns(UserWarning, match="bf16"):
         assert precision.resolve_precision("bf16") == "fp32"
+
+
+def test_message_mixture_is_the_uniform_mix_of_the_policy():
+    model = make_model()
+    policy = model.policy
+    latent = th.randn(7, policy.lstm_output_dim)
+    n_actions, vocab = policy.head_sizes
+    plain = th.softmax(policy.action_net(latent)[:, n_actions:], dim=1)
+    for w in (0.0, 0.3, 1.0):
+        policy.message_mix.fill_(w)
+        probs = th.softmax(policy.actor_logits(latent)[:, n_actions:], dim=1)
+        th.testing.assert_close(probs, (1 - w) * plain + w / vocab, atol=1e-6, rtol=0)
+        th.testing.assert_close(policy.actor_logits(latent)[:, :n_actions], policy.action_net(latent)[:, :n_actions])
+
+
+def test_message_explore_anneals_over_its_steps_and_reaches_the_bank():
+    model = make_model(message_explore=1.0, message_explore_steps=256)
+    assert model.message_mix_now() == 1.0
+    model.learn(128)
+    assert model.message_mix_now() == pytest.approx(0.5) and float(model.policy.message_mix) == pytest.approx(0.5)
+    assert model.logger.name_to_value["train/message_mix"] == pytest.approx(1.0 - 64 / 256)  # set before the 2nd update
+    bank = PolicyBank([model], seed=0)
+    assert float(bank.policies[0].message_mix) == pytest.approx(0.5)
+    model.learn(256, reset_num_timesteps=False)
+    assert model.message_mix_now() == 0.0
+    with pytest.raises(ValueError, match="message_explore"):
+        make_model(message_explore=1.5)
+
+
+def test_zip_without_message_mix_loads():
+    model = make_model()
+    state = {k: v for k, v in model.policy.state_dict().items() if k != "message_mix"}
+    other = make_model(seed=1)
+    other.policy.message_mix.fill_(0.7)
+    other.policy.load_state_dict(state)
+    assert float(other.policy.message_mix) == 0.0
