@@ -9,7 +9,8 @@
 Writes ``<log-folder>/<algo>/<env>_<n>/`` (next free n): ``agent_<i>.zip``, ``population.yml``,
 ``args.yml``, ``config.yml``, ``agent_<i>.monitor.csv``, ``agent_<i>.progress.csv``,
 ``evaluations.csv``, ``final_evaluation.yml`` (layout: ``sb3_foraging.population.experiment``).
-``-n`` counts env steps **per agent**. Ctrl-C saves the population and exits cleanly. Every
+``-n`` counts env steps **per agent**. Ctrl-C (or ``kill -INT``, also of a run started as a
+background job, which inherits SIGINT ignored) saves the population and exits cleanly. Every
 evaluation also prints a one-line language summary (speaker MI, listener sensitivity, outcome
 shares; ``diag/*`` in the progress CSVs and TensorBoard, see ``sb3_foraging.population.diagnostics``).
 
@@ -41,6 +42,7 @@ from sb3_foraging.population.networks import NETWORKS
 from sb3_foraging.population.sampling import REGIMES
 from sb3_foraging.utils.hyperparams import parse_key_values
 from sb3_foraging.utils.io import atomic_write_yaml
+from sb3_foraging.utils.signals import install_sigint_handler
 
 try:  # hyperparameter optimisation flags (issue 5) live in the tuning package
     from sb3_foraging.tuning.cli import add_optimize_args
@@ -149,6 +151,7 @@ def _optimize(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
+    install_sigint_handler()  # Ctrl-C saves the population also when started as a background job
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.env not in ENV_IDS:

@@ -3,6 +3,8 @@
 import pytest
 import torch
 
+from process_helpers import Processes
+
 
 @pytest.fixture(autouse=True)
 def _one_torch_thread():
@@ -12,3 +14,14 @@ def _one_torch_thread():
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(previous)
+
+
+@pytest.fixture
+def start_process():
+    """``start_process(cmd, **popen_kwargs) -> Popen``; any child still running when the test
+    ends (passed, failed or timed out) is killed in a ``finally``."""
+    procs = Processes()
+    try:
+        yield procs.start
+    finally:
+        procs.close()

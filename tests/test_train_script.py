@@ -62,17 +62,23 @@ def test_continue_a_population_into_the_next_folder(trained):
     assert manifest["env_kwargs"] == {"max_steps": 8} and manifest["seed"] == 5
 
 
-def test_ctrl_c_saves_the_population(tmp_path):
-    proc = subprocess.Popen([sys.executable, SCRIPT, "--env", "ScoreG-v0", "--population-size", "2", "-n", "10000000",
-                             "-f", "logs", "--seed", "1", "--eval-freq", "-1", *TINY], cwd=tmp_path,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+def _ignore_sigint():
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def test_ctrl_c_saves_the_population(tmp_path, start_process):
+    """SIGINT saves the population, also for a run that inherited SIGINT ignored (as a
+    background job of a shell script does). The fixture kills the run if the test fails."""
+    proc = start_process([sys.executable, SCRIPT, "--env", "ScoreG-v0", "--population-size", "2", "-n", "10000000",
+                          "-f", "logs", "--seed", "1", "--eval-freq", "-1", *TINY], cwd=tmp_path,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=_ignore_sigint)
     run = tmp_path / "logs" / "rppo" / "ScoreG-v0_1"
     progress = run / "agent_1.progress.csv"
     deadline = time.time() + 120
     while time.time() < deadline and not (progress.exists() and len(progress.read_text().splitlines()) > 2):
         time.sleep(0.2)
     proc.send_signal(signal.SIGINT)
-    out, err = proc.communicate(timeout=120)
+    out, err = proc.communicate(timeout=60)  # saving two agents takes seconds
     assert proc.returncode == 0, err
     assert "interrupted" in out.lower()
     manifest = yaml.safe_load(open(run / "population.yml"))

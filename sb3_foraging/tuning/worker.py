@@ -19,6 +19,7 @@ import yaml
 
 from sb3_foraging.tuning.cli import add_optimize_args, optimize_from_args, replay_from_args
 from sb3_foraging.tuning.objective import TrainFn
+from sb3_foraging.utils.signals import install_sigint_handler
 
 __all__ = ["main", "load_callable"]
 
@@ -44,6 +45,7 @@ def load_callable(spec: str) -> TrainFn:
 
 def main(argv: Optional[list[str]] = None) -> int:
     """Parse the flags, then replay (``--trial-id``) or run trials; returns the exit code."""
+    install_sigint_handler()  # Ctrl-C writes the report also when started as a background job
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--train-fn", default=None,
                         help="module:function or file.py:function (not needed with --trial-id)")
