@@ -10,9 +10,13 @@ Writes ``<log-folder>/<algo>/<env>_<n>/`` (next free n): ``agent_<i>.zip``, ``po
 ``args.yml``, ``config.yml``, ``agent_<i>.monitor.csv``, ``agent_<i>.progress.csv``,
 ``evaluations.csv``, ``final_evaluation.yml`` (layout: ``sb3_foraging.population.experiment``).
 ``-n`` counts env steps **per agent**. Ctrl-C (or ``kill -INT``, also of a run started as a
-background job, which inherits SIGINT ignored) saves the population and exits cleanly. Every
-evaluation also prints a one-line language summary (speaker MI, listener sensitivity, outcome
-shares; ``diag/*`` in the progress CSVs and TensorBoard, see ``sb3_foraging.population.diagnostics``).
+background job, which inherits SIGINT ignored) saves the population and exits cleanly.
+
+Progress: in a terminal a bar over the population's env steps (``-P`` forces it, ``--no-progress``
+turns it off); every evaluation prints one line (Cross-SR, Self-SR, env steps/s, ETA) and a
+one-line language summary (speaker MI, listener sensitivity, outcome shares; ``diag/*`` in the
+progress CSVs and TensorBoard, see ``sb3_foraging.population.diagnostics``). ``--verbose 0``
+prints nothing.
 
 This file only parses flags; the run itself is library code (:mod:`sb3_foraging.population.experiment`)
 that an Optuna objective calls too (``-optimize``, :mod:`sb3_foraging.tuning`).
@@ -73,7 +77,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--conf-entry", type=str, default=None,
                    help="Entry of the YAML to use (default: the env id; e.g. ScoreG-v0-paper)")
     p.add_argument("-tb", "--tensorboard-log", type=str, default="", help="TensorBoard log dir")
-    p.add_argument("-P", "--progress", action="store_true", default=False, help="Show a progress bar")
+    p.add_argument("-P", "--progress", action=argparse.BooleanOptionalAction, default=None,
+                   help="Progress bar over the population's env steps (default: on when stdout is a terminal "
+                        "and --verbose >= 1; -P forces it, also with --verbose 0)")
     p.add_argument("--eval-freq", type=int, default=100_000,
                    help="Evaluate Cross-SR on test scores every n steps per agent (-1: never)")
     p.add_argument("--eval-episodes", type=int, default=100, help="Evaluation episodes per ordered pair")
@@ -89,11 +95,23 @@ def build_parser() -> argparse.ArgumentParser:
                         "key max_steps_schedule, if any (sb3_foraging.population.curriculum)")
     p.add_argument("--no-diagnostics", action="store_true", default=False,
                    help="Do not log the per-turn language diagnostics (diag/* keys, one-line summary per eval)")
-    p.add_argument("--verbose", type=int, default=1, help="0: quiet, 1: info, 2: per-update tables")
+    p.add_argument("--verbose", type=int, default=1,
+                   help="0: quiet, 1: info (one line per evaluation: Cross-SR, Self-SR, env steps/s, ETA), "
+                        "2: per-update tables")
     p.add_argument("--device", type=str, default="auto", help="PyTorch device (cpu, cuda, auto)")
     if add_optimize_args is not None:
         add_optimize_args(p)
     return p
+
+
+def show_progress(args: argparse.Namespace, stream=None) -> bool:
+    """``-P`` / ``--no-progress`` if given, else on when ``stream`` (stdout) is a terminal and
+    ``--verbose`` is at least 1 (SB3 / rl-zoo users expect a bar in an interactive run)."""
+    if args.progress is not None:
+        return bool(args.progress)
+    stream = sys.stdout if stream is None else stream
+    isatty = getattr(stream, "isatty", None)
+    return bool(args.verbose >= 1 and isatty is not None and isatty())
 
 
 def config_from_args(args: argparse.Namespace, log_path: Optional[str]) -> ExperimentConfig:
@@ -125,7 +143,7 @@ def config_from_args(args: argparse.Namespace, log_path: Optional[str]) -> Exper
         eval_episodes=args.eval_episodes,
         eval_seed=args.eval_seed,
         save_freq=args.save_freq,
-        progress=args.progress,
+        progress=show_progress(args),
         trained_agent=args.trained_agent or None,
         max_steps_schedule=args.max_steps_schedule,
         diagnostics=not args.no_diagnostics,
@@ -180,7 +198,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     atomic_write_yaml(os.path.join(log_path, "args.yml"), {**vars(args), "seed": cfg.seed})
     result = run_experiment(cfg)
     if args.verbose:
-        print(f"Saved the population to {log_path}" + (" (interrupted)" if result.interrupted else ""))
+        print(f"Saved the population to {log_path}" + (" (interrupted)" if result.interrupted else ""), flush=True)
     return 0
 
 

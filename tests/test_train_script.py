@@ -164,3 +164,63 @@ def _main(argv):
     finally:
         sys.path.pop(0)
     return train_module.main(argv)
+
+
+# --------------------------------------------------------------------------- progress output
+def test_each_evaluation_prints_one_progress_line_and_no_bar_into_a_pipe(trained):
+    _, proc = trained
+    lines = [line for line in proc.stdout.splitlines() if line.startswith("Eval turn")]
+    assert len(lines) == 2
+    for line in lines:
+        assert "/128 steps/agent" in line and "Cross-SR" in line and "Self-SR" in line
+        assert "env steps/s" in line and "ETA " in line
+    assert "\r" not in proc.stdout and "env steps:" not in proc.stdout  # stdout is a pipe: no bar
+
+
+class _Stream:
+    def __init__(self, tty):
+        self.tty = tty
+
+    def isatty(self):
+        return self.tty
+
+
+@pytest.mark.parametrize("argv, tty, expected", [
+    ([], True, True),                       # a terminal: on by default
+    ([], False, False),                     # a pipe or a file: off
+    (["-P"], False, True),                  # forced
+    (["--progress"], False, True),
+    (["--no-progress"], True, False),
+    (["--verbose", "0"], True, False),      # quiet
+    (["--verbose", "0", "-P"], False, True),
+])
+def test_progress_bar_default_follows_the_terminal(argv, tty, expected):
+    sys.path.insert(0, os.path.join(ROOT, "scripts"))
+    try:
+        import train as train_module
+    finally:
+        sys.path.pop(0)
+    args = train_module.build_parser().parse_args(argv)
+    assert train_module.show_progress(args, _Stream(tty)) is expected
+
+
+TINY_RUN = ["--env", "ScoreG-v0", "--population-size", "2", "-n", "128", "--seed", "2", "-f", "logs",
+            "--eval-freq", "64", "--eval-episodes", "2", "--no-diagnostics", *TINY]
+
+
+def test_a_terminal_gets_the_bar_and_the_lines(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(sys.stdout, "isatty", lambda: True, raising=False)
+    assert _main(TINY_RUN) == 0
+    out = capsys.readouterr().out
+    assert "env steps:" in out and "100%" in out and "256/256" in out  # 2 agents x 128 steps
+    assert out.count("Eval turn") == 2
+    assert "env steps/s" in out and "ETA" in out
+
+
+def test_verbose_0_prints_nothing(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(sys.stdout, "isatty", lambda: True, raising=False)
+    assert _main([*TINY_RUN, "--verbose", "0"]) == 0
+    assert capsys.readouterr().out == ""
+    assert (tmp_path / "logs" / "rppo" / "ScoreG-v0_1" / "evaluations.csv").exists()  # it did evaluate

@@ -13,6 +13,10 @@ Two kinds:
   plug in the same way: subclass :class:`TurnCallback`, return ``False`` from ``on_turn_end`` to
   stop training, or raise (``optuna.TrialPruned``) to abort it.
 
+Console output during training goes through :func:`emit` (``tqdm.write`` to stdout, flushed), so
+that the one-line summaries print above the progress bar instead of through it, and appear at
+once also when stdout is a pipe or a file.
+
 :func:`evaluate_cross_sr` is a small batched pair evaluation (deterministic policies, every
 ordered pair on the same seeded initial states, every episode counted to completion) used by the
 eval callback until the analysis module's engine replaces it.
@@ -22,6 +26,7 @@ from __future__ import annotations
 
 import csv
 import os
+import sys
 import time
 from typing import TYPE_CHECKING, Any, Optional, Sequence
 
@@ -40,7 +45,26 @@ __all__ = [
     "PopulationCheckpointCallback",
     "PopulationProgressBarCallback",
     "evaluate_cross_sr",
+    "emit",
+    "format_duration",
 ]
+
+
+def emit(line: str) -> None:
+    """Print one line to stdout above any progress bar (``tqdm.write``) and flush it."""
+    from tqdm.auto import tqdm
+
+    out = sys.stdout
+    tqdm.write(line, file=out)
+    out.flush()
+
+
+def format_duration(seconds: float) -> str:
+    """``h:mm:ss`` (``?`` when unknown)."""
+    if seconds is None or not np.isfinite(seconds) or seconds < 0:
+        return "?"
+    seconds = int(round(seconds))
+    return f"{seconds // 3600}:{seconds % 3600 // 60:02d}:{seconds % 60:02d}"
 
 
 # =========================================================================== SB3 callbacks
@@ -190,13 +214,17 @@ class TurnCallback:
     """Population-level hook of :class:`TurnDriver` (one call per turn, all agents).
 
     Override :meth:`on_turn_end` (return ``False`` to stop training); :meth:`init_callback` runs
-    once when ``driver.learn`` starts and :meth:`on_training_end` when it stops (also on error).
+    once when ``driver.learn`` starts and :meth:`on_training_end` when it stops (also on error);
+    :meth:`on_agent_end` runs after each agent's part of a turn (progress display).
     """
 
     driver: Optional["TurnDriver"] = None
 
     def init_callback(self, driver: "TurnDriver") -> None:
         self.driver = driver
+
+    def on_agent_end(self, driver: "TurnDriver", agent: int) -> None:
+        pass
 
     def on_turn_end(self, driver: "TurnDriver") -> bool:
         return True
@@ -234,6 +262,10 @@ class PopulationEvalCallback(_EveryNSteps):
     ``steps_per_agent``, ``total_env_steps``, ``wall_s``, ``cross_sr``, ``self_sr``, ``ic``,
     ``mean_return``, outcome shares), recorded as ``eval/*`` on the driver's population logger
     and kept in ``history``. Training stops early once Cross-SR reaches ``stop_cross_sr``.
+
+    With ``verbose`` it prints one line per evaluation: steps per agent (of the budget),
+    Cross-SR, Self-SR, the population's env steps per second since this ``learn`` started
+    (evaluations included) and the ETA of the remaining budget at that rate.
     """
 
     def __init__(
@@ -262,11 +294,26 @@ class PopulationEvalCallback(_EveryNSteps):
         self.history: list[dict] = []
         self.last_result: Optional[dict] = None
         self._bank = None
+        self._clock: Optional[tuple[float, int]] = None  # (time, population env steps) at learn start
 
     def init_callback(self, driver: "TurnDriver") -> None:
         super().init_callback(driver)
+        self._clock = (time.perf_counter(), driver.total_steps)
         if self.eval_at_start and not self.history:
             self.evaluate(driver)
+
+    def speed(self, driver: "TurnDriver") -> tuple[float, float]:
+        """(population env steps per second since ``learn`` started, ETA in seconds)."""
+        if self._clock is None:
+            return float("nan"), float("nan")
+        start, steps0 = self._clock
+        elapsed = time.perf_counter() - start
+        done = driver.total_steps - steps0
+        rate = done / elapsed if elapsed > 0 and done > 0 else float("nan")
+        total = driver.total_timesteps_per_agent
+        remaining = max(0, int(total) * driver.n_agents - driver.total_steps) if total else float("nan")
+        eta = remaining / rate if np.isfinite(rate) else float("nan")
+        return rate, eta
 
     def evaluate(self, driver: "TurnDriver") -> dict:
         """Run one evaluation now; log it and return the result dict."""
@@ -302,10 +349,15 @@ class PopulationEvalCallback(_EveryNSteps):
             logger.record("eval/steps_per_agent", row["steps_per_agent"])
             logger.dump(step=row["total_env_steps"])
         if self.verbose:
-            print(
-                f"Eval turn {row['turn']}: {row['steps_per_agent']} steps/agent "
-                f"({row['total_env_steps']} env steps, {row['wall_s']:.0f} s): "
-                f"Cross-SR {row['cross_sr']:.3f}, Self-SR {row['self_sr']:.3f}"
+            rate, eta = self.speed(driver)
+            total = driver.total_timesteps_per_agent
+            emit(
+                f"Eval turn {row['turn']}: {row['steps_per_agent']}"
+                + (f"/{total}" if total else "")
+                + f" steps/agent ({row['total_env_steps']} env steps, {row['wall_s']:.0f} s): "
+                f"Cross-SR {row['cross_sr']:.3f}, Self-SR {row['self_sr']:.3f} | "
+                + (f"{rate:,.0f} env steps/s" if np.isfinite(rate) else "? env steps/s")
+                + f", ETA {format_duration(eta)}"
             )
         return result
 
@@ -325,7 +377,7 @@ class PopulationEvalCallback(_EveryNSteps):
         result = self.evaluate(driver)
         if self.stop_cross_sr is not None and result["cross_sr"] >= self.stop_cross_sr:
             if self.verbose:
-                print(f"Cross-SR {result['cross_sr']:.3f} >= {self.stop_cross_sr}: stopping")
+                emit(f"Cross-SR {result['cross_sr']:.3f} >= {self.stop_cross_sr}: stopping")
             return False
         return True
 
@@ -350,29 +402,42 @@ class PopulationCheckpointCallback(_EveryNSteps):
             driver.save(folder)
             self.saved.append(folder)
             if self.verbose:
-                print(f"Saved population checkpoint to {folder}")
+                emit(f"Saved population checkpoint to {folder}")
         return True
 
 
 class PopulationProgressBarCallback(TurnCallback):
-    """A tqdm bar over the population's planned env steps (one bar for all agents and turns)."""
+    """A tqdm bar over the population's planned env steps (one bar for all agents and turns).
 
-    def __init__(self) -> None:
+    Updated after every agent's part of a turn; written to ``file`` (default: stdout, as SB3's
+    ``progress_bar`` does). :func:`emit` lines print above it.
+    """
+
+    def __init__(self, file: Any = None) -> None:
         self.bar = None
+        self.file = file
 
     def init_callback(self, driver: "TurnDriver") -> None:
         super().init_callback(driver)
         from tqdm.auto import tqdm
 
         total = driver.total_timesteps_per_agent * driver.n_agents
-        self.bar = tqdm(total=total, initial=min(driver.total_steps, total), unit="step", dynamic_ncols=True)
+        self.bar = tqdm(total=total, initial=min(driver.total_steps, total), unit="step", unit_scale=True,
+                        desc="env steps", dynamic_ncols=True, file=self.file if self.file is not None else sys.stdout)
 
-    def on_turn_end(self, driver: "TurnDriver") -> bool:
+    def _update(self, driver: "TurnDriver") -> None:
         if self.bar is not None:
             self.bar.update(max(0, min(driver.total_steps, self.bar.total) - self.bar.n))
+
+    def on_agent_end(self, driver: "TurnDriver", agent: int) -> None:
+        self._update(driver)
+
+    def on_turn_end(self, driver: "TurnDriver") -> bool:
+        self._update(driver)
         return True
 
     def on_training_end(self, driver: "TurnDriver") -> None:
         if self.bar is not None:
+            self._update(driver)
             self.bar.close()
             self.bar = None

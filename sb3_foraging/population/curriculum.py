@@ -29,7 +29,7 @@ import re
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Optional, Sequence
 
-from sb3_foraging.population.callbacks import TurnCallback
+from sb3_foraging.population.callbacks import TurnCallback, emit
 
 if TYPE_CHECKING:  # pragma: no cover
     from sb3_foraging.population.driver import TurnDriver
@@ -188,7 +188,7 @@ class MaxStepsCurriculumCallback(TurnCallback):
             for vec in driver.vec_envs:
                 vec.game.configure(max_steps=value)
             if self.verbose and self.current is not None:
-                print(f"Curriculum: T_max {self.current} -> {value} at {driver.min_steps} steps per agent")
+                emit(f"Curriculum: T_max {self.current} -> {value} at {driver.min_steps} steps per agent")
             self.current = value
         if driver.logger is not None:
             driver.logger.record("curriculum/max_steps", value)

@@ -46,7 +46,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_foraging.analysis.decoding import score_bins
 from sb3_foraging.analysis.language import entropy, mutual_information
-from sb3_foraging.population.callbacks import TurnCallback
+from sb3_foraging.population.callbacks import TurnCallback, emit
 
 if TYPE_CHECKING:  # pragma: no cover
     from sb3_foraging.population.driver import TurnDriver
@@ -477,5 +477,5 @@ class PopulationDiagnosticsCallback(TurnCallback):
             bucket = driver.min_steps // self.print_freq
             if self._last_bucket is None or bucket > self._last_bucket:
                 self._last_bucket = bucket
-                print(format_summary(row, self.attribute_name), flush=True)
+                emit(format_summary(row, self.attribute_name))
         return True

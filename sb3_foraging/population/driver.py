@@ -36,7 +36,7 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.logger import CSVOutputFormat, HumanOutputFormat, Logger, TensorBoardOutputFormat
 
-from sb3_foraging.population.callbacks import PopulationSamplingCallback, RolloutTimingCallback, TurnCallback
+from sb3_foraging.population.callbacks import PopulationSamplingCallback, RolloutTimingCallback, TurnCallback, emit
 from sb3_foraging.population.experience import gather_partner_experience
 from sb3_foraging.population.manifest import PopulationManifest, agent_filename
 from sb3_foraging.population.sampling import PartnerSampler
@@ -272,10 +272,14 @@ class TurnDriver:
                     self.learn_time[i] += time.perf_counter() - start
                     if self.partner_recorders and not getattr(model, "partner_experience", False):
                         self._partner_experience(i, version=-2)  # not used by this agent: drop it
+                    for cb in self.turn_callbacks:
+                        hook = getattr(cb, "on_agent_end", None)
+                        if hook is not None:
+                            hook(self, i)
                 self.turn += 1
                 turns_here += 1
                 if self.verbose >= 2:
-                    print(f"turn {self.turn}: steps per agent {self.steps_per_agent}")
+                    emit(f"turn {self.turn}: steps per agent {self.steps_per_agent}")
                 keep_going = True
                 for cb in self.turn_callbacks:
                     keep_going = (cb.on_turn_end(self) is not False) and keep_going
@@ -285,7 +289,7 @@ class TurnDriver:
             self._stop_clock()
             if self.save_path:
                 if self.verbose:
-                    print(f"Interrupted: saving the population to {self.save_path}")
+                    emit(f"Interrupted: saving the population to {self.save_path}")
                 self.save(self.save_path)
             raise
         finally:

@@ -43,6 +43,7 @@ from sb3_foraging.population.callbacks import (
     PopulationEvalCallback,
     PopulationProgressBarCallback,
     TurnCallback,
+    emit,
     evaluate_cross_sr,
 )
 from sb3_foraging.population.curriculum import SCHEDULE_KEY, MaxStepsCurriculumCallback, parse_max_steps_schedule
@@ -169,6 +170,7 @@ class ExperimentConfig:
     eval_episodes: int = 100
     eval_seed: Optional[int] = None
     save_freq: int = -1
+    #: a tqdm bar over the population's env steps (train.py: on when stdout is a terminal, or -P)
     progress: bool = False
     final_eval: bool = True
     trained_agent: Optional[str] = None
@@ -452,7 +454,7 @@ def run_experiment(
         saved["n_timesteps"] = driver.total_timesteps_per_agent  # the budget actually used (per agent)
         atomic_write_yaml(os.path.join(log_path, "config.yml"), {cfg.env_id: _json_safe(saved)})
     if cfg.verbose:
-        print(
+        emit(
             f"Training a population of {driver.n_agents} {cfg.algo} agents on {cfg.env_id} "
             f"({driver.manifest.regime}, {driver.manifest.network}, seed {cfg.seed}): "
             f"{driver.total_timesteps_per_agent} steps per agent, turns of {driver.turn_timesteps} steps"
@@ -467,7 +469,7 @@ def run_experiment(
             driver.close()
             raise
         if cfg.verbose:
-            print("Training interrupted" + (f"; population saved to {log_path}" if log_path else ""))
+            emit("Training interrupted" + (f"; population saved to {log_path}" if log_path else ""))
     except BaseException:
         driver.close()
         raise
@@ -482,7 +484,7 @@ def run_experiment(
                 "steps_per_agent": driver.steps_per_agent, "score_split": "test", **final,
             }))
         if cfg.verbose:
-            print(
+            emit(
                 f"Final evaluation ({cfg.eval_episodes} episodes per ordered pair"
                 f"{', test scores' if 'score_split' in _game_defaults(cfg.env_id) else ''}): "
                 f"Cross-SR {final['cross_sr']:.3f}, Self-SR {final['self_sr']:.3f}, IC {final['ic']:.3f}"
