@@ -8,6 +8,7 @@ and training (``train()``: the PPO epochs), from the driver's timers.
 
     python benchmarks/bench_train.py [--turns 6] [--warmup 1] [--threads 2] [--agents 3]
                                      [--n-envs 128] [--n-steps 32] [--device cpu]
+                                     [--precision fp32|bf16] [--clip joint|per_head] [--partner-experience]
 """
 
 from __future__ import annotations
@@ -33,6 +34,10 @@ def main(argv=None) -> dict:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--partner-experience", action="store_true",
                         help="owners also train on their snapshots' partner episodes (partner_experience=True)")
+    parser.add_argument("--precision", default=None, choices=["fp32", "bf16"],
+                        help="ForagingRPPO precision (default: the YAML entry's)")
+    parser.add_argument("--clip", default=None, choices=["joint", "per_head"],
+                        help="ratio clipping (default: the YAML entry's clip_per_head)")
     args = parser.parse_args(argv)
 
     import torch
@@ -44,6 +49,10 @@ def main(argv=None) -> dict:
     entry.update(n_envs=args.n_envs, n_steps=args.n_steps, batch_size=min(args.batch_size, args.n_envs * args.n_steps))
     if args.partner_experience:
         entry["partner_experience"] = True
+    if args.precision is not None:
+        entry["precision"] = args.precision
+    if args.clip is not None:
+        entry["clip_per_head"] = args.clip == "per_head"
     cfg = ExperimentConfig(env_id=args.env, hyperparams=entry, hyperparams_source=where,
                            population_size=args.agents, regime=args.regime, network=args.network, seed=args.seed,
                            n_timesteps=10**9, device=args.device, verbose=0)
@@ -71,7 +80,8 @@ def main(argv=None) -> dict:
         "other_s": wall - split["learn"],
     }
     print(f"{args.agents} agents, {args.env} {args.regime}/{args.network}, {args.n_envs} envs x {args.n_steps} steps, "
-          f"torch threads {args.threads}, device {args.device}, partner experience {args.partner_experience}")
+          f"torch threads {args.threads}, device {args.device}, partner experience {args.partner_experience}, "
+          f"precision {entry.get('precision', 'fp32')}, clip_per_head {entry.get('clip_per_head', False)}")
     print(f"{steps} env steps in {wall:.2f} s: {result['steps_per_s']:.0f} env steps/s")
     print(f"  rollout  {split['rollout']:7.2f} s ({100 * split['rollout'] / wall:4.1f} %)"
           f"  of which partner inference {split['partner']:.2f} s, game core {split['game']:.2f} s")

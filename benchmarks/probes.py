@@ -26,7 +26,8 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 
 def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--probe", required=True, choices=["leader", "follower"])
+    parser.add_argument("--probe", choices=["leader", "follower"])
+    parser.add_argument("--summary", action="store_true", help="print the table of all curves in --out and exit")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--steps", type=float, default=3e6)
     parser.add_argument("--conf-entry", default="ScoreG-v0-paper")
@@ -39,6 +40,13 @@ def main(argv=None) -> dict:
     parser.add_argument("--out", default=os.path.join(HERE, "results", "probes"))
     parser.add_argument("--verbose", type=int, default=1)
     args = parser.parse_args(argv)
+    if args.summary:
+        from sb3_foraging.population.probes import summary_table
+
+        print(summary_table(args.out))
+        return {"summary": True}
+    if args.probe is None:
+        parser.error("--probe leader|follower is required (or --summary)")
 
     import torch
 

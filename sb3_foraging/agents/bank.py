@@ -95,6 +95,9 @@ class PolicyBank:
         self.n_layers = template.lstm_actor.num_layers
         self.hidden_size = template.lstm_actor.hidden_size
         self.head_sizes = template.head_sizes
+        self.autoregressive = bool(template.autoregressive)
+        if any(bool(p.autoregressive) != self.autoregressive for p in sources):
+            raise ValueError("policies mix autoregressive and factorised action heads")
         self.n_messages = int(self.observation_space["message"].n)
         self.embed_dim = template.features_extractor.embed_dim
         self.generator = th.Generator(device=self.device)
@@ -163,6 +166,14 @@ class PolicyBank:
         if self.policies[0].features_extractor.encoder == "none":
             return {"grid": grid, "position": position, "message": F.one_hot(message, self.n_messages).float()}
         return {"grid": grid, "position": position, "message": message}  # ids: embedding lookup
+
+    def _token_shift(self, ids: np.ndarray, tokens: th.Tensor) -> th.Tensor:
+        """Rows of each policy's token-to-action table ``E[token]`` (autoregressive heads)."""
+        shift = th.empty((len(ids), self.head_sizes[0]), device=self.device)
+        for slot in np.unique(ids):
+            rows = th.as_tensor(np.flatnonzero(ids == slot), device=self.device)
+            shift[rows] = self.policies[int(slot)].token_to_action.weight[tokens[rows]].float()
+        return shift
 
     @th.no_grad()
     def act(
@@ -246,7 +257,13 @@ class PolicyBank:
                         values[rows] = values_k
         actions = np.empty((n_rows, 2), dtype=np.int64)
         log_prob = th.zeros(n_rows, device=self.device) if return_extras else None
-        for head, head_logits in enumerate(th.split(logits, list(self.head_sizes), dim=1)):
+        action_logits, message_logits = th.split(logits, list(self.head_sizes), dim=1)
+        # the factorised head samples action then token; the autoregressive one the token first
+        order = (1, 0) if self.autoregressive else (0, 1)
+        for head in order:
+            head_logits = message_logits if head == 1 else action_logits
+            if head == 0 and self.autoregressive:
+                head_logits = head_logits + self._token_shift(ids, th.as_tensor(actions[:, 1], device=self.device))
             if deterministic:
                 choice = head_logits.argmax(dim=1)
             else:

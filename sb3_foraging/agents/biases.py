@@ -178,7 +178,7 @@ def bias_loss(policy: Any, obs: Any, distribution: Any, entropies: th.Tensor, ls
             silent_obs = _no_message_obs(obs, vocab_size)
             features = policy.extract_features(silent_obs)
             latent, _ = policy._process_sequence(features, lstm_states.pi, episode_starts, policy.lstm_actor)
-            logits = policy.action_net(policy.mlp_extractor.forward_actor(latent))
+            logits = policy.actor_logits(policy.mlp_extractor.forward_actor(latent))
             silent_probs = th.softmax(logits[:, :n_actions], dim=1)
         tv = total_variation(distribution.distribution[0].probs, silent_probs)
         bias = bias - config.positive_listening_coef * tv

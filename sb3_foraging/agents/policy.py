@@ -37,6 +37,7 @@ from stable_baselines3.common.distributions import Distribution
 from stable_baselines3.common.type_aliases import Schedule
 from torch import nn
 
+from sb3_foraging.agents.autoregressive import TokenThenActionDistribution
 from sb3_foraging.agents.biases import BiasConfig, bias_loss
 from sb3_foraging.agents.extractor import ForagingExtractor
 
@@ -85,6 +86,7 @@ class ForagingLstmPolicy(RecurrentActorCriticPolicy):
         action_ent_coef: float = 0.01,
         message_ent_coef: float = 0.002,
         value_grad_to_lstm: bool = True,
+        autoregressive: bool = False,
         fast_lstm: bool = True,
         lstm_init: bool = True,
         positive_signalling_coef: float = 0.0,
@@ -111,6 +113,7 @@ class ForagingLstmPolicy(RecurrentActorCriticPolicy):
         self.action_ent_coef = float(action_ent_coef)
         self.message_ent_coef = float(message_ent_coef)
         self.value_grad_to_lstm = bool(value_grad_to_lstm)
+        self.autoregressive = bool(autoregressive)
         self.fast_lstm = bool(fast_lstm)
         self.lstm_init = bool(lstm_init)
         self.biases = BiasConfig(positive_signalling_coef, positive_listening_coef,
@@ -143,6 +146,12 @@ class ForagingLstmPolicy(RecurrentActorCriticPolicy):
                     nn.init.orthogonal_(param, gain=1.0)
                 else:
                     nn.init.zeros_(param)
+        if self.autoregressive:
+            n_actions, vocab = self.head_sizes
+            self.action_dist = TokenThenActionDistribution(n_actions, vocab)
+            self.token_to_action = nn.Embedding(vocab, n_actions)
+            nn.init.zeros_(self.token_to_action.weight)  # at init: exactly the factorised paper head
+            self.optimizer = self.optimizer_class(self.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)
 
     @property
     def head_sizes(self) -> tuple[int, int]:
@@ -159,6 +168,7 @@ class ForagingLstmPolicy(RecurrentActorCriticPolicy):
                 action_ent_coef=self.action_ent_coef,
                 message_ent_coef=self.message_ent_coef,
                 value_grad_to_lstm=self.value_grad_to_lstm,
+                autoregressive=self.autoregressive,
                 fast_lstm=self.fast_lstm,
                 lstm_init=self.lstm_init,
                 **self.biases.kwargs(),
@@ -271,7 +281,10 @@ class ForagingLstmPolicy(RecurrentActorCriticPolicy):
         return th.cat((logits[:, :n_actions], message), dim=1)
 
     def _get_action_dist_from_latent(self, latent_pi: th.Tensor) -> Distribution:
-        """Stock head on :meth:`actor_logits` (float32: under a bf16 autocast the softmax stays fp32)."""
+        """Stock head on :meth:`actor_logits` (float32: under a bf16 autocast the softmax stays fp32);
+        with ``autoregressive`` the token-then-action head."""
+        if self.autoregressive:
+            return self.action_dist.proba_distribution(self.actor_logits(latent_pi), self.token_to_action.weight.float())
         return self.action_dist.proba_distribution(action_logits=self.actor_logits(latent_pi))
 
     def evaluate_heads(
@@ -280,6 +293,8 @@ class ForagingLstmPolicy(RecurrentActorCriticPolicy):
         """Values, per-head log-probs and raw per-head entropies of a minibatch (``ForagingRPPO.train``)."""
         latent_pi, latent_vf, _ = self._latents(obs, lstm_states.pi, episode_starts)
         distribution = self._get_action_dist_from_latent(latent_pi)
+        if self.autoregressive:
+            distribution.condition(actions[:, 1])
         heads = th.unbind(actions.long(), dim=1)
         log_probs = th.stack([d.log_prob(a) for d, a in zip(distribution.distribution, heads, strict=True)], dim=1)
         values = self.value_net(latent_vf).float().flatten()

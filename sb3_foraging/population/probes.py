@@ -194,3 +194,31 @@ def summarise(rows: list[dict]) -> dict:
         "mi_final": last["mi_first_token_score_bin"],
         "stay_low": last["stay_share_low_score"], "stay_high": last["stay_share_high_score"],
     }
+
+
+def read_curve(path: str) -> list[dict]:
+    """A probe curve CSV back as rows of numbers."""
+    with open(path, newline="") as f:
+        return [{k: (int(v) if k in ("env_steps", "episodes") else float(v)) for k, v in row.items()}
+                for row in csv.DictReader(f)]
+
+
+def summary_table(folder: str) -> str:
+    """Markdown table of every ``<probe>_<tag>_seed<k>.csv`` in ``folder``: one row per curve."""
+    import re
+
+    lines = ["| probe | setting | seed | SR at 1e6 | SR at 3e6 | best SR | last MI (bits) | stay share low / high score | steps | wall (s) |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
+    pattern = re.compile(r"^(?P<probe>leader|follower)_(?P<tag>.+)_seed(?P<seed>\d+)\.csv$")
+    found = []
+    for name in sorted(os.listdir(folder)):
+        match = pattern.match(name)
+        if match:
+            found.append((match["probe"], match["tag"], int(match["seed"]), os.path.join(folder, name)))
+    for probe, tag, seed, path in sorted(found):
+        s = summarise(read_curve(path))
+        if not s:
+            continue
+        lines.append(f"| {probe} | `{tag}` | {seed} | {s['sr_1e6']:.3f} | {s['sr_3e6']:.3f} | {s['best_sr']:.3f} | "
+                     f"{s['mi_final']:.3f} | {s['stay_low']:.2f} / {s['stay_high']:.2f} | {s['env_steps']:.2g} | {s['wall_s']:.0f} |")
+    return "\n".join(lines)

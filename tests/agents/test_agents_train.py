@@ -174,3 +174,60 @@ def test_zip_without_message_mix_loads():
     other.policy.message_mix.fill_(0.7)
     other.policy.load_state_dict(state)
     assert float(other.policy.message_mix) == 0.0
+
+
+def test_autoregressive_head_starts_as_the_paper_head_and_conditions_the_action_on_the_token():
+    plain = make_model()
+    ar = make_model(policy_kwargs=dict(autoregressive=True))
+    state = {k: v for k, v in plain.policy.state_dict().items()}
+    missing = ar.policy.load_state_dict(state, strict=False).missing_keys
+    assert missing == ["token_to_action.weight"]
+    fill(plain)
+    data = next(plain.rollout_buffer.get(32, shuffle=False))
+    args = (data.observations, data.actions, data.lstm_states, data.episode_starts)
+    th.testing.assert_close(ar.policy.evaluate_heads(*args).log_probs, plain.policy.evaluate_heads(*args).log_probs)
+    # a table that says "token k -> action k": log pi(a, m) = log phi(m) + log softmax(base + E[m])[a]
+    with th.no_grad():
+        ar.policy.token_to_action.weight.copy_(5.0 * th.eye(4, 5))
+    out = ar.policy.evaluate_heads(*args)
+    latent = ar.policy._latents(data.observations, data.lstm_states.pi, data.episode_starts)[0]
+    logits = ar.policy.action_net(latent)
+    tokens, acts = data.actions[:, 1].long(), data.actions[:, 0].long()
+    expected_a = th.log_softmax(logits[:, :5] + 5.0 * th.eye(4, 5)[tokens], 1).gather(1, acts[:, None])[:, 0]
+    expected_m = th.log_softmax(logits[:, 5:], 1).gather(1, tokens[:, None])[:, 0]
+    th.testing.assert_close(out.log_probs, th.stack([expected_a, expected_m], 1), atol=1e-5, rtol=0)
+    # sampled actions follow the sampled token; the bank samples the same way
+    with th.no_grad():
+        ar.policy.token_to_action.weight.copy_(50.0 * th.eye(4, 5))
+    env = CueEnv()
+    obs = [env.reset(seed=i)[0] for i in range(64)]
+    batch = {k: np.stack([o[k] for o in obs]) for k in obs[0]}
+    actions, _ = ar.predict(batch, state=None, episode_start=np.ones(64, bool))
+    assert (actions[:, 0] == actions[:, 1]).all()
+    bank = PolicyBank([ar], seed=0)
+    acts, _, log_probs, _ = bank.act(batch, np.zeros(64, dtype=np.int64), bank.initial_state(64), np.ones(64, bool),
+                                     return_extras=True)
+    assert (acts[:, 0] == acts[:, 1]).all() and bank.autoregressive
+    with th.no_grad():
+        obs_t, _ = ar.policy.obs_to_tensor(batch)
+        states = (th.zeros(1, 64, 128), th.zeros(1, 64, 128))
+        from sb3_contrib.common.recurrent.type_aliases import RNNStates
+
+        joint = ar.policy.evaluate_heads(obs_t, th.as_tensor(acts), RNNStates(states, states), th.ones(64)).log_probs.sum(1)
+    np.testing.assert_allclose(log_probs, joint.numpy(), atol=1e-4)
+    with pytest.raises(ValueError, match="autoregressive"):
+        PolicyBank([ar, plain])
+
+
+def test_autoregressive_zip_loads_with_plain_recurrent_ppo():
+    model = make_model(policy_kwargs=dict(autoregressive=True))
+    model.learn(128)
+    stream = io.BytesIO()
+    model.save(stream)
+    stream.seek(0)
+    loaded = RecurrentPPO.load(stream)
+    assert loaded.policy.autoregressive
+    th.testing.assert_close(loaded.policy.token_to_action.weight, model.policy.token_to_action.weight)
+    obs, _ = CueEnv().reset(seed=0)
+    action, _ = loaded.predict(obs)
+    assert action.shape == (2,)
