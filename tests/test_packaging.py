@@ -101,4 +101,4 @@ def test_readme_top_commands_are_unchanged():
 
 @pytest.mark.skipif(shutil.which("bash") is None, reason="needs bash")
 def test_ci_script_is_valid_bash():
-    assert subprocess.run(["bash", "-n", os.path.join(ROOT, ".ci", "run")]).returncode == 0
+    assert subprocess.run(["bash", "-n", os.path.join(ROOT, ".ci", "run")], timeout=60).returncode == 0

@@ -59,6 +59,19 @@ def test_every_started_process_is_killed_in_a_finally():
                            f"{offenders}")
 
 
+def test_every_subprocess_run_has_a_timeout():
+    """``subprocess.run`` kills its child on any exception, timeouts included: it needs one."""
+    offenders = []
+    for path in _test_files():
+        tree = ast.parse(open(path, encoding="utf-8").read(), filename=path)
+        for call in ast.walk(tree):
+            if (isinstance(call, ast.Call) and isinstance(call.func, ast.Attribute) and call.func.attr == "run"
+                    and isinstance(call.func.value, ast.Name) and call.func.value.id == "subprocess"
+                    and not any(kw.arg == "timeout" for kw in call.keywords)):
+                offenders.append(f"{os.path.relpath(path, TESTS)}:{call.lineno}")
+    assert not offenders, f"subprocess.run without a timeout: {offenders}"
+
+
 def test_processes_kills_its_children_when_the_test_fails():
     sleeper = [sys.executable, "-c", "import time; time.sleep(600)"]
     with pytest.raises(RuntimeError, match="test failed"):

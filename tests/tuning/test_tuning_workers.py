@@ -93,8 +93,8 @@ def test_worker_replays_a_trial(tmp_path):
               "--study-name", "s", "-params", str(base)]
     subprocess.run(common + ["--train-fn", f"{FAKE}:train", "--n-trials", "2", "--pruner", "none",
                              "--n-evaluations", "1", "--log-dir", str(tmp_path / "r"), "--no-optim-plots"],
-                   check=True, capture_output=True)
-    out = subprocess.run(common + ["--trial-id", "1"], check=True, capture_output=True, text=True).stdout
+                   check=True, capture_output=True, timeout=300)
+    out = subprocess.run(common + ["--trial-id", "1"], check=True, capture_output=True, text=True, timeout=300).stdout
     entry = yaml.safe_load(out)["ScoreG-v0"]
     study = optuna.load_study(study_name="s", storage=make_storage(storage))
     assert entry["batch_size"] == study.trials[1].user_attrs["batch_size"]
