@@ -163,9 +163,13 @@ class PolicyBank:
                 "obs must hold per-row arrays grid (M, C, K, K), position (M, 2), message (M,); got shapes "
                 f"{tuple(grid.shape)}, {tuple(position.shape)}, {tuple(message.shape)}"
             )
+        tensors = {"grid": grid, "position": position, "message": message}
+        if "own_message" in obs:
+            tensors["own_message"] = th.as_tensor(np.asarray(obs["own_message"]), device=self.device).reshape(-1).long()
         if self.policies[0].features_extractor.encoder == "none":
-            return {"grid": grid, "position": position, "message": F.one_hot(message, self.n_messages).float()}
-        return {"grid": grid, "position": position, "message": message}  # ids: embedding lookup
+            return {key: (F.one_hot(value, self.n_messages).float() if key in ("message", "own_message") else value)
+                    for key, value in tensors.items()}
+        return tensors  # ids: embedding lookups
 
     def _token_shift(self, ids: np.ndarray, tokens: th.Tensor) -> th.Tensor:
         """Rows of each policy's token-to-action table ``E[token]`` (autoregressive heads)."""

@@ -28,9 +28,11 @@ _KEYS = ("grid", "position", "message")
 
 def _check_space(observation_space: spaces.Space) -> tuple[int, int]:
     """Return (flattened grid size, message cardinality) or raise ``ValueError``."""
-    if not isinstance(observation_space, spaces.Dict) or set(observation_space.spaces) != set(_KEYS):
+    keys = set(getattr(observation_space, "spaces", {}))
+    if not isinstance(observation_space, spaces.Dict) or keys not in (set(_KEYS), set(_KEYS) | {"own_message"}):
         raise ValueError(
-            f"observation_space must be a Dict with keys {_KEYS}, got {observation_space!r}"
+            f"observation_space must be a Dict with keys {_KEYS} (and optionally 'own_message'), "
+            f"got {observation_space!r}"
         )
     grid, position, message = (observation_space[k] for k in _KEYS)
     if not isinstance(grid, spaces.Box) or len(grid.shape) != 3:
@@ -81,7 +83,13 @@ class ForagingExtractor(BaseFeaturesExtractor):
             features_dim = grid_layers[-1] + int(position_dim) + int(message_dim)
         else:
             features_dim = grid_in + 2 + n_messages
+        #: the game's opt-in ``own_message`` input: the seat's own previous token, embedded like a
+        #: received one with its own table (not in the paper)
+        self_input = "own_message" in observation_space.spaces
+        if self_input:
+            features_dim += int(message_dim) if encoder == "paper" else n_messages
         super().__init__(observation_space, features_dim)
+        self.own_message = self_input
         self.encoder = encoder
         self.n_messages = n_messages
         self.grid_in = grid_in
@@ -100,6 +108,9 @@ class ForagingExtractor(BaseFeaturesExtractor):
         self.position_net = nn.Sequential(*position_layers)
         self.message_embedding = nn.Embedding(n_messages, int(embed_dim))
         self.message_net = nn.Sequential(nn.Linear(int(embed_dim), int(message_dim)), nn.ReLU())
+        if self.own_message:
+            self.own_message_embedding = nn.Embedding(n_messages, int(embed_dim))
+            self.own_message_net = nn.Sequential(nn.Linear(int(embed_dim), int(message_dim)), nn.ReLU())
 
     def _message_onehot(self, message: th.Tensor) -> th.Tensor:
         """Accept the one-hot ``(B, n)`` / ``(B, 1, n)`` or integer ids ``(B,)`` / ``(B, 1)``."""
@@ -125,9 +136,17 @@ class ForagingExtractor(BaseFeaturesExtractor):
         position = observations["position"].reshape(-1, 2)
         embedding = self.message_embedding_of(observations["message"])
         if self.encoder == "none":
-            return th.cat((grid, position, embedding), dim=1), embedding
-        features = th.cat((self.grid_net(grid), self.position_net(position), self.message_net(embedding)), dim=1)
-        return features, embedding
+            parts = [grid, position, embedding]
+            if self.own_message:
+                parts.append(self._message_onehot(observations["own_message"]))
+            return th.cat(parts, dim=1), embedding
+        parts = [self.grid_net(grid), self.position_net(position), self.message_net(embedding)]
+        if self.own_message:
+            own = observations["own_message"]
+            own = (self.own_message_embedding(own.reshape(-1).long()) if not own.is_floating_point()
+                   else self._message_onehot(own) @ self.own_message_embedding.weight)
+            parts.append(self.own_message_net(own))
+        return th.cat(parts, dim=1), embedding
 
     def forward(self, observations: dict[str, th.Tensor]) -> th.Tensor:
         return self.forward_with_embedding(observations)[0]

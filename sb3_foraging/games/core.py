@@ -93,6 +93,7 @@ class ForagingGame(StateMixin):
         "talk": True,
         "direction": "both",
         "message_ablation": None,
+        "own_message": False,
     }
 
     # ------------------------------------------------------------------ construction
@@ -134,6 +135,7 @@ class ForagingGame(StateMixin):
         kw["message_ablation"] = check_choice(
             "message_ablation", kw["message_ablation"], ABLATIONS
         )
+        kw["own_message"] = check_bool("own_message", kw["own_message"])
         return kw
 
     def _build_spaces(self) -> None:
@@ -143,6 +145,8 @@ class ForagingGame(StateMixin):
                 "grid": spaces.Box(0.0, 1.0, (C, K, K), np.float32),
                 "position": spaces.Box(0.0, 1.0, (2,), np.float32),
                 "message": spaces.Discrete(self.vocab_size + 1),
+                # not in the paper (opt-in): the token this seat sent at the previous step
+                **({"own_message": spaces.Discrete(self.vocab_size + 1)} if self.own_message else {}),
             }
         )
         self.action_space = spaces.MultiDiscrete([self.n_actions, self.vocab_size])
@@ -353,11 +357,15 @@ class ForagingGame(StateMixin):
         if self.partner_visible:
             rel = self.geom.rel(apos, apos[:, ::-1])
             buf[np.where(rel >= 0, obs_base + rel, n)] = PARTNER_VAL
-        return {
+        obs = {
             "grid": buf[:n].reshape(n_rows, 2, C, K, K),
             "position": self._pos64[apos].view(np.float32).reshape(n_rows, 2, 2),
             "message": delivered.copy(),
         }
+        if self.own_message:
+            sent = self.sent if idx is None else self.sent[idx]
+            obs["own_message"] = np.where(sent < 0, self.vocab_size, sent)
+        return obs
 
     def _refresh_seen(self, idx: np.ndarray) -> None:
         """Cache the cell and score/255 of the item each seat sees (0 when none or hidden)."""

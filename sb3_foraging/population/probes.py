@@ -45,8 +45,9 @@ def curve_columns(vocab_size: int) -> list[str]:
 class ProbeCurveCallback(BaseCallback):
     """Per-episode first token, score and success of the learner seat; one curve row per ``log_every`` steps."""
 
-    def __init__(self, log_every: int, median_score: float, verbose: int = 0) -> None:
+    def __init__(self, log_every: int, median_score: float, csv_path: str | None = None, verbose: int = 0) -> None:
         super().__init__(verbose)
+        self.csv_path = csv_path
         self.log_every = int(log_every)
         self.median_score = float(median_score)
         self.rows: list[dict] = []
@@ -105,6 +106,8 @@ class ProbeCurveCallback(BaseCallback):
             "stay_share_high_score": float(stay[~low].mean()) if (~low).any() else float("nan"),
         }
         self.rows.append(row)
+        if self.csv_path:  # the curve so far, so an interrupted probe keeps what it measured
+            write_curve(self.csv_path, self.rows, vocab)
         if self.verbose:
             print(f"{row['env_steps']:>9d} steps  SR {row['sr']:.3f}  MI {row['mi_first_token_score_bin']:.3f} bits  "
                   f"stay low/high {row['stay_share_low_score']:.2f}/{row['stay_share_high_score']:.2f}", flush=True)
@@ -154,11 +157,9 @@ def run_probe(probe: str, hyperparams: Mapping[str, Any], seed: int = 0, steps: 
     """
     model, vec = make_probe(probe, hyperparams, seed, steps, env_kwargs, where)
     median = float(np.median(score_set(vec.game.score_split)))
-    callback = ProbeCurveCallback(log_every, median, verbose=verbose)
+    callback = ProbeCurveCallback(log_every, median, csv_path=csv_path, verbose=verbose)
     model.learn(int(steps), callback=callback)
     rows = callback.rows
-    if csv_path:
-        write_curve(csv_path, rows, int(vec.game.vocab_size))
     return ProbeResult(rows=rows, model=model, csv_path=csv_path, summary=summarise(rows))
 
 
