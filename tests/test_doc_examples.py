@@ -125,15 +125,22 @@ def tiny(script, argv):
                  "--threads", "1"]
     elif script == "enjoy.py":
         argv += ["-n", "1"]
+    elif script == "probes.py":
+        argv += ["--steps", "256", "--log-every", "128", "--out", "probes", "--verbose", "0"]
+        at = next((k for k, t in enumerate(argv) if t in ("-params", "--hyperparams")), None)
+        if at is None:
+            argv += ["-params", *TINY_PARAMS]
+        else:
+            argv[at + 1:at + 1] = TINY_PARAMS
     return argv
 
 
 _SCRIPTS = {}
 
 
-def script_main(name):
+def script_main(name, folder="scripts"):
     if name not in _SCRIPTS:
-        spec = importlib.util.spec_from_file_location(f"_doc_script_{name[:-3]}", os.path.join(ROOT, "scripts", name))
+        spec = importlib.util.spec_from_file_location(f"_doc_script_{name[:-3]}", os.path.join(ROOT, folder, name))
         module = importlib.util.module_from_spec(spec)
         spec.loader.exec_module(module)
         _SCRIPTS[name] = module.main
@@ -175,11 +182,18 @@ def run_command(argv, where):
         return None
     if argv[:3] == ["python", "-m", "pytest"]:
         return "this test suite"
-    assert argv[0] == "python" and argv[1].startswith("scripts/"), f"{where}: unknown command {shlex.join(argv)}"
-    script = os.path.basename(argv[1])
-    full = tiny(script, argv[2:])
+    assert argv[0] == "python" and argv[1].startswith(("scripts/", "benchmarks/")), \
+        f"{where}: unknown command {shlex.join(argv)}"
+    script, folder = os.path.basename(argv[1]), os.path.dirname(argv[1])
+    if folder == "benchmarks" and script != "probes.py":
+        return "a benchmark (minutes of machine time)"
+    if folder == "benchmarks" and "--summary" in argv:
+        os.makedirs("probes", exist_ok=True)
+        argv = [*argv, "--out", "probes"]
+    full = tiny(script, argv[2:]) if "--summary" not in argv else argv[2:]
     try:
-        code = script_main(script)(full)
+        result = script_main(script, folder)(full)
+        code = None if folder == "benchmarks" else result  # benchmark mains return their numbers
     except SystemExit as exc:
         code = exc.code
     assert code in (0, None), f"{where}: {shlex.join(argv)} (run as {shlex.join(full)}) exited {code}"
