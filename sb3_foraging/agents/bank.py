@@ -164,6 +164,8 @@ class PolicyBank:
                 f"{tuple(grid.shape)}, {tuple(position.shape)}, {tuple(message.shape)}"
             )
         tensors = {"grid": grid, "position": position, "message": message}
+        if "critic_scores" in obs:
+            tensors["critic_scores"] = th.as_tensor(np.asarray(obs["critic_scores"]), dtype=th.float32, device=self.device)
         if "own_message" in obs:
             tensors["own_message"] = th.as_tensor(np.asarray(obs["own_message"]), device=self.device).reshape(-1).long()
         if self.policies[0].features_extractor.encoder == "none":
@@ -246,7 +248,7 @@ class PolicyBank:
                 features, embedding = policy.features_extractor.forward_with_embedding(part)
                 output, (h_k, c_k) = _lstm_step(policy.lstm_actor, features, h_k, c_k)
                 logits_k = policy.actor_logits(policy.mlp_extractor.forward_actor(output))
-                values_k = policy.value_net(policy.mlp_extractor.forward_critic(output)).float().reshape(-1) if return_extras else None
+                values_k = policy.value_net(policy.critic_latent(output, part)).float().reshape(-1) if return_extras else None
                 if rows is None:
                     logits, new_h, new_c = logits_k, h_k, c_k
                     if embeddings is not None:

@@ -28,7 +28,7 @@ _KEYS = ("grid", "position", "message")
 
 def _check_space(observation_space: spaces.Space) -> tuple[int, int]:
     """Return (flattened grid size, message cardinality) or raise ``ValueError``."""
-    keys = set(getattr(observation_space, "spaces", {}))
+    keys = set(getattr(observation_space, "spaces", {})) - {"critic_scores"}  # the critic's, not the actor's
     if not isinstance(observation_space, spaces.Dict) or keys not in (set(_KEYS), set(_KEYS) | {"own_message"}):
         raise ValueError(
             f"observation_space must be a Dict with keys {_KEYS} (and optionally 'own_message'), "

@@ -151,6 +151,16 @@ class ForagingLstmPolicy(RecurrentActorCriticPolicy):
             self.action_dist = TokenThenActionDistribution(n_actions, vocab)
             self.token_to_action = nn.Embedding(vocab, n_actions)
             nn.init.zeros_(self.token_to_action.weight)  # at init: exactly the factorised paper head
+        #: opt-in centralised critic: the value head also reads the game's ``critic_scores`` (both
+        #: seats' scores, a training-time privileged input the actor never sees; not reward-only
+        #: in spirit: CTDE, as MAPPO-style critics)
+        self.central_critic = isinstance(observation_space, spaces.Dict) and "critic_scores" in observation_space.spaces
+        if self.central_critic:
+            self.critic_net = nn.Sequential(nn.Linear(2, 16), nn.ReLU())
+            self.value_net = nn.Linear(self.mlp_extractor.latent_dim_vf + 16, 1)
+            nn.init.orthogonal_(self.value_net.weight, gain=1.0)
+            nn.init.zeros_(self.value_net.bias)
+        if self.autoregressive or self.central_critic:  # new parameters: the optimizer must see them
             self.optimizer = self.optimizer_class(self.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)
 
     @property
@@ -233,7 +243,15 @@ class ForagingLstmPolicy(RecurrentActorCriticPolicy):
         features = self.extract_features(obs)
         latent, new_states = self._process_sequence(features, lstm_states, episode_starts, self.lstm_actor)
         latent_vf = latent if self.value_grad_to_lstm else latent.detach()
-        return self.mlp_extractor.forward_actor(latent), self.mlp_extractor.forward_critic(latent_vf), new_states
+        return self.mlp_extractor.forward_actor(latent), self.critic_latent(latent_vf, obs), new_states
+
+    def critic_latent(self, latent: th.Tensor, obs: dict[str, th.Tensor]) -> th.Tensor:
+        """What the value head reads: the critic latent, plus the encoded ``critic_scores`` when present."""
+        latent_vf = self.mlp_extractor.forward_critic(latent)
+        if not self.central_critic:
+            return latent_vf
+        scores = obs["critic_scores"].reshape(-1, 2).to(latent_vf.dtype)
+        return th.cat((latent_vf, self.critic_net(scores).to(latent_vf.dtype)), dim=1)
 
     # ------------------------------------------------------------- overrides
     def forward(

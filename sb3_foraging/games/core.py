@@ -94,6 +94,7 @@ class ForagingGame(StateMixin):
         "direction": "both",
         "message_ablation": None,
         "own_message": False,
+        "critic_scores": False,
     }
 
     # ------------------------------------------------------------------ construction
@@ -136,6 +137,9 @@ class ForagingGame(StateMixin):
             "message_ablation", kw["message_ablation"], ABLATIONS
         )
         kw["own_message"] = check_bool("own_message", kw["own_message"])
+        kw["critic_scores"] = check_bool("critic_scores", kw["critic_scores"])
+        if kw["critic_scores"] and not self._score_obs:
+            raise ValueError(f"critic_scores=True needs a game whose seats see item scores; {self.name} has none")
         return kw
 
     def _build_spaces(self) -> None:
@@ -147,6 +151,9 @@ class ForagingGame(StateMixin):
                 "message": spaces.Discrete(self.vocab_size + 1),
                 # not in the paper (opt-in): the token this seat sent at the previous step
                 **({"own_message": spaces.Discrete(self.vocab_size + 1)} if self.own_message else {}),
+                # not in the paper (opt-in, training-time privileged input for a centralised critic):
+                # [the score this seat sees, the score the other seat sees] / 255
+                **({"critic_scores": spaces.Box(0.0, 1.0, (2,), np.float32)} if self.critic_scores else {}),
             }
         )
         self.action_space = spaces.MultiDiscrete([self.n_actions, self.vocab_size])
@@ -365,6 +372,8 @@ class ForagingGame(StateMixin):
         if self.own_message:
             sent = self.sent if idx is None else self.sent[idx]
             obs["own_message"] = np.where(sent < 0, self.vocab_size, sent)
+        if self.critic_scores:
+            obs["critic_scores"] = np.stack([seen_val, seen_val[:, ::-1]], axis=2).astype(np.float32)
         return obs
 
     def _refresh_seen(self, idx: np.ndarray) -> None:

@@ -49,3 +49,29 @@ def test_agent_reads_its_own_token_and_the_bank_agrees():
         a = extractor(model.policy.obs_to_tensor(obs)[0])
         b = extractor(model.policy.obs_to_tensor(other)[0])
     assert not th.allclose(a[:, -16:], b[:, -16:]) and th.equal(a[:, :36], b[:, :36])
+
+
+def test_central_critic_reads_both_scores_and_the_actor_does_not():
+    game = make_game("ScoreG", num_envs=4, seed=0, critic_scores=True)
+    obs = game.reset()
+    rows = np.arange(4)
+    mine = game.scores[rows, game.seen[:, 0]] / 255.0
+    np.testing.assert_allclose(obs["critic_scores"][:, 0, 0], mine, rtol=1e-6)
+    np.testing.assert_allclose(obs["critic_scores"][:, 1, 1], mine, rtol=1e-6)
+    with pytest.raises(ValueError, match="critic_scores"):
+        make_game("TemporalG", num_envs=1, critic_scores=True)
+    vec = PartnerVecEnv("ScoreG", num_envs=4, seed=0, critic_scores=True)
+    model = ForagingRPPO("ForagingLstmPolicy", vec, n_steps=8, batch_size=32, n_epochs=1, seed=0)
+    policy = model.policy
+    assert policy.central_critic and policy.features_extractor.features_dim == 36
+    seat = {k: v[:, 0] for k, v in obs.items()}
+    swapped = {**seat, "critic_scores": seat["critic_scores"][:, ::-1].copy()}
+    zero = (th.zeros(1, 4, 128), th.zeros(1, 4, 128))
+    with th.no_grad():
+        a = policy.evaluate_heads(policy.obs_to_tensor(seat)[0], th.zeros(4, 2), RNNStates(zero, zero), th.ones(4))
+        b = policy.evaluate_heads(policy.obs_to_tensor(swapped)[0], th.zeros(4, 2), RNNStates(zero, zero), th.ones(4))
+    assert th.equal(a.log_probs, b.log_probs) and not th.allclose(a.values, b.values)
+    bank = PolicyBank([model], seed=0)
+    _, _, _, values = bank.act(seat, np.zeros(4, dtype=np.int64), bank.initial_state(4), np.ones(4, bool),
+                               return_extras=True)
+    np.testing.assert_allclose(values, a.values.numpy(), atol=1e-5)
