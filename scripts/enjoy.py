@@ -15,30 +15,10 @@ record the ``rgb_array`` frames with imageio instead (MP4 needs the ``imageio-ff
 from __future__ import annotations
 
 import argparse
-import os
-import re
 import sys
 from typing import Optional, Sequence
 
 import numpy as np
-
-
-def find_run_folder(log_folder: str, algo: str, env_id: str, exp_id: int) -> str:
-    """``<log_folder>/<algo>/<env_id>_<exp_id>``; ``exp_id == 0`` picks the highest existing id."""
-    base = os.path.join(log_folder, algo)
-    if exp_id < 0:
-        raise ValueError(f"--exp-id must be >= 0, got {exp_id}")
-    if exp_id == 0:
-        pattern = re.compile(rf"^{re.escape(env_id)}_(\d+)$")
-        ids = [int(m.group(1)) for m in (pattern.match(n) for n in (os.listdir(base) if os.path.isdir(base) else []))
-               if m]
-        if not ids:
-            raise ValueError(f"no run of {env_id} under {base!r}")
-        exp_id = max(ids)
-    folder = os.path.join(base, f"{env_id}_{exp_id}")
-    if not os.path.isdir(folder):
-        raise ValueError(f"run folder {folder!r} does not exist")
-    return folder
 
 
 def play(bank, game_name: str, game_kwargs: dict, agents: Sequence[int], n_episodes: int = 1,
@@ -126,12 +106,12 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     args = build_parser().parse_args(argv)
     from sb3_foraging.analysis.evaluation import condition_kwargs
     from sb3_foraging.analysis.report import load_population
-    from sb3_foraging.envs.registration import ENV_IDS
+    from sb3_foraging.envs.registration import game_name
     from sb3_foraging.utils.hyperparams import parse_key_values
+    from sb3_foraging.utils.run_folder import find_run_folder
 
     try:
-        if args.env not in ENV_IDS:
-            raise ValueError(f"--env {args.env!r} is not one of {sorted(ENV_IDS)}")
+        game = game_name(args.env)
         folder = find_run_folder(args.folder, args.algo, args.env, args.exp_id)
         manifest, _, bank = load_population(folder, device=args.device)
         if manifest.env_id != args.env:
@@ -139,7 +119,6 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         for a in args.agents:
             if not 0 <= a < manifest.n_agents:
                 raise ValueError(f"--agents: {a} is not an agent of this population (N={manifest.n_agents})")
-        game = ENV_IDS[args.env]
         kwargs = dict(manifest.env_kwargs)
         kwargs.update(parse_key_values(args.env_kwargs, "--env-kwargs"))
         kwargs = condition_kwargs(game, kwargs, args.score_split, args.ablation, args.partner_visible)

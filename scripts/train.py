@@ -32,16 +32,9 @@ from typing import Optional, Sequence
 import numpy as np
 
 import sb3_foraging  # noqa: F401  (registers the env ids)
-from sb3_foraging.envs.registration import ENV_IDS
-from sb3_foraging.population.experiment import (
-    ALGOS,
-    ExperimentConfig,
-    check_env_id,
-    load_entry,
-    next_run_folder,
-    run_experiment,
-)
-from sb3_foraging.population.manifest import PopulationManifest
+from sb3_foraging.envs.registration import ENV_IDS, game_name
+from sb3_foraging.population.experiment import ALGOS, ExperimentConfig, load_entry, run_experiment
+from sb3_foraging.utils.run_folder import PopulationManifest, next_run_folder
 from sb3_foraging.population.networks import NETWORKS
 from sb3_foraging.population.sampling import REGIMES
 from sb3_foraging.utils.hyperparams import parse_key_values
@@ -116,7 +109,7 @@ def show_progress(args: argparse.Namespace, stream=None) -> bool:
 
 def config_from_args(args: argparse.Namespace, log_path: Optional[str]) -> ExperimentConfig:
     """The :class:`ExperimentConfig` the flags describe (raises ``ValueError`` on bad values)."""
-    check_env_id(args.env)
+    game_name(args.env)
     conf_file = args.conf_file
     if conf_file is None and args.trained_agent and os.path.isfile(os.path.join(args.trained_agent, "config.yml")):
         conf_file = os.path.join(args.trained_agent, "config.yml")  # continue with the saved hyperparameters
@@ -172,8 +165,10 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     install_sigint_handler()  # Ctrl-C saves the population also when started as a background job
     parser = build_parser()
     args = parser.parse_args(argv)
-    if args.env not in ENV_IDS:
-        parser.error(f"unknown env id {args.env!r}; valid env ids: {sorted(ENV_IDS)}")
+    try:
+        game_name(args.env)
+    except ValueError as exc:
+        parser.error(str(exc))
     if args.num_threads > 0:
         import torch
 

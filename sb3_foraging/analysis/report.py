@@ -24,6 +24,7 @@ from typing import Any, Optional, Sequence
 import numpy as np
 
 from sb3_foraging.analysis import evaluation as ev
+from sb3_foraging.envs.registration import game_name
 
 __all__ = ["load_population", "evaluate_run", "condition_tag", "to_jsonable"]
 
@@ -65,7 +66,7 @@ def load_population(folder: str, device: str = "cpu"):
 
     import sb3_foraging  # noqa: F401  (registers ids, makes the policy class importable)
     from sb3_foraging.agents import PolicyBank
-    from sb3_foraging.population.manifest import PopulationManifest
+    from sb3_foraging.utils.run_folder import PopulationManifest
 
     folder = os.fspath(folder)
     if not os.path.isdir(folder):
@@ -79,14 +80,6 @@ def load_population(folder: str, device: str = "cpu"):
         models.append(RecurrentPPO.load(path, device=device))
     bank = PolicyBank(models, device=device, seed=manifest.seed)
     return manifest, models, bank
-
-
-def _game_of(env_id: str) -> str:
-    from sb3_foraging.envs.registration import ENV_IDS
-
-    if env_id not in ENV_IDS:
-        raise ValueError(f"population.yml: unknown env_id {env_id!r}; valid: {sorted(ENV_IDS)}")
-    return ENV_IDS[env_id]
 
 
 def evaluate_run(
@@ -131,7 +124,7 @@ def evaluate_run(
 
     t_start = time.perf_counter()
     manifest, _, bank = load_population(folder, device=device)
-    game = _game_of(manifest.env_id)
+    game = game_name(manifest.env_id)
     n = manifest.n_agents
     kwargs = ev.condition_kwargs(game, manifest.env_kwargs, score_split, ablation, partner_visible)
     has_attrs = game in ev.ATTRIBUTES

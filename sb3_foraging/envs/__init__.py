@@ -12,14 +12,14 @@ from typing import Any
 
 import gymnasium as gym
 
-from sb3_foraging.envs.registration import ENV_IDS, register_envs
+from sb3_foraging.envs.registration import ENV_IDS, game_name, register_envs
 
 _LAZY = {
     "ForagingSeatEnv": "sb3_foraging.envs.seat_env",
     "ForagingParallelEnv": "sb3_foraging.envs.parallel_env",
 }
 
-__all__ = ["ENV_IDS", "register_envs", "make_env", *_LAZY]
+__all__ = ["ENV_IDS", "game_name", "register_envs", "make_env", *_LAZY]
 
 
 def make_env(env_id: str, **kwargs: Any) -> gym.Env:
@@ -28,8 +28,7 @@ def make_env(env_id: str, **kwargs: Any) -> gym.Env:
     Unlike ``gymnasium.make``, an unknown id raises a ``ValueError`` naming it and listing the ids
     of this package.
     """
-    if env_id not in ENV_IDS:
-        raise ValueError(f"unknown env_id={env_id!r}; valid ids: {sorted(ENV_IDS)}")
+    game_name(env_id)
     register_envs()
     return gym.make(env_id, **kwargs)
 

@@ -16,7 +16,7 @@ from sb3_foraging.population.callbacks import (
     evaluate_cross_sr,
 )
 from sb3_foraging.population.driver import TurnDriver, make_logger
-from sb3_foraging.population.manifest import PopulationManifest
+from sb3_foraging.utils.run_folder import PopulationManifest
 from sb3_foraging.population.networks import NETWORKS, make_network, neighbours
 from sb3_foraging.population.sampling import REGIMES, PartnerSampler
 from sb3_foraging.population.vec_env import PartnerVecEnv

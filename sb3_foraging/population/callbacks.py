@@ -178,7 +178,7 @@ def evaluate_cross_sr(
     from sb3_foraging.agents import PolicyBank
     from sb3_foraging.analysis.evaluation import pair_matrix
     from sb3_foraging.analysis.metrics import OUTCOMES
-    from sb3_foraging.population.vec_env import resolve_game_name
+    from sb3_foraging.envs.registration import game_name
 
     n_agents = len(models)
     if n_agents < 1:
@@ -189,7 +189,7 @@ def evaluate_cross_sr(
         bank = PolicyBank(models, device=device, seed=seed)
     else:
         bank.refresh(models)
-    result = pair_matrix(bank, n_agents, resolve_game_name(env_id), dict(env_kwargs or {}), int(n_episodes),
+    result = pair_matrix(bank, n_agents, game_name(env_id), dict(env_kwargs or {}), int(n_episodes),
                          seed=seed, score_split=score_split, deterministic=deterministic, record=())
     sr = result.sr_symmetric
     cross = result.agent_i != result.agent_j if n_agents > 1 else np.ones(len(result.log), dtype=bool)

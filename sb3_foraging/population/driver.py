@@ -38,7 +38,7 @@ from stable_baselines3.common.logger import CSVOutputFormat, HumanOutputFormat, 
 
 from sb3_foraging.population.callbacks import PopulationSamplingCallback, RolloutTimingCallback, TurnCallback, emit
 from sb3_foraging.population.experience import gather_partner_experience
-from sb3_foraging.population.manifest import PopulationManifest, agent_filename
+from sb3_foraging.utils.run_folder import PopulationManifest, agent_filename
 from sb3_foraging.population.sampling import PartnerSampler
 from sb3_foraging.utils.io import atomic_save_model
 

@@ -32,7 +32,6 @@ from __future__ import annotations
 import copy
 import dataclasses
 import os
-import re
 from dataclasses import dataclass, field
 from typing import Any, Iterable, Optional
 
@@ -46,10 +45,11 @@ from sb3_foraging.population.callbacks import (
     emit,
     evaluate_cross_sr,
 )
+from sb3_foraging.envs.registration import game_name
 from sb3_foraging.population.curriculum import SCHEDULE_KEY, MaxStepsCurriculumCallback, parse_max_steps_schedule
 from sb3_foraging.population.diagnostics import LanguageDiagnosticsCallback, PopulationDiagnosticsCallback
 from sb3_foraging.population.driver import TurnDriver, make_logger
-from sb3_foraging.population.manifest import PopulationManifest
+from sb3_foraging.utils.run_folder import PopulationManifest
 from sb3_foraging.population.networks import NETWORKS, make_network
 from sb3_foraging.population.sampling import REGIMES, PartnerSampler
 from sb3_foraging.population.vec_env import MONITOR_KEYWORDS, PartnerVecEnv
@@ -66,13 +66,11 @@ __all__ = [
     "ExperimentConfig",
     "ExperimentResult",
     "get_algo_class",
-    "check_env_id",
     "default_hyperparams_file",
     "load_entry",
     "make_population_env",
     "build_driver",
     "run_experiment",
-    "next_run_folder",
     "make_train_fn",
 ]
 
@@ -87,15 +85,6 @@ def get_algo_class(algo: str) -> type:
     from sb3_foraging import agents
 
     return getattr(agents, ALGOS[algo])
-
-
-def check_env_id(env_id: str) -> str:
-    """``env_id`` if it is a Foraging id, else a ``ValueError`` listing the ids."""
-    from sb3_foraging.envs.registration import ENV_IDS
-
-    if env_id not in ENV_IDS:
-        raise ValueError(f"unknown env id {env_id!r}; valid env ids: {sorted(ENV_IDS)}")
-    return env_id
 
 
 def default_hyperparams_file(algo: str = "rppo") -> str:
@@ -125,19 +114,6 @@ def load_entry(env_id: str, conf_file: Optional[str] = None, entry: Optional[str
     name = entry or env_id
     data = load_hyperparams_file(path)
     return select_entry(data, name, where=path), f"{path} [{name}]"
-
-
-def next_run_folder(log_folder: str, algo: str, env_id: str) -> str:
-    """``<log_folder>/<algo>/<env_id>_<n>`` with the next free ``n`` (zoo convention)."""
-    base = os.path.join(log_folder, algo)
-    latest = 0
-    if os.path.isdir(base):
-        pattern = re.compile(rf"^{re.escape(env_id)}_(\d+)$")
-        for name in os.listdir(base):
-            match = pattern.match(name)
-            if match:
-                latest = max(latest, int(match.group(1)))
-    return os.path.join(base, f"{env_id}_{latest + 1}")
 
 
 @dataclass
@@ -191,7 +167,7 @@ class ExperimentConfig:
         return hyper, parse_max_steps_schedule(spec)
 
     def validate(self) -> "ExperimentConfig":
-        check_env_id(self.env_id)
+        game_name(self.env_id)
         get_algo_class(self.algo)
         if isinstance(self.population_size, bool) or int(self.population_size) != self.population_size \
                 or self.population_size < 2:
@@ -214,14 +190,13 @@ class ExperimentConfig:
         hyper, schedule = self.split_hyperparams()
         resolved = resolve_hyperparams(hyper, get_algo_class(self.algo), where=self.hyperparams_source)
         from sb3_foraging.games import make_game
-        from sb3_foraging.population.vec_env import resolve_game_name
 
         manifest = PopulationManifest.load(self.trained_agent) if self.trained_agent is not None else None
         base_kwargs = manifest.env_kwargs if manifest is not None else resolved.env_kwargs
         env_kwargs = _with_schedule({**base_kwargs, **self.env_kwargs}, schedule)
         for value in (schedule.values if schedule is not None else (None,)):
             kwargs = env_kwargs if value is None else {**env_kwargs, "max_steps": value}
-            game = make_game(resolve_game_name(self.env_id), num_envs=1, seed=0, **kwargs)
+            game = make_game(game_name(self.env_id), num_envs=1, seed=0, **kwargs)
         if manifest is not None:  # a zip from another vocabulary (or other spaces) fails here, clearly
             from sb3_foraging.agents.algorithm import check_agent_spaces
 
@@ -261,9 +236,8 @@ def make_population_env(
 
 def _game_defaults(env_id: str) -> dict:
     from sb3_foraging.games import GAMES
-    from sb3_foraging.population.vec_env import resolve_game_name
 
-    return dict(getattr(GAMES[resolve_game_name(env_id)], "DEFAULTS", {}))
+    return dict(getattr(GAMES[game_name(env_id)], "DEFAULTS", {}))
 
 
 def _with_schedule(env_kwargs: dict, schedule: Any) -> dict:

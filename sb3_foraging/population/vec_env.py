@@ -33,33 +33,18 @@ import gymnasium as gym
 import numpy as np
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices, tile_images
 
-__all__ = ["PartnerVecEnv", "CopyView", "resolve_game_name", "MONITOR_KEYWORDS"]
+from sb3_foraging.envs.registration import game_name
+from sb3_foraging.games import OUTCOMES
+
+__all__ = ["PartnerVecEnv", "CopyView", "MONITOR_KEYWORDS"]
 
 #: Per-episode info keys worth writing to ``VecMonitor`` CSVs (``info_keywords``).
 MONITOR_KEYWORDS = ("is_success", "outcome", "bumps", "partner_id", "seat")
 
-_FALLBACK_OUTCOMES = ("none", "success", "wrong_item", "wrong_order", "timeout")
-
-
-def resolve_game_name(game: str) -> str:
-    """Game name for a game name or a registered env id (``"ScoreG-v0"`` -> ``"ScoreG"``)."""
-    from sb3_foraging.envs.registration import ENV_IDS
-
-    if game in ENV_IDS:
-        return ENV_IDS[game]
-    if game in ENV_IDS.values():
-        return game
-    raise ValueError(f"unknown game or env id {game!r}; valid env ids: {sorted(ENV_IDS)}")
 
 
 def _outcome_names(game: Any) -> tuple:
-    names = getattr(game, "OUTCOMES", None)
-    if names is None:
-        try:
-            from sb3_foraging.games.core import OUTCOMES as names
-        except ImportError:  # pragma: no cover - the games package is part of this project
-            names = _FALLBACK_OUTCOMES
-    return tuple(names)
+    return tuple(getattr(game, "OUTCOMES", OUTCOMES))
 
 
 class CopyView:
@@ -141,7 +126,7 @@ class PartnerVecEnv(VecEnv):
         if isinstance(game, str):
             from sb3_foraging.games import make_game
 
-            self.game_name = resolve_game_name(game)
+            self.game_name = game_name(game, game_names=True)
             n = 1 if num_envs is None else num_envs
             if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
                 raise ValueError(f"num_envs={num_envs!r} must be an integer >= 1")

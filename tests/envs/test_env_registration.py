@@ -72,3 +72,14 @@ def test_bad_render_mode_and_num_envs_rejected():
     with pytest.raises(ValueError, match="num_envs"):
         ForagingSeatEnv(num_envs=4)
 
+
+
+def test_game_name_is_the_one_env_id_lookup():
+    from sb3_foraging.envs.registration import game_name
+
+    assert [game_name(env_id) for env_id in ENV_IDS] == ["ScoreG", "TemporalG", "IndividualG", "ScoreRG"]
+    assert game_name("TemporalG", game_names=True) == "TemporalG"
+    for bad in ("ScoreG", "Pong-v5"):
+        with pytest.raises(ValueError, match=f"unknown env id '{bad}'; valid env ids") as err:
+            game_name(bad)
+        assert all(env_id in str(err.value) for env_id in ENV_IDS)

@@ -22,7 +22,7 @@ def make_models(n: int, env_id: str = "ScoreG-v0", seed: int = 0, **env_kwargs):
 def make_run_folder(root, n: int = 3, env_id: str = "ScoreG-v0", env_kwargs=None, network: str = "ring",
                     exp_id: int = 1) -> str:
     """``<root>/rppo/<env_id>_<exp_id>/`` with ``agent_<i>.zip`` and ``population.yml``."""
-    from sb3_foraging.population.manifest import PopulationManifest
+    from sb3_foraging.utils.run_folder import PopulationManifest
     from sb3_foraging.population.networks import make_network
 
     env_kwargs = dict(env_kwargs or {})

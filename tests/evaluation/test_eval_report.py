@@ -10,6 +10,7 @@ import os
 import numpy as np
 
 from sb3_foraging.analysis.report import condition_tag, evaluate_run, load_population, to_jsonable
+from sb3_foraging.utils.run_folder import find_run_folder
 
 from eval_helpers import make_run_folder
 
@@ -85,7 +86,7 @@ def test_load_population(score_run):
 def test_enjoy_prints_render_and_writes_gif(score_run, tmp_path, capsys):
     enjoy = _script("enjoy")
     logs = os.path.dirname(os.path.dirname(score_run))
-    assert enjoy.find_run_folder(logs, "rppo", "ScoreG-v0", 0) == score_run  # 0 = latest
+    assert find_run_folder(logs, "rppo", "ScoreG-v0", 0) == score_run  # 0 = latest
     rc = enjoy.main(["--algo", "rppo", "--env", "ScoreG-v0", "-f", logs, "--exp-id", "1", "--agents", "0", "2",
                      "-n", "2", "--deterministic", "--env-kwargs", "max_steps:3"])
     assert rc == 0

@@ -9,7 +9,7 @@ from sb3_contrib import RecurrentPPO
 
 from sb3_foraging.population.callbacks import evaluate_cross_sr
 from sb3_foraging.population.experiment import ExperimentConfig, build_driver, load_entry, run_experiment
-from sb3_foraging.population.manifest import PopulationManifest
+from sb3_foraging.utils.run_folder import PopulationManifest
 from sb3_foraging.population.vec_env import PartnerVecEnv
 
 from population_fakes import FakeBank

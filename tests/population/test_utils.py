@@ -121,3 +121,22 @@ def test_atomic_writes_replace_and_leave_no_temp_files(tmp_path):
     assert (tmp_path / "agent.zip").read_bytes() == b"old"  # the previous checkpoint survives
     assert sorted(os.listdir(tmp_path)) == ["agent.zip", "m.yml", "sub"]
     assert os.listdir(tmp_path / "sub") == ["f.bin"]
+
+
+def test_run_folders_follow_the_zoo_numbering(tmp_path):
+    from sb3_foraging.utils.run_folder import find_run_folder, get_latest_run_id, next_run_folder
+
+    logs = str(tmp_path)
+    assert get_latest_run_id(logs, "rppo", "ScoreG-v0") == 0
+    assert next_run_folder(logs, "rppo", "ScoreG-v0") == os.path.join(logs, "rppo", "ScoreG-v0_1")
+    for name in ("ScoreG-v0_1", "ScoreG-v0_3", "ScoreG-v0_x", "ScoreG-v0_optuna_s", "TemporalG-v0_7"):
+        os.makedirs(os.path.join(logs, "rppo", name))
+    assert get_latest_run_id(logs, "rppo", "ScoreG-v0") == 3
+    assert next_run_folder(logs, "rppo", "ScoreG-v0").endswith("ScoreG-v0_4")
+    assert find_run_folder(logs, "rppo", "ScoreG-v0", 0).endswith("ScoreG-v0_3")
+    assert find_run_folder(logs, "rppo", "ScoreG-v0", 1).endswith("ScoreG-v0_1")
+    for exp_id, match in ((2, "does not exist"), (-1, "must be >= 0")):
+        with pytest.raises(ValueError, match=match):
+            find_run_folder(logs, "rppo", "ScoreG-v0", exp_id)
+    with pytest.raises(ValueError, match="no run of IndividualG-v0"):
+        find_run_folder(logs, "rppo", "IndividualG-v0", 0)

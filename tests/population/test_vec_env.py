@@ -184,7 +184,7 @@ def test_vec_monitor_writes_episode_csv(tmp_path):
 def test_bad_construction_arguments():
     with pytest.raises(ValueError, match="num_envs=3"):
         PartnerVecEnv(FakeGame(num_envs=2), num_envs=3)
-    with pytest.raises(ValueError, match="unknown game or env id 'Nope-v0'"):
+    with pytest.raises(ValueError, match="unknown env id 'Nope-v0'"):
         PartnerVecEnv("Nope-v0")
     env, _, _ = make_env(n=2)
     with pytest.raises(ValueError, match="partner ids"):

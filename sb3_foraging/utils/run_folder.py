@@ -1,15 +1,20 @@
-"""``population.yml``: what a population folder holds and how far it has trained.
+"""Run folders: where a run is written, the latest-run lookup, and its manifest ``population.yml``.
 
-Written (atomically, after the agent zips) by every save of a :class:`TurnDriver`, so that the
-folder can be resumed (``train.py -i``) and analysed without the command line that made it:
-population size, regime, network name and edges, seeds, env id and kwargs, rollout geometry,
-steps per agent, turn count and the library versions.
+Layout, zoo style: ``<log_folder>/<algo>/<env_id>_<n>/`` with ``n = 1, 2, ...``; a new run takes
+the next free ``n`` (:func:`next_run_folder`), ``exp_id = 0`` names the latest one
+(:func:`find_run_folder`), as rl-baselines3-zoo's ``get_latest_run_id``.
+
+``population.yml`` (:class:`PopulationManifest`) is written atomically after the agent zips by
+every save, so that a folder can be resumed (``train.py -i``) and analysed without the command
+line that made it: population size, regime, network name and edges, seeds, env id and kwargs,
+rollout geometry, steps per agent, turn count and the library versions.
 """
 
 from __future__ import annotations
 
 import os
 import platform
+import re
 import time
 from dataclasses import asdict, dataclass, field
 from typing import Any, Optional
@@ -18,7 +23,15 @@ import yaml
 
 from sb3_foraging.utils.io import atomic_write_yaml
 
-__all__ = ["PopulationManifest", "MANIFEST_NAME", "agent_filename", "library_versions"]
+__all__ = [
+    "MANIFEST_NAME",
+    "PopulationManifest",
+    "agent_filename",
+    "find_run_folder",
+    "get_latest_run_id",
+    "library_versions",
+    "next_run_folder",
+]
 
 MANIFEST_NAME = "population.yml"
 FORMAT_VERSION = 1
@@ -124,3 +137,35 @@ class PopulationManifest:
         if version > FORMAT_VERSION:
             raise ValueError(f"{path!r} has format_version={version}, newer than this library's {FORMAT_VERSION}")
         return cls(**{k: v for k, v in data.items() if k in known})
+
+
+def _run_ids(log_folder: str, algo: str, env_id: str) -> list[int]:
+    base = os.path.join(log_folder, algo)
+    if not os.path.isdir(base):
+        return []
+    pattern = re.compile(rf"^{re.escape(env_id)}_(\d+)$")
+    return [int(m.group(1)) for m in (pattern.match(name) for name in os.listdir(base)) if m]
+
+
+def get_latest_run_id(log_folder: str, algo: str, env_id: str) -> int:
+    """The highest ``n`` of the ``<log_folder>/<algo>/<env_id>_<n>`` folders, 0 when there is none."""
+    return max(_run_ids(log_folder, algo, env_id), default=0)
+
+
+def next_run_folder(log_folder: str, algo: str, env_id: str) -> str:
+    """``<log_folder>/<algo>/<env_id>_<n>`` with the next free ``n``."""
+    return os.path.join(log_folder, algo, f"{env_id}_{get_latest_run_id(log_folder, algo, env_id) + 1}")
+
+
+def find_run_folder(log_folder: str, algo: str, env_id: str, exp_id: int = 0) -> str:
+    """``<log_folder>/<algo>/<env_id>_<exp_id>`` of an existing run; ``exp_id == 0``: the latest run."""
+    if exp_id < 0:
+        raise ValueError(f"--exp-id must be >= 0, got {exp_id}")
+    if exp_id == 0:
+        exp_id = get_latest_run_id(log_folder, algo, env_id)
+        if exp_id == 0:
+            raise ValueError(f"no run of {env_id} under {os.path.join(log_folder, algo)!r}")
+    folder = os.path.join(log_folder, algo, f"{env_id}_{exp_id}")
+    if not os.path.isdir(folder):
+        raise ValueError(f"run folder {folder!r} does not exist")
+    return folder
