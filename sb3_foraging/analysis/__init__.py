@@ -1,9 +1,12 @@
-"""Analysis of trained populations: pair metrics, language metrics, decoding, plots.
+"""Analysis of populations: evaluation, pair metrics, language metrics, decoding, plots.
 
-Pure functions over NumPy arrays and lists (no game or torch import): success-rate summaries
-(:mod:`.metrics`), language metrics (:mod:`.language`), linear decoding (:mod:`.decoding`),
-t-SNE (:mod:`.embedding`), social-network distances (:mod:`.social`) and PNG plots
-(:mod:`.plots`). scikit-learn is imported only when decoding or t-SNE runs.
+Pure functions over NumPy arrays and lists (no torch import): success-rate summaries and outcome
+shares (:mod:`.metrics`), language metrics (:mod:`.language`), training diagnostics
+(:mod:`.diagnostics`: speaker information; listener sensitivity, which runs the policy), linear
+decoding (:mod:`.decoding`), t-SNE (:mod:`.embedding`), social-network distances (:mod:`.social`)
+and PNG plots (:mod:`.plots`). Batched pair evaluation of agents, during training
+(:func:`~.evaluation.evaluate_population`) and after it (:mod:`.evaluation`, :mod:`.report`),
+lives in the modules named. scikit-learn is imported only when decoding or t-SNE runs.
 """
 
 from sb3_foraging.analysis.decoding import (
@@ -37,6 +40,7 @@ from sb3_foraging.analysis.metrics import (
     episode_stats,
     ic,
     outcome_shares,
+    outcome_shares_of_counts,
     self_sr,
     sr_matrix_from_episodes,
     sr_summary,
@@ -70,6 +74,7 @@ __all__ = [
     "mutual_information",
     "normalised_edit_distance",
     "outcome_shares",
+    "outcome_shares_of_counts",
     "pad_sequences",
     "pairwise_edit_distance",
     "population_ls",

@@ -46,7 +46,7 @@ from sb3_foraging.analysis.rollouts import EpisodeLog, run_episodes
 
 __all__ = [
     "ATTRIBUTES", "DEFAULT_MAX_BATCH", "PairMatrixResult", "condition_kwargs", "pair_layout",
-    "pair_matrix", "item_attributes", "messages_with_reference", "ls_report", "topsim_report",
+    "pair_matrix", "evaluate_population", "item_attributes", "messages_with_reference", "ls_report", "topsim_report",
     "decoding_datasets", "decoding_report", "tsne_inputs", "rendezvous_cells", "language_report",
 ]
 
@@ -261,6 +261,59 @@ def pair_matrix(
 
 
 # ----------------------------------------------------------------------------- semantics
+def evaluate_population(
+    models: Sequence,
+    env_id: str,
+    env_kwargs: dict | None = None,
+    n_episodes: int = 100,
+    seed: int = 0,
+    *,
+    bank=None,
+    device: str = "cpu",
+    deterministic: bool = True,
+    score_split: str | None = "test",
+) -> dict:
+    """Success rates of every ordered pair of ``models`` (self-pairs included): the training-time evaluation.
+
+    The population's counterpart of SB3's ``evaluate_policy``: :func:`pair_matrix` (same seeded
+    initial states for every pair, both seats, every episode counted to completion, one batched
+    forward per agent per step, no messages recorded) summarised with :mod:`.metrics`.
+
+    :param bank: a ``PolicyBank`` to refresh with ``models`` (default: a new one on ``device``).
+    :param score_split: ``"test"`` (held-out scores) by default; ``None`` keeps ``env_kwargs``'s.
+    :return: ``sr`` (N, N) symmetric (mean of both seatings), ``sr_ordered``, ``self_sr``,
+        ``cross_sr``, ``ic`` (of ``sr``, :func:`~.metrics.ic`), ``mean_return`` (cross pairs,
+        both seats), ``outcome_shares`` (cross pairs, outcome name -> share), ``n_episodes``.
+    """
+    from sb3_foraging.agents import PolicyBank
+    from sb3_foraging.envs.registration import game_name
+
+    n_agents = len(models)
+    if n_agents < 1:
+        raise ValueError("models must hold at least one model")
+    if isinstance(n_episodes, bool) or int(n_episodes) != n_episodes or n_episodes < 1:
+        raise ValueError(f"n_episodes={n_episodes!r} must be an integer >= 1")
+    if bank is None:
+        bank = PolicyBank(models, device=device, seed=seed)
+    else:
+        bank.refresh(models)
+    result = pair_matrix(bank, n_agents, game_name(env_id), dict(env_kwargs or {}), int(n_episodes),
+                         seed=seed, score_split=score_split, deterministic=deterministic, record=())
+    sr = result.sr_symmetric
+    summary = _metrics.sr_summary(sr)
+    cross = result.agent_i != result.agent_j if n_agents > 1 else np.ones(len(result.log), dtype=bool)
+    return {
+        "sr": sr,
+        "sr_ordered": result.sr,
+        "self_sr": summary["self_sr"],
+        "cross_sr": summary["cross_sr"],
+        "ic": summary["ic"],
+        "mean_return": float(result.log.returns[cross].mean()),
+        "outcome_shares": _metrics.outcome_shares(result.log.outcome[cross], split=False),
+        "n_episodes": int(n_episodes),
+    }
+
+
 def item_attributes(semantics: dict, seat, game: str) -> dict:
     """Attributes of the item seat ``seat`` (int or ``(E,)``) sees: name -> ``(E,)`` int64.
 

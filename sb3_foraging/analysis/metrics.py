@@ -6,17 +6,24 @@ mean over ``i != j``, and the paper's interchangeability
 
     IC = (N - 1) * sum_i SR(i, i) / sum_{i != j} SR(i, j)  ==  Self-SR / Cross-SR.
 
-Outcome codes are the game core's (``OUTCOME_NONE=0`` .. ``OUTCOME_TIMEOUT=4``), repeated here so
-that analysis needs no game import. Every function takes final, completed episodes only.
+Outcome codes are the game core's (``OUTCOME_NONE=0`` .. ``OUTCOME_TIMEOUT=4``, names
+``OUTCOMES``). Every function takes final, completed episodes only; :func:`outcome_shares` and
+:func:`outcome_shares_of_counts` are the one definition of outcome shares (evaluation, training
+diagnostics, reports).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-#: Outcome names by code, as in ``sb3_foraging.games`` (``OUTCOMES``).
-OUTCOMES = ("none", "success", "wrong_item", "wrong_order", "timeout")
-OUTCOME_NONE, OUTCOME_SUCCESS, OUTCOME_WRONG_ITEM, OUTCOME_WRONG_ORDER, OUTCOME_TIMEOUT = range(5)
+from sb3_foraging.games.core import (
+    OUTCOME_NONE,
+    OUTCOME_SUCCESS,
+    OUTCOME_TIMEOUT,
+    OUTCOME_WRONG_ITEM,
+    OUTCOME_WRONG_ORDER,
+    OUTCOMES,
+)
 
 
 def _square(sr, name: str = "sr_matrix") -> np.ndarray:
@@ -112,18 +119,30 @@ def _final_outcomes(outcomes) -> np.ndarray:
     return codes
 
 
-def outcome_shares(outcomes) -> dict:
-    """Fractions of final outcomes: each code by name, plus the paper's three-way split.
+def outcome_shares_of_counts(counts, split: bool = True) -> dict:
+    """Fractions of final outcomes from episode counts per outcome code (``counts[k]``, ``k`` as ``OUTCOMES``).
 
+    Each outcome by name (``none`` left out), plus with ``split`` the paper's three-way split:
     ``correct`` = success, ``wrong`` = wrong item + wrong order, ``no_pickup`` = timeout.
+    NaN everywhere when there is no episode.
     """
-    codes = _final_outcomes(outcomes)
-    frac = np.bincount(codes, minlength=len(OUTCOMES)) / codes.size
+    counts = np.asarray(counts, dtype=np.int64).reshape(-1)
+    if counts.size != len(OUTCOMES) or (counts < 0).any():
+        raise ValueError(f"counts: expected {len(OUTCOMES)} counts >= 0 (one per outcome code), got {counts.tolist()}")
+    total = int(counts.sum())
+    frac = counts / total if total else np.full(len(OUTCOMES), np.nan)
     out = {name: float(frac[k]) for k, name in enumerate(OUTCOMES) if k != OUTCOME_NONE}
-    out["correct"] = float(frac[OUTCOME_SUCCESS])
-    out["wrong"] = float(frac[OUTCOME_WRONG_ITEM] + frac[OUTCOME_WRONG_ORDER])
-    out["no_pickup"] = float(frac[OUTCOME_TIMEOUT])
+    if split:
+        out["correct"] = float(frac[OUTCOME_SUCCESS])
+        out["wrong"] = float(frac[OUTCOME_WRONG_ITEM] + frac[OUTCOME_WRONG_ORDER])
+        out["no_pickup"] = float(frac[OUTCOME_TIMEOUT])
     return out
+
+
+def outcome_shares(outcomes, split: bool = True) -> dict:
+    """:func:`outcome_shares_of_counts` of the final outcome codes of the episodes ``outcomes``."""
+    codes = _final_outcomes(outcomes)
+    return outcome_shares_of_counts(np.bincount(codes, minlength=len(OUTCOMES)), split)
 
 
 def episode_stats(success, length, bumps=None) -> dict:

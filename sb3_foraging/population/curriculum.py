@@ -29,7 +29,7 @@ import re
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Optional, Sequence
 
-from sb3_foraging.population.callbacks import TurnCallback, emit
+from sb3_foraging.population.turn_callbacks import TurnCallback, emit
 
 if TYPE_CHECKING:  # pragma: no cover
     from sb3_foraging.population.driver import TurnDriver

@@ -1,37 +1,20 @@
-"""Per-turn learning diagnostics: is a language forming?
+"""Per-turn learning diagnostics during training: is a language forming?
 
-Issue 6's plateau (SR ~0.5: agents agree on *one* item without exchanging information) looks the
-same in the success rate whether or not the agents have started to talk. Three cheap numbers
-tell the cases apart, computed for every agent on the rollouts it has just collected (no second
-rollout, no extra environment steps):
+The measures themselves (speaker information, listener sensitivity) are pure functions of
+:mod:`sb3_foraging.analysis.diagnostics`; outcome shares are
+:func:`sb3_foraging.analysis.metrics.outcome_shares_of_counts`. This module computes them on the
+rollouts every agent has just collected (no second rollout, no extra environment steps):
 
-- **Speaker information**: plug-in mutual information (bits,
-  :func:`sb3_foraging.analysis.language.mutual_information`) between the tokens the learner sent
-  and its private information: in ScoreG / ScoreRG the score bin of the item its seat sees (10
-  bins of 25, :func:`sb3_foraging.analysis.decoding.score_bins`), in TemporalG the spawn time of
-  its item; and between the tokens and the bit "my item is the goal" (the higher score; the
-  first to spawn). Pooled over the rollout, and split into the first token of an episode
-  (``_first``: sent from the first observation only) and later tokens (``_later``). The plug-in
-  estimate is biased upward by about ``(|tokens|-1)(|bins|-1) / (2 n ln 2)`` bits (~0.005 bits
-  for 4 tokens x 10 bins over one 4096-step rollout, ~0.04 bits over its ~450 first tokens), so
-  ``*_chance`` keys give the same estimate with the attribute shuffled: the level of no information.
-- **Listener sensitivity**: for up to ``n_samples`` rollout steps on which a message was
-  received, the policy is re-evaluated from the stored LSTM state with the received message
-  replaced by every other value (each other token, and *nothing received*) in one batched
-  forward; ``sens_action_tv_nothing`` / ``sens_action_tv_token`` are the mean total-variation
-  changes of the action head, ``sens_message_tv_*`` those of the message head. A listener that
-  ignores messages scores 0.
-- **Outcome shares** of the episodes finished during the rollout / turn (``share_success``,
-  ``share_wrong_item``, ``share_timeout``, ... from the VecEnv's ``infos``).
-
-:class:`LanguageDiagnosticsCallback` (an SB3 callback, one per agent) collects the per-step
-semantics in ``_on_step`` (the learner's token from ``locals["actions"]``, its seat's private
-information cached per episode from ``game.semantics()`` at episode starts) and records
-``diag/*`` into the agent's logger at every rollout end (so into ``agent_<i>.progress.csv`` and
-TensorBoard, next to ``train/*``), plus ``bias/*`` when a communication bias is on.
-:class:`PopulationDiagnosticsCallback` (a turn callback) averages the agents' turn summaries into
-``diag/*`` rows of the population logger (``population.progress.csv``, TensorBoard
-``population``) and prints a one-line summary at every evaluation.
+- :class:`LanguageDiagnosticsCallback` (an SB3 callback, one per agent) collects the per-step
+  semantics in ``_on_step`` (the learner's token from ``locals["actions"]``, its seat's private
+  information cached per episode from ``game.semantics()`` at episode starts, the outcomes of the
+  episodes finished, from the VecEnv's ``infos``) and records ``diag/*`` into the agent's logger
+  at every rollout end (so into ``agent_<i>.progress.csv`` and TensorBoard, next to ``train/*``),
+  plus ``bias/*`` when a communication bias is on. The listener sensitivity re-evaluates up to
+  ``n_samples`` steps of the rollout buffer.
+- :class:`PopulationDiagnosticsCallback` (a turn callback) averages the agents' turn summaries
+  into ``diag/*`` rows of the population logger (``population.progress.csv``, TensorBoard
+  ``population``) and prints a one-line summary (:func:`format_summary`) at every evaluation.
 """
 
 from __future__ import annotations
@@ -41,203 +24,35 @@ import time
 from typing import TYPE_CHECKING, Any, Optional, Sequence
 
 import numpy as np
-import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
 
-from sb3_foraging.analysis.decoding import score_bins
-from sb3_foraging.analysis.language import entropy, mutual_information
-from sb3_foraging.population.callbacks import TurnCallback, emit
+from sb3_foraging.analysis.diagnostics import (
+    SENSITIVITY_KEYS,
+    private_information,
+    sensitivity_from_buffer,
+    token_information,
+)
+from sb3_foraging.analysis.metrics import OUTCOMES, outcome_shares_of_counts
+from sb3_foraging.population.turn_callbacks import TurnCallback, emit
 
 if TYPE_CHECKING:  # pragma: no cover
     from sb3_foraging.population.driver import TurnDriver
 
 __all__ = [
-    "private_information",
-    "token_information",
-    "message_sensitivity",
-    "sensitivity_from_buffer",
-    "outcome_shares",
+    "outcome_row",
     "format_summary",
     "LanguageDiagnosticsCallback",
     "PopulationDiagnosticsCallback",
 ]
 
 NAN = float("nan")
-_SENS_KEYS = ("sens_action_tv_nothing", "sens_action_tv_token", "sens_message_tv_nothing", "sens_message_tv_token")
 
 
-# =========================================================================== pure functions
-def private_information(semantics: dict, seats: np.ndarray, game_name: str = "ScoreG",
-                        env_indices: Optional[np.ndarray] = None) -> tuple[np.ndarray, np.ndarray]:
-    """The learner seat's private attribute and goal bit per copy, ``-1`` where it has none.
-
-    :param semantics: ``game.semantics()`` (arrays with leading dim B).
-    :param seats: ``(B,)`` learner seat per copy.
-    :param game_name: ``"TemporalG"`` uses the spawn time of the seat's item; other games the
-        score bin of the item the seat sees (``-1`` where the score is 0: no score shown).
-    :param env_indices: only these copies (default all).
-    :return: ``attribute (n,)`` int64 and ``goal (n,)`` int64 (1 = the seat's item is the goal).
-    """
-    idx = np.arange(len(seats)) if env_indices is None else np.asarray(env_indices, dtype=np.int64)
-    seen = np.asarray(semantics["seen_item"])[idx, np.asarray(seats)[idx]]
-    valid = seen >= 0
-    item = np.maximum(seen, 0)
-    if game_name == "TemporalG":
-        attribute = np.asarray(semantics["spawn_times"])[idx, item].astype(np.int64)
-    else:
-        scores = np.asarray(semantics["scores"])[idx, item]
-        valid &= scores > 0
-        attribute = score_bins(scores)
-    goal = (seen == np.asarray(semantics["goal_item"])[idx]).astype(np.int64)
-    return np.where(valid, attribute, -1), np.where(valid, goal, -1)
-
-
-def _mi(x: np.ndarray, y: np.ndarray) -> float:
-    return mutual_information(x, y) if x.size >= 2 else NAN
-
-
-def token_information(tokens: np.ndarray, attribute: np.ndarray, goal: np.ndarray, step: np.ndarray) -> dict:
-    """MI (bits) of tokens with the private attribute and the goal bit: pooled, first, later.
-
-    All inputs are flat arrays over the same samples; samples with ``attribute < 0`` are left
-    out. Keys ``mi_bin``, ``mi_bin_first``, ``mi_bin_later``, ``mi_goal``, ``mi_goal_first``,
-    ``mi_goal_later``, ``h_token`` (token entropy), ``h_bin`` (attribute entropy: the most
-    ``mi_bin`` can be), ``n_tokens``, ``n_first``; ``mi_bin_chance``, ``mi_bin_first_chance``,
-    ``mi_goal_chance``, ``mi_goal_first_chance``: the same estimates with the attribute shuffled
-    (a fixed permutation), i.e. the plug-in bias at this sample size. NaN where fewer than 2
-    samples qualify.
-    """
-    tokens, attribute, goal, step = (np.asarray(a).reshape(-1) for a in (tokens, attribute, goal, step))
-    if not tokens.shape == attribute.shape == goal.shape == step.shape:
-        raise ValueError(f"tokens/attribute/goal/step must have the same length, got {tokens.shape}, "
-                         f"{attribute.shape}, {goal.shape}, {step.shape}")
-    valid = attribute >= 0
-    out: dict[str, float] = {}
-    for suffix, sel in (("", valid), ("_first", valid & (step == 0)), ("_later", valid & (step > 0))):
-        out[f"mi_bin{suffix}"] = _mi(tokens[sel], attribute[sel])
-        out[f"mi_goal{suffix}"] = _mi(tokens[sel], goal[sel])
-        if suffix != "_later":
-            perm = np.random.default_rng(0).permutation(int(sel.sum()))
-            out[f"mi_bin{suffix}_chance"] = _mi(tokens[sel], attribute[sel][perm])
-            out[f"mi_goal{suffix}_chance"] = _mi(tokens[sel], goal[sel][perm])
-    out["h_token"] = entropy(tokens[valid]) if valid.any() else NAN
-    out["h_bin"] = entropy(attribute[valid]) if valid.any() else NAN
-    out["n_tokens"] = int(valid.sum())
-    out["n_first"] = int((valid & (step == 0)).sum())
-    return out
-
-
-def _distribution_probs(policy: Any, obs: dict, states: tuple, starts: th.Tensor) -> tuple[th.Tensor, th.Tensor]:
-    """(action probs, message probs) of a policy whose ``get_distribution`` gives a MultiCategorical."""
-    distribution, _ = policy.get_distribution(obs, states, starts)
-    heads = distribution.distribution  # SB3 reuses this object at the next call: read it now
-    return heads[0].probs, heads[1].probs
-
-
-def _all_message_probs(policy: Any, grid: th.Tensor, position: th.Tensor, states: tuple, k: int):
-    """Head probabilities of every row with every message value, rows-major ``(n * k, dim)``.
-
-    A ``ForagingLstmPolicy`` with the paper's encoder computes the grid and position encoders once
-    per row and the message encoder once per value (the features are a concatenation), then one
-    LSTM step over the ``n * k`` rows; any other policy goes through ``get_distribution``.
-    """
-    from sb3_foraging.agents import ForagingLstmPolicy
-
-    n = grid.shape[0]
-    extractor = getattr(policy, "features_extractor", None)
-    if isinstance(policy, ForagingLstmPolicy) and getattr(extractor, "encoder", None) == "paper" \
-            and policy.share_features_extractor:
-        grid_features = extractor.grid_net(grid.reshape(n, -1))
-        position_features = extractor.position_net(position.reshape(n, 2))
-        message_features = extractor.message_net(extractor.message_embedding.weight)  # (k, dim)
-        features = th.cat((grid_features.repeat_interleave(k, dim=0), position_features.repeat_interleave(k, dim=0),
-                           message_features.repeat(n, 1)), dim=1)
-        starts = th.zeros(n * k, dtype=th.float32, device=features.device)
-        latent, _ = policy._process_sequence(features, states, starts, policy.lstm_actor)
-        logits = policy.action_net(policy.mlp_extractor.forward_actor(latent))
-        n_actions, _ = policy.head_sizes
-        return th.softmax(logits[:, :n_actions], dim=1), th.softmax(logits[:, n_actions:], dim=1)
-    obs = {"grid": grid.repeat_interleave(k, dim=0), "position": position.reshape(n, 2).repeat_interleave(k, dim=0),
-           "message": th.arange(k, device=grid.device).repeat(n)}
-    return _distribution_probs(policy, obs, states, th.zeros(n * k, dtype=th.float32, device=grid.device))
-
-
-@th.no_grad()
-def message_sensitivity(policy: Any, grid: np.ndarray, position: np.ndarray, message: np.ndarray,
-                        states: tuple[np.ndarray, np.ndarray], vocab_size: int) -> dict:
-    """Mean total-variation change of the policy's heads when the received message is replaced.
-
-    Rows ``i`` (one rollout step each) are evaluated from their stored LSTM states ``states``
-    (``h, c`` of shape ``(n_layers, n, hidden)``) with every message value ``0 .. vocab_size``
-    (``vocab_size`` = nothing received) in **one** forward of ``n * (vocab_size + 1)`` rows.
-
-    :param policy: anything with SB3's recurrent ``get_distribution(obs, lstm_states,
-        episode_starts)`` returning a MultiCategorical (action head, message head).
-    :param message: ``(n,)`` the message actually received (a token ``< vocab_size``).
-    :return: ``sens_action_tv_nothing`` (real vs nothing received), ``sens_action_tv_token`` (real
-        vs each other token, averaged), the same two for the message head, ``n_sensitivity``.
-    """
-    message = np.asarray(message).reshape(-1).astype(np.int64)
-    n = message.shape[0]
-    if n == 0:
-        return {**{k: NAN for k in _SENS_KEYS}, "n_sensitivity": 0}
-    if message.min() < 0 or message.max() >= vocab_size:
-        raise ValueError(f"message: expected received tokens in [0, {vocab_size}), got range "
-                         f"[{message.min()}, {message.max()}]")
-    device = getattr(policy, "device", th.device("cpu"))
-    k = vocab_size + 1
-    grid_t = th.as_tensor(np.asarray(grid), dtype=th.float32, device=device)
-    pos_t = th.as_tensor(np.asarray(position), dtype=th.float32, device=device)
-    h, c = (th.as_tensor(np.asarray(s), dtype=th.float32, device=device).repeat_interleave(k, dim=1) for s in states)
-    action_probs, message_probs = _all_message_probs(policy, grid_t, pos_t, (h, c), k)
-    out: dict[str, Any] = {"n_sensitivity": n}
-    rows = th.arange(n, device=device)
-    real_msg = th.as_tensor(message, device=device)
-    other = th.ones((n, vocab_size), dtype=th.bool, device=device)
-    other[rows, real_msg] = False
-    for head, probs in (("action", action_probs), ("message", message_probs)):
-        probs = probs.reshape(n, k, -1)
-        real = probs[rows, real_msg]  # (n, dim)
-        tv = 0.5 * (probs - real[:, None, :]).abs().sum(dim=-1)  # (n, k)
-        out[f"sens_{head}_tv_nothing"] = float(tv[:, vocab_size].mean())
-        out[f"sens_{head}_tv_token"] = float(tv[:, :vocab_size][other].mean()) if vocab_size > 1 else NAN
-    return out
-
-
-def sensitivity_from_buffer(policy: Any, buffer: Any, vocab_size: int, n_samples: int,
-                            rng: np.random.Generator) -> dict:
-    """:func:`message_sensitivity` on up to ``n_samples`` random steps of a full recurrent buffer.
-
-    Uses the buffer's ``(n_steps, n_envs, ...)`` arrays before training reshapes them (i.e. at
-    rollout end); steps where nothing was received are skipped. NaNs when unavailable.
-    """
-    empty = {**{k: NAN for k in _SENS_KEYS}, "n_sensitivity": 0}
-    if buffer is None or not getattr(buffer, "full", False) or getattr(buffer, "generator_ready", True):
-        return empty
-    observations = getattr(buffer, "observations", None)
-    if not isinstance(observations, dict) or "message" not in observations:
-        return empty
-    message = np.asarray(observations["message"]).reshape(buffer.buffer_size, buffer.n_envs)
-    candidates = np.flatnonzero(message.reshape(-1) < vocab_size)
-    if candidates.size == 0:
-        return empty
-    chosen = rng.choice(candidates, size=min(int(n_samples), candidates.size), replace=False)
-    step, env = np.divmod(chosen, buffer.n_envs)
-    h = np.asarray(buffer.hidden_states_pi)[step, :, env].swapaxes(0, 1)  # (n_layers, n, hidden)
-    c = np.asarray(buffer.cell_states_pi)[step, :, env].swapaxes(0, 1)
-    return message_sensitivity(
-        policy, observations["grid"][step, env], observations["position"][step, env],
-        message[step, env].astype(np.int64), (h, c), vocab_size,
-    )
-
-
-def outcome_shares(counts: np.ndarray, names: Sequence[str]) -> dict:
-    """``share_<name>`` of the finished episodes per outcome name (``none`` left out), ``episodes``."""
+def outcome_row(counts: np.ndarray) -> dict:
+    """``share_<outcome>`` of episode counts per outcome code (``none`` left out) and ``episodes``."""
     counts = np.asarray(counts, dtype=np.int64)
-    total = int(counts.sum())
-    out: dict[str, Any] = {f"share_{name}": (float(counts[i]) / total if total else NAN)
-                           for i, name in enumerate(names) if name != "none"}
-    out["episodes"] = total
+    out: dict[str, Any] = {f"share_{name}": value for name, value in outcome_shares_of_counts(counts, split=False).items()}
+    out["episodes"] = int(counts.sum())
     return out
 
 
@@ -298,8 +113,7 @@ class LanguageDiagnosticsCallback(BaseCallback):
         self.game_name = getattr(env, "game_name", "ScoreG")
         self.attribute_name = "spawn time" if self.game_name == "TemporalG" else "score bin"
         self.vocab_size = int(env.game.vocab_size)
-        self.outcome_names = tuple(getattr(env, "outcome_names", ()))
-        self._outcome_index = {name: i for i, name in enumerate(self.outcome_names)}
+        self._outcome_index = {name: i for i, name in enumerate(OUTCOMES)}
 
     def _refresh(self, env_indices: Optional[np.ndarray] = None) -> None:
         """Cache the private information of the episodes now running in ``env_indices``."""
@@ -325,8 +139,8 @@ class LanguageDiagnosticsCallback(BaseCallback):
         self._row = 0
         self._turn_parts: list[tuple[np.ndarray, ...]] = []
         self._turn_sens: list[dict] = []
-        self._turn_counts = np.zeros(len(self.outcome_names), dtype=np.int64)
-        self._rollout_counts = np.zeros(len(self.outcome_names), dtype=np.int64)
+        self._turn_counts = np.zeros(len(OUTCOMES), dtype=np.int64)
+        self._rollout_counts = np.zeros(len(OUTCOMES), dtype=np.int64)
         self.turn_time_s = time.perf_counter() - start
 
     _tokens = np.zeros((0, 0), dtype=np.int64)
@@ -368,10 +182,10 @@ class LanguageDiagnosticsCallback(BaseCallback):
         else:
             tokens = attribute = goal = step = np.zeros(0, dtype=np.int64)
         row = token_information(tokens, attribute, goal, step)
-        for key in _SENS_KEYS:
+        for key in SENSITIVITY_KEYS:
             values = [s[key] for s in sens if not math.isnan(s[key])]
             row[key] = float(np.mean(values)) if values else NAN
-        row.update(outcome_shares(counts, self.outcome_names))
+        row.update(outcome_row(counts))
         return row
 
     def _on_rollout_end(self) -> None:
@@ -381,7 +195,7 @@ class LanguageDiagnosticsCallback(BaseCallback):
                 self._step_buf[:rows].copy())
         sens = (sensitivity_from_buffer(self.model.policy, getattr(self.model, "rollout_buffer", None),
                                         self.vocab_size, self.n_samples, self.rng)
-                if self.n_samples else {**{k: NAN for k in _SENS_KEYS}, "n_sensitivity": 0})
+                if self.n_samples else {**{k: NAN for k in SENSITIVITY_KEYS}, "n_sensitivity": 0})
         summary = self._summary([part], [sens], self._rollout_counts)
         self._turn_parts.append(part)
         self._turn_sens.append(sens)

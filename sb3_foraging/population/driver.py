@@ -36,10 +36,11 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.logger import CSVOutputFormat, HumanOutputFormat, Logger, TensorBoardOutputFormat
 
-from sb3_foraging.population.callbacks import PopulationSamplingCallback, RolloutTimingCallback, TurnCallback, emit
+from sb3_foraging.population.callbacks import PopulationSamplingCallback, RolloutTimingCallback
 from sb3_foraging.population.experience import gather_partner_experience
 from sb3_foraging.utils.run_folder import PopulationManifest, agent_filename
 from sb3_foraging.population.sampling import PartnerSampler
+from sb3_foraging.population.turn_callbacks import TurnCallback, emit
 from sb3_foraging.utils.io import atomic_save_model
 
 __all__ = ["TurnDriver", "make_logger"]

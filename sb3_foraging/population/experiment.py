@@ -37,14 +37,7 @@ from typing import Any, Iterable, Optional
 
 import numpy as np
 
-from sb3_foraging.population.callbacks import (
-    PopulationCheckpointCallback,
-    PopulationEvalCallback,
-    PopulationProgressBarCallback,
-    TurnCallback,
-    emit,
-    evaluate_cross_sr,
-)
+from sb3_foraging.analysis.evaluation import evaluate_population
 from sb3_foraging.envs.registration import game_name
 from sb3_foraging.population.curriculum import SCHEDULE_KEY, MaxStepsCurriculumCallback, parse_max_steps_schedule
 from sb3_foraging.population.diagnostics import LanguageDiagnosticsCallback, PopulationDiagnosticsCallback
@@ -52,6 +45,13 @@ from sb3_foraging.population.driver import TurnDriver, make_logger
 from sb3_foraging.utils.run_folder import PopulationManifest
 from sb3_foraging.population.networks import NETWORKS, make_network
 from sb3_foraging.population.sampling import REGIMES, PartnerSampler
+from sb3_foraging.population.turn_callbacks import (
+    PopulationCheckpointCallback,
+    PopulationEvalCallback,
+    PopulationProgressBarCallback,
+    TurnCallback,
+    emit,
+)
 from sb3_foraging.population.vec_env import MONITOR_KEYWORDS, PartnerVecEnv
 from sb3_foraging.utils.hyperparams import (
     ResolvedHyperparams,
@@ -451,7 +451,7 @@ def run_experiment(
         driver.save(log_path)
     final = None
     if cfg.final_eval and not interrupted:
-        final = evaluate_cross_sr(driver.models, cfg.env_id, driver.manifest.env_kwargs, cfg.eval_episodes,
+        final = evaluate_population(driver.models, cfg.env_id, driver.manifest.env_kwargs, cfg.eval_episodes,
                                   cfg.eval_seed, device=str(driver.bank_device))
         if log_path:
             atomic_write_yaml(os.path.join(log_path, "final_evaluation.yml"), _json_safe({
@@ -478,7 +478,7 @@ class _ReporterCallback(TurnCallback):
     def on_turn_end(self, driver: TurnDriver) -> bool:
         step, total = driver.min_steps, driver.total_timesteps_per_agent
         if self.reporter.due(step, total):
-            result = evaluate_cross_sr(driver.models, self.env_id, driver.manifest.env_kwargs, self.n_episodes, self.seed,
+            result = evaluate_population(driver.models, self.env_id, driver.manifest.env_kwargs, self.n_episodes, self.seed,
                                        device=str(driver.bank_device))
             key = "cross_sr" if getattr(self.reporter, "objective", "cross_sr") == "cross_sr" else "mean_return"
             self.reporter.report(result[key], step, total)  # may raise optuna.TrialPruned

@@ -127,3 +127,16 @@ def test_by_distance_excludes_diagonal_and_unreachable():
     assert 3 not in by_distance_stats(matrix, dist_cut)
     with pytest.raises(ValueError, match="shapes"):
         by_distance(matrix, dist[:3, :3])
+
+
+def test_outcome_shares_of_counts_is_the_one_definition():
+    from sb3_foraging.analysis.metrics import outcome_shares_of_counts
+
+    codes = [1, 1, 1, 2, 3, 4, 4, 1]
+    assert outcome_shares_of_counts(np.bincount(codes, minlength=5)) == outcome_shares(codes)
+    assert outcome_shares_of_counts([0, 3, 1, 0, 4], split=False) == {
+        "success": 0.375, "wrong_item": 0.125, "wrong_order": 0.0, "timeout": 0.5}
+    empty = outcome_shares_of_counts([0, 0, 0, 0, 0])
+    assert set(empty) == set(outcome_shares(codes)) and all(np.isnan(v) for v in empty.values())
+    with pytest.raises(ValueError, match="counts"):
+        outcome_shares_of_counts([1, 2])

@@ -5,7 +5,7 @@ import pytest
 import yaml
 
 from sb3_foraging.games import make_game
-from sb3_foraging.population.callbacks import PopulationEvalCallback
+from sb3_foraging.population.turn_callbacks import PopulationEvalCallback
 from sb3_foraging.population.curriculum import MaxStepsCurriculumCallback, MaxStepsSchedule, parse_max_steps_schedule
 from sb3_foraging.population.experiment import ExperimentConfig, build_driver, load_entry, run_experiment
 

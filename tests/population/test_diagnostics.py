@@ -11,14 +11,12 @@ from stable_baselines3.common.logger import Logger
 from sb3_foraging.agents import ForagingLstmPolicy
 from sb3_foraging.analysis.decoding import score_bins
 from sb3_foraging.analysis.language import entropy
+from sb3_foraging.analysis.diagnostics import message_sensitivity, private_information, token_information
 from sb3_foraging.population.diagnostics import (
     LanguageDiagnosticsCallback,
     PopulationDiagnosticsCallback,
     format_summary,
-    message_sensitivity,
-    outcome_shares,
-    private_information,
-    token_information,
+    outcome_row,
 )
 from sb3_foraging.population.experiment import ExperimentConfig, build_driver, load_entry, run_experiment
 from sb3_foraging.population.vec_env import PartnerVecEnv
@@ -90,7 +88,7 @@ def test_private_information_of_hand_semantics():
 
 
 def test_outcome_shares_and_summary_line():
-    shares = outcome_shares(np.array([0, 3, 1, 0, 4]), ("none", "success", "wrong_item", "wrong_order", "timeout"))
+    shares = outcome_row(np.array([0, 3, 1, 0, 4]))
     assert shares == {"share_success": 0.375, "share_wrong_item": 0.125, "share_wrong_order": 0.0,
                       "share_timeout": 0.5, "episodes": 8}
     line = format_summary({"mi_bin": 0.5, **shares})
@@ -133,19 +131,19 @@ def _rows(n=6, vocab=4, seed=0):
     message = rng.integers(0, vocab, n)
     states = (rng.standard_normal((1, n, 128)).astype(np.float32) * 0.1,
               rng.standard_normal((1, n, 128)).astype(np.float32) * 0.1)
-    return grid, position, message, states
+    return {"grid": grid, "position": position, "message": message}, states
 
 
 def test_a_listener_that_ignores_messages_scores_zero_and_a_copier_scores_high():
-    grid, position, message, states = _rows()
-    ignore = message_sensitivity(_CopyListener(copy=False), grid, position, message, states, vocab_size=4)
+    obs, states = _rows()
+    ignore = message_sensitivity(_CopyListener(copy=False), obs, states, vocab_size=4)
     assert ignore["sens_action_tv_nothing"] == 0.0 and ignore["sens_action_tv_token"] == 0.0
-    copier = message_sensitivity(_CopyListener(copy=True), grid, position, message, states, vocab_size=4)
+    copier = message_sensitivity(_CopyListener(copy=True), obs, states, vocab_size=4)
     assert copier["sens_action_tv_nothing"] == pytest.approx(0.8)  # one-hot vs uniform over 5
     assert copier["sens_action_tv_token"] == pytest.approx(1.0)  # another token: another action
     assert copier["sens_message_tv_nothing"] == 0.0 and copier["n_sensitivity"] == 6
     with pytest.raises(ValueError, match="received tokens"):
-        message_sensitivity(_CopyListener(), grid, position, np.full(6, 4), states, vocab_size=4)
+        message_sensitivity(_CopyListener(), {**obs, "message": np.full(6, 4)}, states, vocab_size=4)
 
 
 def _policy():
@@ -159,12 +157,12 @@ def _policy():
 def test_real_policy_with_a_blind_message_encoder_is_insensitive():
     th.manual_seed(0)
     policy = _policy()
-    grid, position, message, states = _rows()
-    base = message_sensitivity(policy, grid, position, message, states, vocab_size=4)
+    obs, states = _rows()
+    base = message_sensitivity(policy, obs, states, vocab_size=4)
     assert base["sens_action_tv_nothing"] > 0.0
     with th.no_grad():
         policy.features_extractor.message_embedding.weight.zero_()
-    blind = message_sensitivity(policy, grid, position, message, states, vocab_size=4)
+    blind = message_sensitivity(policy, obs, states, vocab_size=4)
     assert blind["sens_action_tv_nothing"] == 0.0 and blind["sens_action_tv_token"] == 0.0
 
 
@@ -236,18 +234,30 @@ def test_diagnostics_do_not_change_training():
     assert all(th.equal(weights[0][k], weights[1][k]) for k in weights[0])
 
 
-def test_fast_path_of_the_paper_policy_equals_get_distribution():
-    from sb3_foraging.population import diagnostics
+@pytest.mark.parametrize("message_mix", [0.0, 0.5])
+def test_the_policy_path_equals_get_distribution_with_the_message_mixture(message_mix):
+    from sb3_foraging.analysis import diagnostics
 
     th.manual_seed(1)
     policy = _policy()
-    grid, position, message, states = _rows(n=5)
+    policy.message_mix.fill_(message_mix)
+    obs, states = _rows(n=5)
     k = 5
-    fast = diagnostics._all_message_probs(policy, th.as_tensor(grid), th.as_tensor(position),
-                                          tuple(th.as_tensor(s).repeat_interleave(k, dim=1) for s in states), k)
-    obs = {"grid": th.as_tensor(grid).repeat_interleave(k, 0), "position": th.as_tensor(position).repeat_interleave(k, 0),
-           "message": th.arange(k).repeat(5)}
-    slow = diagnostics._distribution_probs(policy, obs, tuple(th.as_tensor(s).repeat_interleave(k, dim=1) for s in states),
-                                           th.zeros(5 * k))
-    for a, b in zip(fast, slow):
+    rows = {"grid": th.as_tensor(obs["grid"]).repeat_interleave(k, 0),
+            "position": th.as_tensor(obs["position"]).repeat_interleave(k, 0), "message": th.arange(k).repeat(5)}
+    states = tuple(th.as_tensor(s).repeat_interleave(k, dim=1) for s in states)
+    with th.no_grad():
+        own = diagnostics._head_probs(policy, rows, states, th.zeros(5 * k))
+        generic = diagnostics._distribution_probs(policy, rows, states, th.zeros(5 * k))
+    for a, b in zip(own, generic):
         assert th.allclose(a, b, atol=1e-6)
+    if message_mix:
+        assert float(own[1].min()) >= message_mix / 4 - 1e-6  # the mixture's uniform floor
+
+
+def test_listener_sensitivity_reads_every_observation_key_of_the_buffer(tmp_path):
+    """own_message and critic_scores inputs reach the re-evaluated rows (every key of the buffer)."""
+    result = run_experiment(tiny_config(tmp_path, env_kwargs={"own_message": True, "critic_scores": True}))
+    population = list(csv.DictReader(open(os.path.join(tmp_path, "population.progress.csv"))))
+    assert 0.0 <= float(population[-1]["diag/sens_action_tv_nothing"]) <= 1.0
+    assert result.driver.models[0].policy.central_critic

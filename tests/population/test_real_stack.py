@@ -7,7 +7,7 @@ import pytest
 import torch as th
 from sb3_contrib import RecurrentPPO
 
-from sb3_foraging.population.callbacks import evaluate_cross_sr
+from sb3_foraging.analysis.evaluation import evaluate_population
 from sb3_foraging.population.experiment import ExperimentConfig, build_driver, load_entry, run_experiment
 from sb3_foraging.utils.run_folder import PopulationManifest
 from sb3_foraging.population.vec_env import PartnerVecEnv
@@ -119,18 +119,18 @@ class _MoveUpBank(FakeBank):
         return actions, state
 
 
-def test_evaluate_cross_sr_known_answer_and_shapes():
+def test_evaluate_population_known_answer_and_shapes():
     driver, _ = build_driver(tiny_config(population_size=3))
-    never = evaluate_cross_sr(driver.models, "ScoreG-v0", {}, n_episodes=10, seed=0, bank=_MoveUpBank(3))
-    assert never["cross_sr"] == 0 and never["self_sr"] == 0
+    never = evaluate_population(driver.models, "ScoreG-v0", {}, n_episodes=10, seed=0, bank=_MoveUpBank(3))
+    assert never["cross_sr"] == 0 and never["self_sr"] == 0 and np.isnan(never["ic"])  # metrics.ic: all pairs fail
     assert never["outcome_shares"]["timeout"] == 1 and never["mean_return"] == pytest.approx(-1)
-    real = evaluate_cross_sr(driver.models, "ScoreG-v0", {}, n_episodes=16, seed=1)
-    again = evaluate_cross_sr(driver.models, "ScoreG-v0", {}, n_episodes=16, seed=1)
+    real = evaluate_population(driver.models, "ScoreG-v0", {}, n_episodes=16, seed=1)
+    again = evaluate_population(driver.models, "ScoreG-v0", {}, n_episodes=16, seed=1)
     assert real["sr"].shape == (3, 3) and np.allclose(real["sr"], real["sr"].T)
     assert np.array_equal(real["sr"], again["sr"])  # deterministic policies, same seeded states
     assert sum(real["outcome_shares"].values()) == pytest.approx(1)
     with pytest.raises(ValueError, match="n_episodes"):
-        evaluate_cross_sr(driver.models, "ScoreG-v0", {}, n_episodes=0)
+        evaluate_population(driver.models, "ScoreG-v0", {}, n_episodes=0)
 
 
 @pytest.mark.slow

@@ -13,7 +13,8 @@ from scipy.stats import chisquare
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import VecMonitor
 
-from sb3_foraging.population.callbacks import PopulationSamplingCallback, TurnCallback
+from sb3_foraging.population.callbacks import PopulationSamplingCallback
+from sb3_foraging.population.turn_callbacks import TurnCallback
 from sb3_foraging.population.driver import TurnDriver, make_logger
 from sb3_foraging.population.networks import make_network
 from sb3_foraging.population.sampling import PartnerSampler

@@ -1,0 +1,290 @@
+"""Turn callbacks: population-level hooks that :class:`~sb3_foraging.population.driver.TurnDriver`
+calls after every turn with the driver (all agents at once), as SB3's callbacks are called by ``learn``.
+
+:class:`PopulationEvalCallback` (Cross-SR / Self-SR on held-out test scores every ``eval_freq``
+steps per agent, through :func:`sb3_foraging.analysis.evaluation.evaluate_population`, as SB3's
+``EvalCallback`` calls ``evaluate_policy``), :class:`PopulationCheckpointCallback` (atomic
+population checkpoints every ``save_freq`` steps per agent) and
+:class:`PopulationProgressBarCallback`. Diagnostics, the T_max curriculum and Optuna pruning plug
+in the same way: subclass :class:`TurnCallback`, return ``False`` from ``on_turn_end`` to stop
+training, or raise (``optuna.TrialPruned``) to abort it.
+
+Console output during training goes through :func:`emit` (``tqdm.write`` to stdout, flushed), so
+that the one-line summaries print above the progress bar instead of through it, and appear at
+once also when stdout is a pipe or a file.
+"""
+
+from __future__ import annotations
+
+import csv
+import os
+import sys
+import time
+from typing import TYPE_CHECKING, Any, Optional
+
+import numpy as np
+
+from sb3_foraging.analysis.evaluation import evaluate_population
+
+if TYPE_CHECKING:  # pragma: no cover
+    from sb3_foraging.population.driver import TurnDriver
+
+__all__ = [
+    "TurnCallback",
+    "EveryNSteps",
+    "PopulationEvalCallback",
+    "PopulationCheckpointCallback",
+    "PopulationProgressBarCallback",
+    "emit",
+    "format_duration",
+]
+
+
+def emit(line: str) -> None:
+    """Print one line to stdout above any progress bar (``tqdm.write``) and flush it."""
+    from tqdm.auto import tqdm
+
+    out = sys.stdout
+    tqdm.write(line, file=out)
+    out.flush()
+
+
+def format_duration(seconds: float) -> str:
+    """``h:mm:ss`` (``?`` when unknown)."""
+    if seconds is None or not np.isfinite(seconds) or seconds < 0:
+        return "?"
+    seconds = int(round(seconds))
+    return f"{seconds // 3600}:{seconds % 3600 // 60:02d}:{seconds % 60:02d}"
+
+
+class TurnCallback:
+    """Population-level hook of :class:`TurnDriver` (one call per turn, all agents).
+
+    Override :meth:`on_turn_end` (return ``False`` to stop training); :meth:`init_callback` runs
+    once when ``driver.learn`` starts and :meth:`on_training_end` when it stops (also on error);
+    :meth:`on_agent_end` runs after each agent's part of a turn (progress display).
+    """
+
+    driver: Optional["TurnDriver"] = None
+
+    def init_callback(self, driver: "TurnDriver") -> None:
+        self.driver = driver
+
+    def on_agent_end(self, driver: "TurnDriver", agent: int) -> None:
+        pass
+
+    def on_turn_end(self, driver: "TurnDriver") -> bool:
+        return True
+
+    def on_training_end(self, driver: "TurnDriver") -> None:
+        pass
+
+
+class EveryNSteps(TurnCallback):
+    """Fires when the agents' smallest step count crosses a multiple of ``freq``."""
+
+    def __init__(self, freq: int) -> None:
+        if isinstance(freq, bool) or int(freq) != freq or freq < 1:
+            raise ValueError(f"frequency={freq!r} must be an integer >= 1 (steps per agent)")
+        self.freq = int(freq)
+        self._last_bucket: Optional[int] = None
+
+    def init_callback(self, driver: "TurnDriver") -> None:
+        super().init_callback(driver)
+        if self._last_bucket is None:
+            self._last_bucket = driver.min_steps // self.freq
+
+    def _due(self, driver: "TurnDriver") -> bool:
+        bucket = driver.min_steps // self.freq
+        if bucket > self._last_bucket:
+            self._last_bucket = bucket
+            return True
+        return False
+
+
+class PopulationEvalCallback(EveryNSteps):
+    """Cross-SR / Self-SR on held-out test scores every ``eval_freq`` steps per agent.
+
+    Each evaluation is appended to ``<log_path>/evaluations.csv`` (columns ``turn``,
+    ``steps_per_agent``, ``total_env_steps``, ``wall_s``, ``cross_sr``, ``self_sr``, ``ic``,
+    ``mean_return``, outcome shares), recorded as ``eval/*`` on the driver's population logger
+    and kept in ``history``. Training stops early once Cross-SR reaches ``stop_cross_sr``.
+
+    With ``verbose`` it prints one line per evaluation: steps per agent (of the budget),
+    Cross-SR, Self-SR, the population's env steps per second since this ``learn`` started
+    (evaluations included) and the ETA of the remaining budget at that rate.
+    """
+
+    def __init__(
+        self,
+        eval_freq: int,
+        env_id: str,
+        env_kwargs: Optional[dict] = None,
+        n_episodes: int = 100,
+        seed: int = 0,
+        log_path: Optional[str] = None,
+        stop_cross_sr: Optional[float] = None,
+        deterministic: bool = True,
+        verbose: int = 1,
+        eval_at_start: bool = False,
+    ) -> None:
+        super().__init__(eval_freq)
+        self.env_id = env_id
+        self.env_kwargs = dict(env_kwargs or {})
+        self.n_episodes = int(n_episodes)
+        self.seed = int(seed)
+        self.log_path = log_path
+        self.stop_cross_sr = stop_cross_sr
+        self.deterministic = deterministic
+        self.verbose = verbose
+        self.eval_at_start = eval_at_start
+        self.history: list[dict] = []
+        self.last_result: Optional[dict] = None
+        self._bank = None
+        self._clock: Optional[tuple[float, int]] = None  # (time, population env steps) at learn start
+
+    def init_callback(self, driver: "TurnDriver") -> None:
+        super().init_callback(driver)
+        self._clock = (time.perf_counter(), driver.total_steps)
+        if self.eval_at_start and not self.history:
+            self.evaluate(driver)
+
+    def speed(self, driver: "TurnDriver") -> tuple[float, float]:
+        """(population env steps per second since ``learn`` started, ETA in seconds)."""
+        if self._clock is None:
+            return float("nan"), float("nan")
+        start, steps0 = self._clock
+        elapsed = time.perf_counter() - start
+        done = driver.total_steps - steps0
+        rate = done / elapsed if elapsed > 0 and done > 0 else float("nan")
+        total = driver.total_timesteps_per_agent
+        remaining = max(0, int(total) * driver.n_agents - driver.total_steps) if total else float("nan")
+        eta = remaining / rate if np.isfinite(rate) else float("nan")
+        return rate, eta
+
+    def evaluate(self, driver: "TurnDriver") -> dict:
+        """Run one evaluation now; log it and return the result dict."""
+        if self._bank is None:
+            from sb3_foraging.agents import PolicyBank
+
+            self._bank = PolicyBank(driver.models, device=driver.bank_device, seed=self.seed)
+        result = evaluate_population(
+            driver.models, self.env_id, self.env_kwargs, self.n_episodes, self.seed,
+            bank=self._bank, deterministic=self.deterministic,
+        )
+        row = {
+            "turn": driver.turn,
+            "steps_per_agent": driver.min_steps,
+            "total_env_steps": driver.total_steps,
+            "wall_s": round(driver.wall_time, 3),
+            "cross_sr": result["cross_sr"],
+            "self_sr": result["self_sr"],
+            "ic": result["ic"],
+            "mean_return": result["mean_return"],
+            **{f"share_{k}": v for k, v in result["outcome_shares"].items()},
+        }
+        self.history.append(row)
+        self.last_result = result
+        if self.log_path:
+            self._append_csv(row)
+        logger = driver.logger
+        if logger is not None:
+            for key in ("cross_sr", "self_sr", "ic", "mean_return"):
+                logger.record(f"eval/{key}", row[key])
+            for key, value in result["outcome_shares"].items():
+                logger.record(f"eval/share_{key}", value)
+            logger.record("eval/steps_per_agent", row["steps_per_agent"])
+            logger.dump(step=row["total_env_steps"])
+        if self.verbose:
+            rate, eta = self.speed(driver)
+            total = driver.total_timesteps_per_agent
+            emit(
+                f"Eval turn {row['turn']}: {row['steps_per_agent']}"
+                + (f"/{total}" if total else "")
+                + f" steps/agent ({row['total_env_steps']} env steps, {row['wall_s']:.0f} s): "
+                f"Cross-SR {row['cross_sr']:.3f}, Self-SR {row['self_sr']:.3f} | "
+                + (f"{rate:,.0f} env steps/s" if np.isfinite(rate) else "? env steps/s")
+                + f", ETA {format_duration(eta)}"
+            )
+        return result
+
+    def _append_csv(self, row: dict) -> None:
+        os.makedirs(self.log_path, exist_ok=True)
+        path = os.path.join(self.log_path, "evaluations.csv")
+        new = not os.path.exists(path)
+        with open(path, "a", newline="", encoding="utf-8") as handle:
+            writer = csv.DictWriter(handle, fieldnames=list(row))
+            if new:
+                writer.writeheader()
+            writer.writerow(row)
+
+    def on_turn_end(self, driver: "TurnDriver") -> bool:
+        if not self._due(driver):
+            return True
+        result = self.evaluate(driver)
+        if self.stop_cross_sr is not None and result["cross_sr"] >= self.stop_cross_sr:
+            if self.verbose:
+                emit(f"Cross-SR {result['cross_sr']:.3f} >= {self.stop_cross_sr}: stopping")
+            return False
+        return True
+
+
+class PopulationCheckpointCallback(EveryNSteps):
+    """Atomic population checkpoint every ``save_freq`` steps per agent.
+
+    Writes ``<save_path>/<name_prefix>_<steps>_steps/`` (``agent_<i>.zip`` + ``population.yml``,
+    each written to a temp file and renamed), a folder that ``train.py -i`` resumes from.
+    """
+
+    def __init__(self, save_freq: int, save_path: str, name_prefix: str = "population", verbose: int = 0) -> None:
+        super().__init__(save_freq)
+        self.save_path = save_path
+        self.name_prefix = name_prefix
+        self.verbose = verbose
+        self.saved: list[str] = []
+
+    def on_turn_end(self, driver: "TurnDriver") -> bool:
+        if self._due(driver):
+            folder = os.path.join(self.save_path, f"{self.name_prefix}_{driver.min_steps}_steps")
+            driver.save(folder)
+            self.saved.append(folder)
+            if self.verbose:
+                emit(f"Saved population checkpoint to {folder}")
+        return True
+
+
+class PopulationProgressBarCallback(TurnCallback):
+    """A tqdm bar over the population's planned env steps (one bar for all agents and turns).
+
+    Updated after every agent's part of a turn; written to ``file`` (default: stdout, as SB3's
+    ``progress_bar`` does). :func:`emit` lines print above it.
+    """
+
+    def __init__(self, file: Any = None) -> None:
+        self.bar = None
+        self.file = file
+
+    def init_callback(self, driver: "TurnDriver") -> None:
+        super().init_callback(driver)
+        from tqdm.auto import tqdm
+
+        total = driver.total_timesteps_per_agent * driver.n_agents
+        self.bar = tqdm(total=total, initial=min(driver.total_steps, total), unit="step", unit_scale=True,
+                        desc="env steps", dynamic_ncols=True, file=self.file if self.file is not None else sys.stdout)
+
+    def _update(self, driver: "TurnDriver") -> None:
+        if self.bar is not None:
+            self.bar.update(max(0, min(driver.total_steps, self.bar.total) - self.bar.n))
+
+    def on_agent_end(self, driver: "TurnDriver", agent: int) -> None:
+        self._update(driver)
+
+    def on_turn_end(self, driver: "TurnDriver") -> bool:
+        self._update(driver)
+        return True
+
+    def on_training_end(self, driver: "TurnDriver") -> None:
+        if self.bar is not None:
+            self._update(driver)
+            self.bar.close()
+            self.bar = None
