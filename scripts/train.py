@@ -25,26 +25,20 @@ that an Optuna objective calls too (``-optimize``, :mod:`sb3_foraging.tuning`).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import sys
 from typing import Optional, Sequence
 
-import numpy as np
-
 import sb3_foraging  # noqa: F401  (registers the env ids)
 from sb3_foraging.envs.registration import ENV_IDS, game_name
-from sb3_foraging.population.experiment import ALGOS, ExperimentConfig, load_entry, run_experiment
-from sb3_foraging.utils.run_folder import PopulationManifest, next_run_folder
+from sb3_foraging.population.experiment import ALGOS, ExperimentConfig, load_entry, make_plan, run_experiment
 from sb3_foraging.population.networks import NETWORKS
 from sb3_foraging.population.sampling import REGIMES
+from sb3_foraging.tuning.cli import add_optimize_args
 from sb3_foraging.utils.hyperparams import parse_key_values
-from sb3_foraging.utils.io import atomic_write_yaml
+from sb3_foraging.utils.run_folder import next_run_folder
 from sb3_foraging.utils.signals import install_sigint_handler
-
-try:  # hyperparameter optimisation flags (issue 5) live in the tuning package
-    from sb3_foraging.tuning.cli import add_optimize_args
-except ImportError:  # pragma: no cover - tuning is part of the project
-    add_optimize_args = None
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -92,8 +86,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="0: quiet, 1: info (one line per evaluation: Cross-SR, Self-SR, env steps/s, ETA), "
                         "2: per-update tables")
     p.add_argument("--device", type=str, default="auto", help="PyTorch device (cpu, cuda, auto)")
-    if add_optimize_args is not None:
-        add_optimize_args(p)
+    add_optimize_args(p)
     return p
 
 
@@ -108,8 +101,7 @@ def show_progress(args: argparse.Namespace, stream=None) -> bool:
 
 
 def config_from_args(args: argparse.Namespace, log_path: Optional[str]) -> ExperimentConfig:
-    """The :class:`ExperimentConfig` the flags describe (raises ``ValueError`` on bad values)."""
-    game_name(args.env)
+    """The :class:`ExperimentConfig` the flags describe (checked by :func:`make_plan`)."""
     conf_file = args.conf_file
     if conf_file is None and args.trained_agent and os.path.isfile(os.path.join(args.trained_agent, "config.yml")):
         conf_file = os.path.join(args.trained_agent, "config.yml")  # continue with the saved hyperparameters
@@ -140,21 +132,18 @@ def config_from_args(args: argparse.Namespace, log_path: Optional[str]) -> Exper
         trained_agent=args.trained_agent or None,
         max_steps_schedule=args.max_steps_schedule,
         diagnostics=not args.no_diagnostics,
-    ).validate()
+    )
 
 
 def _optimize(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
-    """``-optimize``: an Optuna sweep whose trials are population runs (issue 5)."""
+    """``-optimize``: an Optuna sweep whose trials are population runs."""
     from sb3_foraging.population.experiment import make_train_fn
-    from sb3_foraging.tuning.cli import optimize_from_args
+    from sb3_foraging.tuning.cli import optimize_from_args, sweep_seed
 
-    if args.seed is None or args.seed < 0:  # zoo: draw a seed (the sampler's and every trial's) and say it
-        args.seed = int(np.random.randint(2**31 - 1))
-        if args.verbose:
-            print(f"Seed {args.seed} (drawn; pass --seed {args.seed} to repeat this sweep)", flush=True)
+    args.seed = sweep_seed(args.seed, verbose=args.verbose)
     try:
-        cfg = config_from_args(args, log_path=None)
-        cfg.verbose = max(0, args.verbose - 1)
+        cfg = dataclasses.replace(config_from_args(args, log_path=None), verbose=max(0, args.verbose - 1))
+        make_plan(cfg)
         optimize_from_args(args, make_train_fn(cfg), base_hyperparams=cfg.hyperparams, verbose=args.verbose)
     except ValueError as exc:
         parser.error(str(exc))
@@ -179,19 +168,14 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     log_path = next_run_folder(args.log_folder, args.algo, args.env)
     try:
         cfg = config_from_args(args, log_path)
-        if getattr(args, "trial_id", None) is not None:  # replay one trial of a stored study (issue 5)
+        if getattr(args, "trial_id", None) is not None:
             from sb3_foraging.tuning.cli import replay_from_args
 
-            cfg.hyperparams = replay_from_args(args, cfg.hyperparams)
+            cfg = dataclasses.replace(cfg, hyperparams=replay_from_args(args, cfg.hyperparams))
+        plan = make_plan(cfg)
     except ValueError as exc:
         parser.error(str(exc))
-    if cfg.seed is None:  # zoo: draw a seed and record it (a resumed population keeps its own)
-        cfg.seed = PopulationManifest.load(cfg.trained_agent).seed if cfg.trained_agent else None
-        if cfg.seed is None:
-            cfg.seed = int(np.random.randint(2**31 - 1))
-    os.makedirs(log_path, exist_ok=True)
-    atomic_write_yaml(os.path.join(log_path, "args.yml"), {**vars(args), "seed": cfg.seed})
-    result = run_experiment(cfg)
+    result = run_experiment(plan, record_args=vars(args))
     if args.verbose:
         print(f"Saved the population to {log_path}" + (" (interrupted)" if result.interrupted else ""), flush=True)
     return 0

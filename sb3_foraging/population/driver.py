@@ -20,8 +20,8 @@ The learning-rate / clip schedules follow the agent's whole budget through
 ``ForagingRPPO.progress_total_timesteps``.
 
 Ctrl-C (``KeyboardInterrupt``) saves the population to ``save_path`` before re-raising;
-:meth:`save` / :meth:`load` write and read ``agent_<i>.zip`` + ``population.yml`` atomically, with
-step counts intact.
+:meth:`save` writes ``agent_<i>.zip`` + ``population.yml`` atomically, with step counts intact
+(:func:`sb3_foraging.population.experiment.build_driver` resumes such a folder).
 """
 
 from __future__ import annotations
@@ -37,11 +37,11 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.logger import CSVOutputFormat, HumanOutputFormat, Logger, TensorBoardOutputFormat
 
 from sb3_foraging.population.callbacks import PopulationSamplingCallback, RolloutTimingCallback
-from sb3_foraging.population.experience import gather_partner_experience
-from sb3_foraging.utils.run_folder import PopulationManifest, agent_filename
+from sb3_foraging.population.experience import discard_partner_experience, gather_partner_experience
 from sb3_foraging.population.sampling import PartnerSampler
 from sb3_foraging.population.turn_callbacks import TurnCallback, emit
 from sb3_foraging.utils.io import atomic_save_model
+from sb3_foraging.utils.run_folder import PopulationManifest, agent_filename
 
 __all__ = ["TurnDriver", "make_logger"]
 
@@ -272,7 +272,7 @@ class TurnDriver:
                     )
                     self.learn_time[i] += time.perf_counter() - start
                     if self.partner_recorders and not getattr(model, "partner_experience", False):
-                        self._partner_experience(i, version=-2)  # not used by this agent: drop it
+                        discard_partner_experience(self.partner_recorders, i)
                     for cb in self.turn_callbacks:
                         hook = getattr(cb, "on_agent_end", None)
                         if hook is not None:
@@ -322,59 +322,6 @@ class TurnDriver:
             m.wall_time_s = round(self.wall_time, 3)
             m.save(folder)
         return folder
-
-    @staticmethod
-    def load_models(folder: str, envs: Sequence[Any], algo_class: Optional[type] = None, device: Any = "auto",
-                    **load_kwargs: Any) -> list:
-        """Load ``agent_<i>.zip`` of ``folder`` onto ``envs`` (one per agent)."""
-        if algo_class is None:
-            from sb3_foraging.agents import ForagingRPPO as algo_class
-        manifest = PopulationManifest.load(folder)
-        if len(envs) != manifest.n_agents:
-            raise ValueError(f"{folder!r} holds {manifest.n_agents} agents but {len(envs)} envs were given")
-        models = []
-        for i, name in enumerate(manifest.agent_files):
-            path = os.path.join(folder, name)
-            if not os.path.isfile(path):
-                raise ValueError(f"population folder {folder!r} lacks {name}")
-            models.append(algo_class.load(path, env=envs[i], device=device, **load_kwargs))
-        return models
-
-    @classmethod
-    def load(
-        cls,
-        folder: str,
-        envs: Sequence[Any],
-        bank_factory: Any = None,
-        algo_class: Optional[type] = None,
-        device: Any = "auto",
-        samplers: Any = None,
-        **driver_kwargs: Any,
-    ) -> "TurnDriver":
-        """Resume a saved population on fresh ``envs`` (one per agent), step counts intact.
-
-        :param bank_factory: ``bank_factory(models) -> PolicyBank`` (default ``PolicyBank(models)``).
-        :param samplers: default: new samplers from the manifest's regime and edges, seeded from
-            ``(seed, turns)`` so a resumed run draws a fresh, reproducible stream.
-        """
-        manifest = PopulationManifest.load(folder)
-        models = cls.load_models(folder, envs, algo_class=algo_class, device=device)
-        if bank_factory is None:
-            from sb3_foraging.agents import PolicyBank
-
-            bank = PolicyBank(models, device=models[0].device)
-        else:
-            bank = bank_factory(models)
-        if samplers is None:
-            base = 0 if manifest.seed is None else int(manifest.seed)
-            samplers = [
-                PartnerSampler(manifest.n_agents, manifest.edges, manifest.regime,
-                               seed=np.random.SeedSequence([base & 0xFFFFFFFF, 2, i, manifest.turns]))
-                for i in range(manifest.n_agents)
-            ]
-        driver_kwargs.setdefault("turn_timesteps", manifest.turn_timesteps)
-        driver_kwargs.setdefault("total_timesteps_per_agent", manifest.total_timesteps_per_agent)
-        return cls(models, envs, bank, samplers, manifest=manifest, **driver_kwargs)
 
     def close(self) -> None:
         """Close the agents' loggers and envs."""

@@ -23,7 +23,7 @@ from typing import Any, Optional
 
 import numpy as np
 
-__all__ = ["PartnerExperienceRecorder", "gather_partner_experience", "EXPERIENCE_FIELDS"]
+__all__ = ["PartnerExperienceRecorder", "gather_partner_experience", "discard_partner_experience", "EXPERIENCE_FIELDS"]
 
 #: Per-row arrays of a gathered batch (observations are under ``"obs"``, a dict).
 EXPERIENCE_FIELDS = ("actions", "log_probs", "values", "rewards", "episode_starts", "hidden", "cell")
@@ -113,6 +113,11 @@ class PartnerExperienceRecorder:
         self._prune()
         return out
 
+    def discard(self, partner_id: int) -> None:
+        """Forget all finished episodes of ``partner_id``."""
+        self.episodes = [e for e in self.episodes if e[3] != partner_id]
+        self._prune()
+
     def _gather(self, episodes: Sequence[tuple[int, int, int, int, int]]) -> dict[str, Any]:
         lengths = np.array([e[2] - e[1] + 1 for e in episodes])
         envs = np.repeat([e[0] for e in episodes], lengths)
@@ -157,3 +162,9 @@ def gather_partner_experience(
     out = {name: np.concatenate([p[name] for p in parts]) for name in (*EXPERIENCE_FIELDS, "episode_lengths")}
     out["obs"] = {key: np.concatenate([p["obs"][key] for p in parts]) for key in parts[0]["obs"]}
     return out
+
+
+def discard_partner_experience(recorders: Sequence[PartnerExperienceRecorder], partner_id: int) -> None:
+    """Drop every finished episode of ``partner_id`` from every recorder (an owner that does not train on them)."""
+    for rec in recorders:
+        rec.discard(int(partner_id))

@@ -1,7 +1,17 @@
 """One population training run as library code: what ``scripts/train.py`` does, callable.
 
-``train.py`` only parses flags into an :class:`ExperimentConfig` and calls
-:func:`run_experiment`; an Optuna objective (issue 5) calls the same function with a
+Three stages, as rl-zoo's ``ExperimentManager`` and CleanRL's resolve-at-the-top scripts:
+
+1. :class:`ExperimentConfig`: what was asked (``train.py`` flags map one to one), never mutated;
+2. :func:`make_plan` -> :class:`ExperimentPlan`: everything resolved **once** from the config
+   (hyperparameters, env kwargs with the T_max schedule, the seed and its derived streams from
+   :data:`~sb3_foraging.utils.seeding.SEED_STREAMS`, the resume manifest, network, budget), every
+   check done (trial games of every T_max, saved zips against the env's spaces);
+3. :func:`build_driver`: the plan's objects in named steps (:func:`make_envs`, :func:`new_models`
+   or :func:`resumed_models`, :func:`make_partners`, :func:`make_loggers`,
+   :func:`make_callbacks`, :func:`make_manifest`), the same steps for a new and a resumed run.
+
+:func:`run_experiment` builds, trains, saves and evaluates; an Optuna objective calls it with a
 trial's hyperparameters, a budget and a turn callback that reports to the trial
 (:func:`make_train_fn`); benchmarks call :func:`build_driver` directly.
 
@@ -33,16 +43,20 @@ import copy
 import dataclasses
 import os
 from dataclasses import dataclass, field
-from typing import Any, Iterable, Optional
+from typing import Any, Iterable, Optional, Union
 
 import numpy as np
 
 from sb3_foraging.analysis.evaluation import evaluate_population
 from sb3_foraging.envs.registration import game_name
-from sb3_foraging.population.curriculum import SCHEDULE_KEY, MaxStepsCurriculumCallback, parse_max_steps_schedule
+from sb3_foraging.population.curriculum import (
+    SCHEDULE_KEY,
+    MaxStepsCurriculumCallback,
+    MaxStepsSchedule,
+    parse_max_steps_schedule,
+)
 from sb3_foraging.population.diagnostics import LanguageDiagnosticsCallback, PopulationDiagnosticsCallback
 from sb3_foraging.population.driver import TurnDriver, make_logger
-from sb3_foraging.utils.run_folder import PopulationManifest
 from sb3_foraging.population.networks import NETWORKS, make_network
 from sb3_foraging.population.sampling import REGIMES, PartnerSampler
 from sb3_foraging.population.turn_callbacks import (
@@ -60,17 +74,29 @@ from sb3_foraging.utils.hyperparams import (
     select_entry,
 )
 from sb3_foraging.utils.io import atomic_write_yaml
+from sb3_foraging.utils.run_folder import PopulationManifest
+from sb3_foraging.utils.seeding import derived_seed, draw_seed, seed_sequence
 
 __all__ = [
     "ALGOS",
     "ExperimentConfig",
+    "ExperimentPlan",
     "ExperimentResult",
     "get_algo_class",
     "default_hyperparams_file",
     "load_entry",
+    "make_plan",
     "make_population_env",
+    "make_envs",
+    "new_models",
+    "resumed_models",
+    "make_partners",
+    "make_loggers",
+    "make_callbacks",
+    "make_manifest",
     "build_driver",
     "run_experiment",
+    "final_evaluation",
     "make_train_fn",
 ]
 
@@ -118,12 +144,13 @@ def load_entry(env_id: str, conf_file: Optional[str] = None, entry: Optional[str
 
 @dataclass
 class ExperimentConfig:
-    """Everything a population run needs (``train.py`` flags map one to one).
+    """Everything a population run needs (``train.py`` flags map one to one); the plan never changes it.
 
     ``hyperparams`` is a YAML-level entry (``lin_`` strings, ``policy_kwargs`` string allowed),
     already merged with ``--hyperparams`` overrides. ``n_timesteps`` is per agent; ``None`` takes
     the entry's ``n_timesteps`` (or, when resuming, the saved budget). When resuming
     (``trained_agent``) an explicit ``n_timesteps`` means *additional* steps per agent, as in the zoo.
+    ``seed=None``: a resumed run keeps its seed, a new one draws one (:attr:`ExperimentPlan.seed`).
     """
 
     env_id: str = "ScoreG-v0"
@@ -156,56 +183,56 @@ class ExperimentConfig:
     diagnostics: bool = True
     diagnostics_samples: int = 256
 
-    def split_hyperparams(self) -> tuple[dict, Any]:
-        """(hyperparameters without ``max_steps_schedule``, the parsed schedule or ``None``).
-
-        The config field wins over the hyperparameters' key.
-        """
-        hyper = dict(self.hyperparams)
-        in_entry = hyper.pop(SCHEDULE_KEY, None)
-        spec = self.max_steps_schedule if self.max_steps_schedule is not None else in_entry
-        return hyper, parse_max_steps_schedule(spec)
-
     def validate(self) -> "ExperimentConfig":
-        game_name(self.env_id)
-        get_algo_class(self.algo)
-        if isinstance(self.population_size, bool) or int(self.population_size) != self.population_size \
-                or self.population_size < 2:
-            raise ValueError(f"population_size={self.population_size!r} must be an integer >= 2")
-        if self.regime not in REGIMES:
-            raise ValueError(f"unknown regime={self.regime!r}; valid regimes: {list(REGIMES)}")
-        if self.network not in NETWORKS:
-            raise ValueError(f"unknown network={self.network!r}; valid networks: {list(NETWORKS)}")
-        if self.n_timesteps is not None and int(self.n_timesteps) < 1:
-            raise ValueError(f"n_timesteps={self.n_timesteps!r} must be >= 1 (steps per agent)")
-        if self.turn_timesteps is not None and int(self.turn_timesteps) < 1:
-            raise ValueError(f"turn_timesteps={self.turn_timesteps!r} must be >= 1")
-        if int(self.eval_episodes) < 1:
-            raise ValueError(f"eval_episodes={self.eval_episodes!r} must be >= 1")
-        if self.trained_agent is not None and not os.path.isdir(self.trained_agent):
-            raise ValueError(f"trained_agent={self.trained_agent!r} is not a folder")
-        if isinstance(self.diagnostics_samples, bool) or int(self.diagnostics_samples) != self.diagnostics_samples \
-                or self.diagnostics_samples < 0:
-            raise ValueError(f"diagnostics_samples={self.diagnostics_samples!r} must be an integer >= 0")
-        hyper, schedule = self.split_hyperparams()
-        resolved = resolve_hyperparams(hyper, get_algo_class(self.algo), where=self.hyperparams_source)
-        from sb3_foraging.games import make_game
-
-        manifest = PopulationManifest.load(self.trained_agent) if self.trained_agent is not None else None
-        base_kwargs = manifest.env_kwargs if manifest is not None else resolved.env_kwargs
-        env_kwargs = _with_schedule({**base_kwargs, **self.env_kwargs}, schedule)
-        for value in (schedule.values if schedule is not None else (None,)):
-            kwargs = env_kwargs if value is None else {**env_kwargs, "max_steps": value}
-            game = make_game(game_name(self.env_id), num_envs=1, seed=0, **kwargs)
-        if manifest is not None:  # a zip from another vocabulary (or other spaces) fails here, clearly
-            from sb3_foraging.agents.algorithm import check_agent_spaces
-
-            for name in manifest.agent_files:
-                path = os.path.join(self.trained_agent, name)
-                if not os.path.isfile(path):
-                    raise ValueError(f"trained_agent={self.trained_agent!r} lacks {name}")
-                check_agent_spaces(path, game.observation_space, game.action_space)
+        """Raise ``ValueError`` on anything :func:`make_plan` would refuse; return the config."""
+        make_plan(self)
         return self
+
+
+@dataclass(frozen=True)
+class ExperimentPlan:
+    """Everything resolved once from an :class:`ExperimentConfig` (see :func:`make_plan`)."""
+
+    config: ExperimentConfig
+    algo_class: type
+    #: the resolved hyperparameters; ``saved`` (``config.yml``) keeps the T_max schedule
+    hyperparams: ResolvedHyperparams
+    schedule: Optional[MaxStepsSchedule]
+    #: the game kwargs of training and evaluation (``max_steps``: the schedule's final value)
+    env_kwargs: dict
+    #: the run's seed: given, the resumed run's, or drawn
+    seed: int
+    eval_seed: int
+    #: the manifest of the population resumed from (``None``: a new population)
+    resume: Optional[PopulationManifest]
+    n_agents: int
+    regime: str
+    network: str
+    edges: frozenset
+    total_timesteps_per_agent: int
+    turn_timesteps: Optional[int]
+
+    @property
+    def env_id(self) -> str:
+        return self.config.env_id
+
+    @property
+    def log_path(self) -> Optional[str]:
+        return self.config.log_path
+
+    @property
+    def turns_done(self) -> int:
+        """Turns the resumed population had trained (0 for a new one): keys the per-turn streams."""
+        return self.resume.turns if self.resume is not None else 0
+
+    @property
+    def tensorboard_root(self) -> Optional[str]:
+        """``<tensorboard_log>/<run folder name>`` (or ``<env id>_<seed>`` without a log path)."""
+        cfg = self.config
+        if not cfg.tensorboard_log:
+            return None
+        run_name = os.path.basename(os.path.normpath(cfg.log_path)) if cfg.log_path else f"{cfg.env_id}_{self.seed}"
+        return os.path.join(cfg.tensorboard_log, run_name)
 
 
 @dataclass
@@ -217,6 +244,7 @@ class ExperimentResult:
     final_evaluation: Optional[dict]
     interrupted: bool
     hyperparams: ResolvedHyperparams
+    plan: Optional[ExperimentPlan] = None
 
 
 def make_population_env(
@@ -253,10 +281,6 @@ def _with_schedule(env_kwargs: dict, schedule: Any) -> dict:
     return {**env_kwargs, "max_steps": schedule.final}
 
 
-def _derived_seed(seed: int, *tags: int) -> int:
-    return int(np.random.SeedSequence([int(seed) & 0xFFFFFFFF, *tags]).generate_state(1)[0])
-
-
 def _json_safe(value: Any) -> Any:
     if isinstance(value, dict):
         return {str(k): _json_safe(v) for k, v in value.items()}
@@ -269,168 +293,269 @@ def _json_safe(value: Any) -> Any:
     return value
 
 
-def build_driver(cfg: ExperimentConfig, extra_turn_callbacks: Iterable[TurnCallback] = ()) -> tuple[TurnDriver, ResolvedHyperparams]:
-    """Build (or resume) the population, its envs, bank, samplers, loggers and turn callbacks."""
-    from sb3_foraging.agents import PolicyBank
+def _is_count(value: Any, minimum: int) -> bool:
+    return not isinstance(value, bool) and int(value) == value and value >= minimum
 
-    cfg.validate()
+
+# --------------------------------------------------------------------------- the plan
+def _check_fields(cfg: ExperimentConfig) -> None:
+    game_name(cfg.env_id)
+    get_algo_class(cfg.algo)
+    if not _is_count(cfg.population_size, 2):
+        raise ValueError(f"population_size={cfg.population_size!r} must be an integer >= 2")
+    if cfg.regime not in REGIMES:
+        raise ValueError(f"unknown regime={cfg.regime!r}; valid regimes: {list(REGIMES)}")
+    if cfg.network not in NETWORKS:
+        raise ValueError(f"unknown network={cfg.network!r}; valid networks: {list(NETWORKS)}")
+    if cfg.n_timesteps is not None and int(cfg.n_timesteps) < 1:
+        raise ValueError(f"n_timesteps={cfg.n_timesteps!r} must be >= 1 (steps per agent)")
+    if cfg.turn_timesteps is not None and int(cfg.turn_timesteps) < 1:
+        raise ValueError(f"turn_timesteps={cfg.turn_timesteps!r} must be >= 1")
+    if int(cfg.eval_episodes) < 1:
+        raise ValueError(f"eval_episodes={cfg.eval_episodes!r} must be >= 1")
+    if cfg.trained_agent is not None and not os.path.isdir(cfg.trained_agent):
+        raise ValueError(f"trained_agent={cfg.trained_agent!r} is not a folder")
+    if not _is_count(cfg.diagnostics_samples, 0):
+        raise ValueError(f"diagnostics_samples={cfg.diagnostics_samples!r} must be an integer >= 0")
+    if cfg.save_freq and cfg.save_freq > 0 and not cfg.log_path:
+        raise ValueError("save_freq needs a log_path to write checkpoints under")
+
+
+def _split_schedule(cfg: ExperimentConfig) -> tuple[dict, Optional[MaxStepsSchedule]]:
+    """(hyperparameters without ``max_steps_schedule``, the schedule); the config field wins over the key."""
+    hyper = dict(cfg.hyperparams)
+    in_entry = hyper.pop(SCHEDULE_KEY, None)
+    spec = cfg.max_steps_schedule if cfg.max_steps_schedule is not None else in_entry
+    return hyper, parse_max_steps_schedule(spec)
+
+
+def _check_games(cfg: ExperimentConfig, env_kwargs: dict, schedule: Optional[MaxStepsSchedule],
+                 resume: Optional[PopulationManifest]) -> None:
+    """Build a game for every T_max the run will use; check the resumed zips against its spaces."""
+    from sb3_foraging.games import make_game
+
+    for value in (schedule.values if schedule is not None else (None,)):
+        kwargs = env_kwargs if value is None else {**env_kwargs, "max_steps": value}
+        game = make_game(game_name(cfg.env_id), num_envs=1, seed=0, **kwargs)
+    if resume is not None:  # a zip from another vocabulary (or other spaces) fails here, clearly
+        from sb3_foraging.agents.algorithm import check_agent_spaces
+
+        for name in resume.agent_files:
+            path = os.path.join(cfg.trained_agent, name)
+            if not os.path.isfile(path):
+                raise ValueError(f"trained_agent={cfg.trained_agent!r} lacks {name}")
+            check_agent_spaces(path, game.observation_space, game.action_space)
+
+
+def make_plan(cfg: ExperimentConfig) -> ExperimentPlan:
+    """Resolve and check everything of ``cfg`` once (``cfg`` is not changed); raises ``ValueError``."""
+    _check_fields(cfg)
     algo_class = get_algo_class(cfg.algo)
-    hyper, schedule = cfg.split_hyperparams()
+    hyper, schedule = _split_schedule(cfg)
     resolved = resolve_hyperparams(hyper, algo_class, where=cfg.hyperparams_source)
     if schedule is not None:
         resolved.saved[SCHEDULE_KEY] = str(schedule)  # config.yml keeps it (a resume reads it back)
-    env_kwargs = _with_schedule({**resolved.env_kwargs, **cfg.env_kwargs}, schedule)
-    resume = PopulationManifest.load(cfg.trained_agent) if cfg.trained_agent else None
-    if cfg.seed is None:  # a resumed run keeps its seed; a new one draws and records one
-        cfg.seed = resume.seed if resume is not None and resume.seed is not None else int(np.random.randint(2**31 - 1))
-    seed = int(cfg.seed)
-    log_path = cfg.log_path
-    if log_path:
-        os.makedirs(log_path, exist_ok=True)
+    resume = PopulationManifest.load(cfg.trained_agent) if cfg.trained_agent is not None else None
+    if resume is not None and resume.env_id != cfg.env_id:
+        raise ValueError(f"trained population {cfg.trained_agent!r} was trained on {resume.env_id}, not {cfg.env_id}")
+    base_kwargs = resume.env_kwargs if resume is not None else resolved.env_kwargs
+    env_kwargs = _with_schedule({**base_kwargs, **cfg.env_kwargs}, schedule)
+    _check_games(cfg, env_kwargs, schedule, resume)
 
+    if cfg.seed is not None:
+        seed = int(cfg.seed)
+    elif resume is not None and resume.seed is not None:
+        seed = int(resume.seed)
+    else:
+        seed = draw_seed()
     if resume is not None:
-        if resume.env_id != cfg.env_id:
-            raise ValueError(f"trained population {cfg.trained_agent!r} was trained on {resume.env_id}, not {cfg.env_id}")
-        n_agents, regime, network = resume.n_agents, resume.regime, resume.network
-        edges = resume.edges
-        env_kwargs = _with_schedule({**resume.env_kwargs, **cfg.env_kwargs}, schedule)
+        n_agents, regime, network, edges = resume.n_agents, resume.regime, resume.network, resume.edges
         done = max(resume.steps_per_agent)
-        if cfg.n_timesteps is not None:
-            total = done + int(cfg.n_timesteps)
-        else:
-            total = resume.total_timesteps_per_agent or resolved.n_timesteps
+        total = done + int(cfg.n_timesteps) if cfg.n_timesteps is not None else (
+            resume.total_timesteps_per_agent or resolved.n_timesteps)
     else:
         n_agents, regime, network = int(cfg.population_size), cfg.regime, cfg.network
-        network_seed = seed if cfg.network_seed is None else int(cfg.network_seed)
-        edges = make_network(network, n_agents, seed=network_seed)
+        edges = make_network(network, n_agents, seed=seed if cfg.network_seed is None else int(cfg.network_seed))
         total = cfg.n_timesteps if cfg.n_timesteps is not None else resolved.n_timesteps
     if total is None:
         raise ValueError(f"no training budget: pass n_timesteps or set n_timesteps in {cfg.hyperparams_source}")
-    total = int(total)
+    return ExperimentPlan(
+        config=cfg, algo_class=algo_class, hyperparams=resolved, schedule=schedule, env_kwargs=env_kwargs,
+        seed=seed, eval_seed=derived_seed(seed, "eval") if cfg.eval_seed is None else int(cfg.eval_seed),
+        resume=resume, n_agents=n_agents, regime=regime, network=network, edges=frozenset(edges),
+        total_timesteps_per_agent=int(total), turn_timesteps=cfg.turn_timesteps or resolved.turn_timesteps,
+    )
 
-    tb_root = None
-    if cfg.tensorboard_log:
-        run_name = os.path.basename(os.path.normpath(log_path)) if log_path else f"{cfg.env_id}_{seed}"
-        tb_root = os.path.join(cfg.tensorboard_log, run_name)
 
+def _as_plan(run: Union[ExperimentConfig, ExperimentPlan]) -> ExperimentPlan:
+    return run if isinstance(run, ExperimentPlan) else make_plan(run)
+
+
+# --------------------------------------------------------------------------- the build steps
+def make_envs(plan: ExperimentPlan) -> list:
+    """One monitored :class:`PartnerVecEnv` per agent, seeded from the ``env`` stream."""
     envs = []
-    for i in range(n_agents):
-        monitor = os.path.join(log_path, f"agent_{i}") if log_path else None
-        envs.append(make_population_env(cfg.env_id, resolved.n_envs, _derived_seed(seed, 1, i), env_kwargs,
-                                        monitor_file=monitor, learner_id=i))
-    model_verbose = max(0, int(cfg.verbose) - 1)
-    if resume is not None:
-        models = TurnDriver.load_models(cfg.trained_agent, envs, algo_class=algo_class, device=cfg.device)
-        for i, model in enumerate(models):
-            model.verbose = model_verbose
-            # SB3's load re-seeds torch and the env with the run's original seed, which would replay
-            # the random streams of the run's start: re-key them from (seed, agent, turns) instead
-            model.set_random_seed(_derived_seed(seed, 5, i, resume.turns))
-    else:
-        models = []
-        for i in range(n_agents):
-            models.append(algo_class(
-                resolved.policy, envs[i], seed=seed + i, device=cfg.device, verbose=model_verbose,
-                **copy.deepcopy(resolved.algo_kwargs),
-            ))
-    turn_seed = resume.turns if resume is not None else 0
-    bank = PolicyBank(models, device=models[0].device, seed=_derived_seed(seed, 3, turn_seed))
-    samplers = [PartnerSampler(n_agents, edges, regime, seed=np.random.SeedSequence([seed & 0xFFFFFFFF, 2, i, turn_seed]))
-                for i in range(n_agents)]
+    for i in range(plan.n_agents):
+        monitor = os.path.join(plan.log_path, f"agent_{i}") if plan.log_path else None
+        envs.append(make_population_env(plan.env_id, plan.hyperparams.n_envs, derived_seed(plan.seed, "env", i),
+                                        plan.env_kwargs, monitor_file=monitor, learner_id=i))
+    return envs
+
+
+def _model_verbose(plan: ExperimentPlan) -> int:
+    return max(0, int(plan.config.verbose) - 1)
+
+
+def new_models(plan: ExperimentPlan, envs: list) -> list:
+    """Fresh agents with the plan's hyperparameters, agent ``i`` seeded ``seed + i``."""
+    return [
+        plan.algo_class(plan.hyperparams.policy, env, seed=plan.seed + i, device=plan.config.device,
+                        verbose=_model_verbose(plan), **copy.deepcopy(plan.hyperparams.algo_kwargs))
+        for i, env in enumerate(envs)
+    ]
+
+
+def resumed_models(plan: ExperimentPlan, envs: list) -> list:
+    """The resumed population's agents on ``envs``, their random streams re-keyed from ``resume``.
+
+    SB3's ``load`` re-seeds torch and the env with the run's original seed, which would replay
+    the random streams of the run's start; they are re-keyed from (seed, agent, turns) instead.
+    """
+    folder = plan.config.trained_agent
+    models = []
+    for i, (name, env) in enumerate(zip(plan.resume.agent_files, envs)):
+        model = plan.algo_class.load(os.path.join(folder, name), env=env, device=plan.config.device)
+        model.verbose = _model_verbose(plan)
+        model.set_random_seed(derived_seed(plan.seed, "resume", i, plan.turns_done))
+        models.append(model)
+    return models
+
+
+def make_partners(plan: ExperimentPlan, models: list) -> tuple[Any, list]:
+    """The :class:`PolicyBank` the partners act through and one :class:`PartnerSampler` per agent."""
+    from sb3_foraging.agents import PolicyBank
+
+    bank = PolicyBank(models, device=models[0].device, seed=derived_seed(plan.seed, "bank", plan.turns_done))
+    samplers = [PartnerSampler(plan.n_agents, plan.edges, plan.regime,
+                               seed=seed_sequence(plan.seed, "sampler", i, plan.turns_done))
+                for i in range(plan.n_agents)]
+    return bank, samplers
+
+
+def make_loggers(plan: ExperimentPlan) -> tuple[list, Any]:
+    """One SB3 logger per agent (``agent_<i>.progress.csv``, TensorBoard) and the population's (or ``None``)."""
+    log_path, tb_root, cfg = plan.log_path, plan.tensorboard_root, plan.config
     loggers = [
         make_logger(
             csv_path=os.path.join(log_path, f"agent_{i}.progress.csv") if log_path else None,
             tensorboard_dir=os.path.join(tb_root, f"agent_{i}") if tb_root else None,
             stdout=cfg.verbose >= 2,
         )
-        for i in range(n_agents)
+        for i in range(plan.n_agents)
     ]
-    population_logger = None  # population-level rows (evaluations, per-turn diagnostics of later callbacks)
+    population_logger = None
     if log_path or tb_root:
         population_logger = make_logger(
             csv_path=os.path.join(log_path, "population.progress.csv") if log_path else None,
             tensorboard_dir=os.path.join(tb_root, "population") if tb_root else None,
         )
+    return loggers, population_logger
 
+
+def make_callbacks(plan: ExperimentPlan, extra_turn_callbacks: Iterable[TurnCallback] = ()) -> tuple[Optional[list], list]:
+    """(per-agent SB3 callback lists or ``None``, turn callbacks), in the order they run."""
+    cfg = plan.config
     turn_callbacks: list[TurnCallback] = []
-    eval_seed = _derived_seed(seed, 4) if cfg.eval_seed is None else int(cfg.eval_seed)
-    cfg.eval_seed = eval_seed
     if cfg.eval_freq and cfg.eval_freq > 0:
         turn_callbacks.append(PopulationEvalCallback(
-            cfg.eval_freq, cfg.env_id, env_kwargs, cfg.eval_episodes, eval_seed, log_path=log_path,
+            cfg.eval_freq, cfg.env_id, plan.env_kwargs, cfg.eval_episodes, plan.eval_seed, log_path=cfg.log_path,
             verbose=cfg.verbose,
         ))
     if cfg.save_freq and cfg.save_freq > 0:
-        if not log_path:
-            raise ValueError("save_freq needs a log_path to write checkpoints under")
-        turn_callbacks.append(PopulationCheckpointCallback(cfg.save_freq, os.path.join(log_path, "checkpoints"),
+        turn_callbacks.append(PopulationCheckpointCallback(cfg.save_freq, os.path.join(cfg.log_path, "checkpoints"),
                                                            verbose=cfg.verbose))
     agent_callbacks = None
     if cfg.diagnostics:
-        diag = [LanguageDiagnosticsCallback(n_samples=cfg.diagnostics_samples, seed=_derived_seed(seed, 6, i))
-                for i in range(n_agents)]
+        diag = [LanguageDiagnosticsCallback(n_samples=cfg.diagnostics_samples,
+                                            seed=derived_seed(plan.seed, "diagnostics", i))
+                for i in range(plan.n_agents)]
         agent_callbacks = [[cb] for cb in diag]
         print_freq = cfg.eval_freq if cfg.eval_freq and cfg.eval_freq > 0 and cfg.verbose else None
         turn_callbacks.append(PopulationDiagnosticsCallback(diag, print_freq=print_freq, verbose=cfg.verbose))
-    if schedule is not None:  # after the diagnostics: its record is the T_max of the next turn's row
-        turn_callbacks.append(MaxStepsCurriculumCallback(schedule, verbose=cfg.verbose))
+    if plan.schedule is not None:  # after the diagnostics: its record is the T_max of the next turn's row
+        turn_callbacks.append(MaxStepsCurriculumCallback(plan.schedule, verbose=cfg.verbose))
     turn_callbacks.extend(extra_turn_callbacks)
     if cfg.progress:
         turn_callbacks.append(PopulationProgressBarCallback())
+    return agent_callbacks, turn_callbacks
 
-    manifest = PopulationManifest(
-        n_agents=n_agents,
-        regime=regime,
-        network=network,
-        network_edges=sorted(edges),
-        env_id=cfg.env_id,
-        seed=seed if resume is None else resume.seed,
-        network_seed=(seed if cfg.network_seed is None else cfg.network_seed) if resume is None else resume.network_seed,
-        env_kwargs=_json_safe(env_kwargs),
-        algo=cfg.algo,
-        n_envs=resolved.n_envs,
-        n_steps=int(models[0].n_steps),
-        steps_per_agent=[int(m.num_timesteps) for m in models],
-        turns=resume.turns if resume is not None else 0,
-        wall_time_s=resume.wall_time_s if resume is not None else 0.0,
+
+def make_manifest(plan: ExperimentPlan, models: list) -> PopulationManifest:
+    """The ``population.yml`` of the run (a resumed run keeps its recorded seeds, turns and wall time)."""
+    cfg, resume = plan.config, plan.resume
+    if resume is None:
+        seed, network_seed, wall_time = plan.seed, plan.seed if cfg.network_seed is None else cfg.network_seed, 0.0
+    else:
+        seed, network_seed, wall_time = resume.seed, resume.network_seed, resume.wall_time_s
+    return PopulationManifest(
+        n_agents=plan.n_agents, regime=plan.regime, network=plan.network, network_edges=sorted(plan.edges),
+        env_id=cfg.env_id, seed=seed, network_seed=network_seed, env_kwargs=_json_safe(plan.env_kwargs),
+        algo=cfg.algo, n_envs=plan.hyperparams.n_envs, n_steps=int(models[0].n_steps),
+        steps_per_agent=[int(m.num_timesteps) for m in models], turns=plan.turns_done, wall_time_s=wall_time,
     )
-    turn = cfg.turn_timesteps or resolved.turn_timesteps
+
+
+def build_driver(run: Union[ExperimentConfig, ExperimentPlan],
+                 extra_turn_callbacks: Iterable[TurnCallback] = ()) -> tuple[TurnDriver, ExperimentPlan]:
+    """Build (or resume) the population of a plan (a config is planned first): ``(driver, plan)``."""
+    plan = _as_plan(run)
+    if plan.log_path:
+        os.makedirs(plan.log_path, exist_ok=True)
+    envs = make_envs(plan)
+    models = resumed_models(plan, envs) if plan.resume is not None else new_models(plan, envs)
+    bank, samplers = make_partners(plan, models)
+    loggers, population_logger = make_loggers(plan)
+    agent_callbacks, turn_callbacks = make_callbacks(plan, extra_turn_callbacks)
     driver = TurnDriver(
         models, envs, bank, samplers,
-        turn_timesteps=turn,
-        total_timesteps_per_agent=total,
+        turn_timesteps=plan.turn_timesteps,
+        total_timesteps_per_agent=plan.total_timesteps_per_agent,
         callbacks=agent_callbacks,
         turn_callbacks=turn_callbacks,
-        save_path=log_path,
-        manifest=manifest,
+        save_path=plan.log_path,
+        manifest=make_manifest(plan, models),
         loggers=loggers,
         logger=population_logger,
-        verbose=cfg.verbose,
+        verbose=plan.config.verbose,
     )
-    return driver, resolved
+    return driver, plan
 
 
 def run_experiment(
-    cfg: ExperimentConfig,
+    run: Union[ExperimentConfig, ExperimentPlan],
     extra_turn_callbacks: Iterable[TurnCallback] = (),
     catch_interrupt: bool = True,
+    record_args: Optional[dict] = None,
 ) -> ExperimentResult:
     """Build, train, save and evaluate a population (see module docstring).
 
-    Ctrl-C saves the population (``interrupted=True`` in the result) when ``catch_interrupt``;
+    ``record_args`` (the command line's arguments) is written to ``<log_path>/args.yml`` with the
+    plan's seed, as rl-zoo records its runs. Ctrl-C saves the population (``interrupted=True`` in the result) when ``catch_interrupt``;
     otherwise the ``KeyboardInterrupt`` propagates after the save. Other exceptions (e.g.
     ``optuna.TrialPruned`` raised by a turn callback) propagate without a final evaluation.
     """
-    driver, resolved = build_driver(cfg, extra_turn_callbacks)
-    log_path = cfg.log_path
+    driver, plan = build_driver(run, extra_turn_callbacks)
+    cfg, log_path = plan.config, plan.log_path
+    if log_path and record_args is not None:
+        atomic_write_yaml(os.path.join(log_path, "args.yml"), {**record_args, "seed": plan.seed})
     if log_path:
-        saved = dict(resolved.saved)
+        saved = dict(plan.hyperparams.saved)
         saved["n_timesteps"] = driver.total_timesteps_per_agent  # the budget actually used (per agent)
         atomic_write_yaml(os.path.join(log_path, "config.yml"), {cfg.env_id: _json_safe(saved)})
     if cfg.verbose:
         emit(
             f"Training a population of {driver.n_agents} {cfg.algo} agents on {cfg.env_id} "
-            f"({driver.manifest.regime}, {driver.manifest.network}, seed {cfg.seed}): "
+            f"({driver.manifest.regime}, {driver.manifest.network}, seed {plan.seed}): "
             f"{driver.total_timesteps_per_agent} steps per agent, turns of {driver.turn_timesteps} steps"
             + (f"; logs in {log_path}" if log_path else "")
         )
@@ -449,25 +574,30 @@ def run_experiment(
         raise
     if log_path and not interrupted:
         driver.save(log_path)
-    final = None
-    if cfg.final_eval and not interrupted:
-        final = evaluate_population(driver.models, cfg.env_id, driver.manifest.env_kwargs, cfg.eval_episodes,
-                                  cfg.eval_seed, device=str(driver.bank_device))
-        if log_path:
-            atomic_write_yaml(os.path.join(log_path, "final_evaluation.yml"), _json_safe({
-                "steps_per_agent": driver.steps_per_agent, "score_split": "test", **final,
-            }))
-        if cfg.verbose:
-            emit(
-                f"Final evaluation ({cfg.eval_episodes} episodes per ordered pair"
-                f"{', test scores' if 'score_split' in _game_defaults(cfg.env_id) else ''}): "
-                f"Cross-SR {final['cross_sr']:.3f}, Self-SR {final['self_sr']:.3f}, IC {final['ic']:.3f}"
-            )
+    final = final_evaluation(plan, driver) if cfg.final_eval and not interrupted else None
     driver.close()
-    return ExperimentResult(driver, log_path, final, interrupted, resolved)
+    return ExperimentResult(driver, log_path, final, interrupted, plan.hyperparams, plan)
 
 
-# --------------------------------------------------------------------------- Optuna (issue 5)
+def final_evaluation(plan: ExperimentPlan, driver: TurnDriver) -> dict:
+    """:func:`evaluate_population` of the trained population, written to ``final_evaluation.yml``."""
+    cfg, log_path = plan.config, plan.log_path
+    final = evaluate_population(driver.models, cfg.env_id, driver.manifest.env_kwargs, cfg.eval_episodes,
+                                plan.eval_seed, device=str(driver.bank_device))
+    if log_path:
+        atomic_write_yaml(os.path.join(log_path, "final_evaluation.yml"), _json_safe({
+            "steps_per_agent": driver.steps_per_agent, "score_split": "test", **final,
+        }))
+    if cfg.verbose:
+        emit(
+            f"Final evaluation ({cfg.eval_episodes} episodes per ordered pair"
+            f"{', test scores' if 'score_split' in _game_defaults(cfg.env_id) else ''}): "
+            f"Cross-SR {final['cross_sr']:.3f}, Self-SR {final['self_sr']:.3f}, IC {final['ic']:.3f}"
+        )
+    return final
+
+
+# --------------------------------------------------------------------------- Optuna
 class _ReporterCallback(TurnCallback):
     """Evaluates at the trial's evaluation points and reports to its ``TrialReporter``."""
 
@@ -478,8 +608,8 @@ class _ReporterCallback(TurnCallback):
     def on_turn_end(self, driver: TurnDriver) -> bool:
         step, total = driver.min_steps, driver.total_timesteps_per_agent
         if self.reporter.due(step, total):
-            result = evaluate_population(driver.models, self.env_id, driver.manifest.env_kwargs, self.n_episodes, self.seed,
-                                       device=str(driver.bank_device))
+            result = evaluate_population(driver.models, self.env_id, driver.manifest.env_kwargs, self.n_episodes,
+                                         self.seed, device=str(driver.bank_device))
             key = "cross_sr" if getattr(self.reporter, "objective", "cross_sr") == "cross_sr" else "mean_return"
             self.reporter.report(result[key], step, total)  # may raise optuna.TrialPruned
         return True
@@ -489,18 +619,19 @@ def make_train_fn(base: ExperimentConfig):
     """A ``TrainFn`` for :mod:`sb3_foraging.tuning`: one trial = one population run of ``base``.
 
     ``train_fn(hyperparams, reporter)`` trains with the trial's YAML-level hyperparameters (into
-    ``reporter.log_dir`` when set), evaluates at ``reporter``'s evaluation points and returns the
-    last reported value.
+    ``reporter.log_dir`` when set), evaluates at ``reporter``'s evaluation points (on the
+    evaluation episodes of ``base.eval_seed``, 0 when unset, the same for every trial) and
+    returns the last reported value.
     """
 
     def train_fn(hyperparams: dict, reporter: Any) -> Optional[float]:
         cfg = dataclasses.replace(base, hyperparams=copy.deepcopy(dict(hyperparams)), log_path=reporter.log_dir,
                                   eval_freq=-1, save_freq=-1, progress=False, final_eval=False,
                                   env_kwargs=dict(base.env_kwargs))
-        cfg.validate()
+        plan = make_plan(cfg)
         eval_seed = base.eval_seed if base.eval_seed is not None else 0
         callback = _ReporterCallback(reporter, cfg.env_id, cfg.eval_episodes, eval_seed)
-        run_experiment(cfg, extra_turn_callbacks=[callback], catch_interrupt=False)
+        run_experiment(plan, extra_turn_callbacks=[callback], catch_interrupt=False)
         return reporter.last_value
 
     return train_fn

@@ -20,6 +20,7 @@ import optuna
 from sb3_foraging.tuning.objective import OBJECTIVES, TrainFn, make_objective
 from sb3_foraging.tuning.report import replay_trial, write_report
 from sb3_foraging.tuning.space import DEFAULT_RPPO_SPACE, RppoSearchSpace
+from sb3_foraging.utils.seeding import draw_seed
 from sb3_foraging.tuning.study import (
     PRUNERS,
     SAMPLERS,
@@ -32,7 +33,7 @@ from sb3_foraging.tuning.study import (
 )
 
 __all__ = ["add_optimize_args", "optimize_from_args", "replay_from_args", "OptimizeResult",
-           "default_study_name"]
+           "default_study_name", "sweep_seed"]
 
 DEFAULT_N_EVALUATIONS = 10
 
@@ -72,6 +73,17 @@ def add_optimize_args(parser: argparse.ArgumentParser) -> argparse.ArgumentParse
     add("--no-optim-plots", action="store_true", default=False,
         help="Do not write the optimisation plots")
     return parser
+
+
+def sweep_seed(seed: Optional[int], verbose: int = 1) -> int:
+    """``seed`` when given (``>= 0``), else a drawn one (the sampler's and every trial's), printed so
+    that the sweep can be repeated (rl-zoo draws and reports a seed too)."""
+    if seed is not None and seed >= 0:
+        return int(seed)
+    seed = draw_seed()
+    if verbose:
+        print(f"Seed {seed} (drawn; pass --seed {seed} to repeat this sweep)", flush=True)
+    return seed
 
 
 def default_study_name(args: argparse.Namespace) -> Optional[str]:

@@ -147,17 +147,14 @@ def test_short_real_run_shows_learning():
 
 
 def test_checkpoints_are_resumable_population_folders(tmp_path):
-    from sb3_foraging.population.driver import TurnDriver
-    from sb3_foraging.population.experiment import make_population_env
-
     result = run_experiment(tiny_config(tmp_path / "run", n_timesteps=4 * ROLLOUT, save_freq=2 * ROLLOUT,
                                         final_eval=False))
     checkpoints = sorted(os.listdir(tmp_path / "run" / "checkpoints"))
     assert checkpoints == [f"population_{2 * ROLLOUT}_steps", f"population_{4 * ROLLOUT}_steps"]
     folder = str(tmp_path / "run" / "checkpoints" / checkpoints[0])
     assert sorted(os.listdir(folder)) == ["agent_0.zip", "agent_1.zip", "population.yml"]
-    envs = [make_population_env("ScoreG-v0", 8, seed=i) for i in range(2)]
-    driver = TurnDriver.load(folder, envs, device="cpu")
+    driver, plan = build_driver(tiny_config(n_timesteps=None, trained_agent=folder, seed=None))
+    assert plan.seed == 3 and plan.resume.turns == 2  # the saved run's seed
     assert driver.steps_per_agent == [2 * ROLLOUT] * 2 and driver.turn == 2
     assert driver.total_timesteps_per_agent == 4 * ROLLOUT and driver.samplers[0].regime == "xp"
     driver.learn()
