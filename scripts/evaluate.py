@@ -9,6 +9,7 @@
 Writes ``report.json`` (``report_<condition>.json`` for a non-default condition) and PNG plots
 into the run folder (layout: :mod:`sb3_foraging.analysis.report`) and prints the headline
 numbers. Every ordered pair plays the same seeded initial states, both seats, to completion.
+This file only parses flags; the evaluation is :func:`sb3_foraging.analysis.report.evaluate_run`.
 """
 
 from __future__ import annotations
@@ -61,7 +62,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         import torch
 
         torch.set_num_threads(args.threads)
-    from sb3_foraging.analysis.report import evaluate_run
+    from sb3_foraging.analysis.report import evaluate_run, summary_lines
 
     try:
         report = evaluate_run(
@@ -76,32 +77,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    pm = report["pair_matrix"]
-
-    def fmt(x):
-        return "n/a" if x is None else f"{x:.3f}"
-
-    print(f"{report['env_id']}  N={report['n_agents']}  regime={report['regime']}  network={report['network']}  "
-          f"condition={report['condition']}")
-    print(f"Self-SR {fmt(pm.get('self_sr'))}  Cross-SR {fmt(pm.get('cross_sr'))}  IC {fmt(pm.get('ic'))}  "
-          f"mean length (success) {fmt(pm['episodes']['all'].get('mean_length_success'))}")
-    episodes = pm["episodes"]["all"]
-    outcomes = episodes["outcomes"]
-    print(f"outcomes: correct {fmt(outcomes['correct'])}  wrong {fmt(outcomes['wrong'])}  "
-          f"no pick-up {fmt(outcomes['no_pickup'])};  bumps/episode success "
-          f"{fmt(episodes.get('bumps_success'))} failure {fmt(episodes.get('bumps_failure'))}")
-    if "language" in report:
-        lang = report["language"]
-        line = f"population LS {fmt(lang['population_ls'])}"
-        if lang.get("topsim"):
-            m = lang["topsim"]["mean"]
-            line += f"  topsim {fmt(m['topsim'])}  PosDis {fmt(m['posdis'])}  BosDis {fmt(m['bosdis'])}"
-        print(line)
-    if "decoding" in report:
-        for attr, by_src in report["decoding"]["mean"].items():
-            print(f"decode {attr}: " + "  ".join(
-                f"{src} {fmt(r['accuracy_mean'])} (chance {fmt(r['chance_majority'])})" for src, r in by_src.items()))
-    print(f"wrote {report['report_path']}" + (f" and {len(report['plots'])} plots" if report["plots"] else ""))
+    print("\n".join(summary_lines(report)))
     return 0
 
 

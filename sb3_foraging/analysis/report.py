@@ -26,7 +26,7 @@ import numpy as np
 from sb3_foraging.analysis import evaluation as ev
 from sb3_foraging.envs.registration import game_name
 
-__all__ = ["load_population", "evaluate_run", "condition_tag", "to_jsonable"]
+__all__ = ["load_population", "evaluate_run", "summary_lines", "condition_tag", "to_jsonable"]
 
 
 def to_jsonable(obj: Any) -> Any:
@@ -245,3 +245,34 @@ def _plots(out_dir, tag, pm, lang, dist, report, tsne_data, seed) -> list:
     if "rendezvous" in report:
         files.append(plots.plot_rendezvous(np.asarray(report["rendezvous"]["counts"]), name("rendezvous")))
     return files
+
+def summary_lines(report: dict) -> list[str]:
+    """The headline numbers of a report (:func:`evaluate_run`) as printable lines."""
+    out: list[str] = []
+    pm = report["pair_matrix"]
+    out.append(f"{report['env_id']}  N={report['n_agents']}  regime={report['regime']}  network={report['network']}  "
+               f"condition={report['condition']}")
+    out.append(f"Self-SR {_fmt(pm.get('self_sr'))}  Cross-SR {_fmt(pm.get('cross_sr'))}  IC {_fmt(pm.get('ic'))}  "
+               f"mean length (success) {_fmt(pm['episodes']['all'].get('mean_length_success'))}")
+    episodes = pm["episodes"]["all"]
+    outcomes = episodes["outcomes"]
+    out.append(f"outcomes: correct {_fmt(outcomes['correct'])}  wrong {_fmt(outcomes['wrong'])}  "
+               f"no pick-up {_fmt(outcomes['no_pickup'])};  bumps/episode success "
+               f"{_fmt(episodes.get('bumps_success'))} failure {_fmt(episodes.get('bumps_failure'))}")
+    if "language" in report:
+        lang = report["language"]
+        line = f"population LS {_fmt(lang['population_ls'])}"
+        if lang.get("topsim"):
+            m = lang["topsim"]["mean"]
+            line += f"  topsim {_fmt(m['topsim'])}  PosDis {_fmt(m['posdis'])}  BosDis {_fmt(m['bosdis'])}"
+        out.append(line)
+    if "decoding" in report:
+        for attr, by_src in report["decoding"]["mean"].items():
+            out.append(f"decode {attr}: " + "  ".join(
+                f"{src} {_fmt(r['accuracy_mean'])} (chance {_fmt(r['chance_majority'])})" for src, r in by_src.items()))
+    out.append(f"wrote {report['report_path']}" + (f" and {len(report['plots'])} plots" if report["plots"] else ""))
+    return out
+
+
+def _fmt(x: Any) -> str:
+    return "n/a" if x is None else f"{x:.3f}"

@@ -1,6 +1,6 @@
 """T_max curriculum: the games' ``max_steps`` as a function of training progress.
 
-Issue 6: the authors' later code trained ScoreG with ``T_max = 30`` (more time to find the partner
+The authors' later code trained ScoreG with ``T_max = 30`` (more time to find the partner
 and the items, so a fresh population sees successes more often) and the paper evaluates at 10.
 A :class:`MaxStepsSchedule` gives T_max for a training progress ``p`` = (steps per agent so far) /
 (planned steps per agent), in [0, 1]; :class:`MaxStepsCurriculumCallback` applies it at every turn

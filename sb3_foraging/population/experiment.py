@@ -183,11 +183,6 @@ class ExperimentConfig:
     diagnostics: bool = True
     diagnostics_samples: int = 256
 
-    def validate(self) -> "ExperimentConfig":
-        """Raise ``ValueError`` on anything :func:`make_plan` would refuse; return the config."""
-        make_plan(self)
-        return self
-
 
 @dataclass(frozen=True)
 class ExperimentPlan:

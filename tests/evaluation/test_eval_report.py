@@ -101,16 +101,16 @@ def test_enjoy_prints_render_and_writes_gif(score_run, tmp_path, capsys):
     assert enjoy.main(["--env", "ScoreG-v0", "-f", logs, "--agents", "0", "5"]) == 2
 
 
-def test_enjoy_play_summaries():
+def test_play_summaries():
+    from sb3_foraging.analysis.playback import play
     from sb3_foraging.analysis.scripted import SignallingAgents
 
-    enjoy = _script("enjoy")
     buf = io.StringIO()
-    summaries, frames = enjoy.play(SignallingAgents(2), "ScoreG", {"max_steps": 20}, (0, 1), n_episodes=2,
+    summaries, frames = play(SignallingAgents(2), "ScoreG", {"max_steps": 20}, (0, 1), n_episodes=2,
                                    out=buf)
     assert [s["success"] for s in summaries] == [True, True]
     assert "--> success" in buf.getvalue()
-    _, frames = enjoy.play(SignallingAgents(2), "ScoreG", {"max_steps": 20}, (0, 1), render="rgb_array")
+    _, frames = play(SignallingAgents(2), "ScoreG", {"max_steps": 20}, (0, 1), render="rgb_array")
     assert frames and frames[0].dtype == np.uint8 and frames[0].ndim == 3
 
 

@@ -1,13 +1,15 @@
 """T_max curriculum: syntax, validation, application at turn boundaries, evaluation at the final T_max."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 import yaml
 
 from sb3_foraging.games import make_game
-from sb3_foraging.population.turn_callbacks import PopulationEvalCallback
 from sb3_foraging.population.curriculum import MaxStepsCurriculumCallback, MaxStepsSchedule, parse_max_steps_schedule
-from sb3_foraging.population.experiment import ExperimentConfig, build_driver, load_entry, run_experiment
+from sb3_foraging.population.experiment import ExperimentConfig, build_driver, load_entry, make_plan, run_experiment
+from sb3_foraging.population.turn_callbacks import PopulationEvalCallback
 
 ROLLOUT = 64
 
@@ -105,12 +107,10 @@ def test_schedule_from_the_yaml_entry_is_saved_and_conflicts_are_errors(tmp_path
     assert yaml.safe_load(open(tmp_path / "population.yml"))["env_kwargs"] == {"max_steps": 10}
     assert result.driver.steps_per_agent == [ROLLOUT, ROLLOUT]
     with pytest.raises(ValueError, match="conflicts with max_steps_schedule"):
-        tiny_config(max_steps_schedule="30->10@0.5", env_kwargs={"max_steps": 20}).validate()
+        make_plan(tiny_config(max_steps_schedule="30->10@0.5", env_kwargs={"max_steps": 20}))
     with pytest.raises(ValueError, match="max_steps_schedule"):
-        tiny_config(max_steps_schedule="30->").validate()
+        make_plan(tiny_config(max_steps_schedule="30->"))
     with pytest.raises(ValueError, match="max_steps must be > freeze_steps"):  # every knot is checked on the game
-        cfg = tiny_config(max_steps_schedule="5->20@0.5")
-        cfg.env_id = "TemporalG-v0"
-        cfg.hyperparams, _ = load_entry("TemporalG-v0")
-        cfg.validate()
+        make_plan(dataclasses.replace(tiny_config(max_steps_schedule="5->20@0.5"), env_id="TemporalG-v0",
+                                      hyperparams=load_entry("TemporalG-v0")[0]))
     assert MaxStepsSchedule(10).final == 10

@@ -1,0 +1,143 @@
+"""Watch a pair of agents play: the library behind ``scripts/enjoy.py``.
+
+:func:`play` runs episodes of one pair on the evaluation initial states (episode ``k`` keyed like
+the pair matrix's episode ``k``) and prints the ``ansi`` render with the tokens each seat sent
+and received at every step, or collects ``rgb_array`` frames; :func:`watch_run` does it for a run
+folder found rl-zoo style (``<folder>/<algo>/<env>_<exp_id>/``, ``exp_id = 0``: the latest run)
+on the game and kwargs of its ``population.yml`` and a test-time condition, and writes GIF / MP4
+recordings with imageio.
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import Optional, Sequence, TextIO
+
+import numpy as np
+
+from sb3_foraging.analysis.rollouts import start_episodes
+
+__all__ = ["play", "watch_run"]
+
+
+def play(bank, game_name: str, game_kwargs: dict, agents: Sequence[int], n_episodes: int = 1,
+         seed: int = 0, deterministic: bool = False, render: str | None = "ansi",
+         out: Optional[TextIO] = None, episode_offset: int = 0) -> tuple[list, list]:
+    """Play ``n_episodes`` of ``agents = (a, b)`` (a in seat A); return (summaries, rgb frames).
+
+    With ``render="ansi"`` the board and the messages are printed to ``out`` every step; with
+    ``"rgb_array"`` frames are collected instead. Episode ``k`` uses the evaluation initial
+    state keyed ``episode_offset + k``.
+    """
+    from sb3_foraging.games import ACTION_NAMES, OUTCOMES, REF_ACTION_NAMES, make_game
+
+    out = sys.stdout if out is None else out
+    game = make_game(game_name, num_envs=1, seed=seed, **game_kwargs)
+    ids = np.asarray(agents, dtype=np.int64)
+    names = ("A", "B")
+    summaries, frames = [], []
+    for k in range(int(n_episodes)):
+        obs = start_episodes(game, seed, np.array([episode_offset + k]))
+        state = bank.initial_state(2)
+        starts = np.ones(2, dtype=bool)
+        ret, bumps = 0.0, np.zeros(2, dtype=np.int64)
+        if render == "ansi":
+            print(f"=== episode {k + 1}/{n_episodes}: agent {ids[0]} (A) with agent {ids[1]} (B) ===", file=out)
+            print(game.render("ansi", 0), file=out)
+        elif render == "rgb_array":
+            frames.append(game.render("rgb_array", 0))
+        while True:
+            rows = {key: value.reshape((2,) + value.shape[2:]) for key, value in obs.items()}
+            actions, state = bank.act(rows, ids, state, starts, deterministic=deterministic)[:2]
+            starts[:] = False
+            received = rows["message"].reshape(-1)
+            obs, rewards, terminated, info = game.step(np.asarray(actions, dtype=np.int64).reshape(1, 2, 2))
+            ret += float(rewards[0, 0])
+            bumps += np.asarray(info["bumps"][0], dtype=np.int64)
+            if render == "ansi":
+                act_names = REF_ACTION_NAMES if game_name == "ScoreRG" else ACTION_NAMES
+                parts = []
+                for s in range(2):
+                    heard = "-" if received[s] >= game.vocab_size else str(int(received[s]))
+                    parts.append(f"{names[s]}: {act_names[int(actions[s, 0])]:<8} sent {int(actions[s, 1])}  "
+                                 f"received {heard}")
+                print(f"step {int(info['t'][0])}: " + " | ".join(parts), file=out)
+                print(game.render("ansi", 0), file=out)
+            elif render == "rgb_array":
+                frames.append(game.render("rgb_array", 0))
+            if terminated[0]:
+                outcome = OUTCOMES[int(info["outcome"][0])]
+                summaries.append({"episode": k, "success": bool(info["success"][0]), "outcome": outcome,
+                                  "length": int(info["t"][0]), "return": ret, "bumps": bumps.tolist()})
+                if render == "ansi":
+                    print(f"--> {outcome} after {int(info['t'][0])} steps, return {ret:.2f}, bumps {bumps.tolist()}\n",
+                          file=out)
+                break
+    return summaries, frames
+
+
+def watch_run(
+    log_folder: str = "logs",
+    algo: str = "rppo",
+    env_id: str = "ScoreG-v0",
+    exp_id: int = 0,
+    agents: Sequence[int] = (0, 1),
+    n_episodes: int = 1,
+    seed: int = 0,
+    deterministic: bool = False,
+    score_split: Optional[str] = "test",
+    ablation: Optional[str] = None,
+    partner_visible: Optional[bool] = None,
+    env_kwargs: Optional[dict] = None,
+    gif: Optional[str] = None,
+    mp4: Optional[str] = None,
+    fps: float = 2.0,
+    device: str = "cpu",
+    out: Optional[TextIO] = None,
+) -> list:
+    """Play ``n_episodes`` of the pair ``agents`` (agent ``agents[0]`` in seat A) of a run; return the summaries.
+
+    The episodes print to ``out`` (default stdout), or with ``gif`` / ``mp4`` are recorded there
+    (MP4 needs the ``imageio-ffmpeg`` plugin). ``env_kwargs`` overrides the run's game kwargs;
+    ``score_split``, ``ablation`` and ``partner_visible`` set the test-time condition. Raises
+    ``ValueError`` on a bad run, pair or option before anything is played.
+    """
+    from sb3_foraging.analysis.evaluation import condition_kwargs
+    from sb3_foraging.analysis.report import load_population
+    from sb3_foraging.envs.registration import game_name
+    from sb3_foraging.utils.run_folder import find_run_folder
+
+    out = sys.stdout if out is None else out
+    game = game_name(env_id)
+    folder = find_run_folder(log_folder, algo, env_id, exp_id)
+    manifest, _, bank = load_population(folder, device=device)
+    if manifest.env_id != env_id:
+        raise ValueError(f"{folder} holds {manifest.env_id}, not {env_id}")
+    for a in agents:
+        if not 0 <= a < manifest.n_agents:
+            raise ValueError(f"--agents: {a} is not an agent of this population (N={manifest.n_agents})")
+    kwargs = condition_kwargs(game, {**manifest.env_kwargs, **(env_kwargs or {})}, score_split, ablation,
+                              partner_visible)
+    if n_episodes < 1:
+        raise ValueError(f"-n must be >= 1, got {n_episodes}")
+    if mp4:
+        try:
+            import imageio_ffmpeg  # noqa: F401
+        except ImportError:
+            raise ValueError("--mp4 needs the imageio-ffmpeg plugin (pip install imageio-ffmpeg); use --gif") from None
+    record = bool(gif or mp4)
+    print(f"{folder}: agents {agents[0]} (A) and {agents[1]} (B), {game} {kwargs}", file=out)
+    summaries, frames = play(bank, game, kwargs, agents, n_episodes, seed, deterministic,
+                             render="rgb_array" if record else "ansi", out=out)
+    if record:
+        import imageio.v2 as imageio
+
+        if gif:
+            imageio.mimsave(gif, frames, duration=1000.0 / fps, loop=0)
+            print(f"wrote {gif} ({len(frames)} frames)", file=out)
+        if mp4:
+            imageio.mimsave(mp4, frames, fps=fps)
+            print(f"wrote {mp4} ({len(frames)} frames)", file=out)
+    wins = sum(s["success"] for s in summaries)
+    print(f"success {wins}/{len(summaries)}; outcomes: {[s['outcome'] for s in summaries]}", file=out)
+    return summaries
