@@ -147,6 +147,8 @@ class ForagingRPPO(RecurrentPPO):
         super()._setup_model()
         # a zip saved with precision="bf16" and loaded on a CPU without bf16 falls back here
         self.precision = resolve_precision(getattr(self, "precision_requested", "fp32"))
+        # the mixture from the start: a PolicyBank built before the first learn() copies it
+        self._set_message_mix()
         stock = self.rollout_buffer
         if type(stock) is RecurrentDictRolloutBuffer:
             self.rollout_buffer = FastRecurrentDictRolloutBuffer(

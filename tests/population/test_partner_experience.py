@@ -6,6 +6,7 @@ import torch as th
 from sb3_contrib import RecurrentPPO
 
 from sb3_foraging.agents.buffer import experience_buffer
+from sb3_foraging.agents.precision import bf16_supported
 from sb3_foraging.population.experience import PartnerExperienceRecorder, gather_partner_experience
 from sb3_foraging.population.experiment import ExperimentConfig, build_driver, load_entry
 from sb3_foraging.population.vec_env import PartnerVecEnv
@@ -74,15 +75,20 @@ def test_experience_buffer_returns_are_episode_local():
     np.testing.assert_allclose(buf.returns[:, 0], [0.25, 0.5, 1.0, -0.5, -1.0])
 
 
-def _config(**kwargs):
+def _config(precision="fp32", **kwargs):
     entry, where = load_entry("ScoreG-v0")
-    entry.update(TINY)
+    entry.update(TINY, precision=precision)
     return ExperimentConfig(env_id="ScoreG-v0", hyperparams=entry, hyperparams_source=where, population_size=3,
                             seed=5, n_timesteps=3 * 128, device="cpu", verbose=0, **kwargs)
 
 
-def test_partners_record_on_policy_data_that_their_owners_train_on(tmp_path):
-    driver, _ = build_driver(_config())
+@pytest.mark.parametrize("precision, atol", [("fp32", 2e-5), ("bf16", 2e-2)])
+def test_partners_record_on_policy_data_that_their_owners_train_on(tmp_path, precision, atol):
+    """fp32: the snapshots' numbers are the owner's own to float rounding. bf16: the bank's bf16
+    forward differs by bf16 rounding (the update recomputes old log-probs in its own precision)."""
+    if precision == "bf16" and not bf16_supported():
+        pytest.skip("this CPU has no native bf16")
+    driver, _ = build_driver(_config(precision))
     assert len(driver.partner_recorders) == 3
     seen = {}
     for i, model in enumerate(driver.models):
@@ -111,8 +117,8 @@ def test_partners_record_on_policy_data_that_their_owners_train_on(tmp_path):
                     batch.observations, batch.actions, batch.lstm_states, batch.episode_starts)
             model.policy.load_state_dict(saved)
             # the snapshot's log-probabilities and values are the owner's own: on-policy data
-            np.testing.assert_allclose(log_prob.numpy(), batch.old_log_prob.numpy(), atol=2e-5)
-            np.testing.assert_allclose(values.flatten().numpy(), batch.old_values.numpy(), atol=2e-5)
+            np.testing.assert_allclose(log_prob.numpy(), batch.old_log_prob.numpy(), atol=atol)
+            np.testing.assert_allclose(values.flatten().numpy(), batch.old_values.numpy(), atol=atol)
             assert data["episode_starts"][0] == 1 and data["episode_lengths"].sum() == len(data["rewards"])
     rows = driver.models[1].logger.name_to_value.get("train/partner_experience_rows")
     assert rows is not None
