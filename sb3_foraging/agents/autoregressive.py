@@ -1,6 +1,6 @@
 """Autoregressive action-plus-message head: the token first, then the action given the token.
 
-Why (issue "get agents talking"): with the paper's factorised head ``pi(a|h) phi(m|h)`` the action
+Why: with the paper's factorised head ``pi(a|h) phi(m|h)`` the action
 and the token of one step are sampled independently, so a policy cannot express "if I say
 *stay*, I walk" within a step, and PPO's per-head gradients never see the joint change that the
 speaking trap needs. Here ``pi(a, m | h) = phi(m | h) pi(a | h, m)`` with

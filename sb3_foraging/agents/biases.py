@@ -5,7 +5,7 @@ reward only; these two auxiliary losses (Eccles, Bachrach, Lever, Lazaridou, Gra
 for Emergent Communication in Multi-agent Reinforcement Learning", NeurIPS 2019) push the agents
 to *talk* and to *listen* whatever the reward says. They are off by default
 (``positive_signalling_coef = positive_listening_coef = 0``) and exist for the controlled
-experiments of issue 6; a result obtained with them is not a reward-only result.
+plateau experiments (docs/plateau.md); a result obtained with them is not a reward-only result.
 
 - **Positive signalling** (speaker): maximise the entropy of the *batch-average* message policy
   ``H(mean_t pi_M(.|h_t))`` while keeping each state's message entropy near a target:

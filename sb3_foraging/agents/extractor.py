@@ -9,7 +9,7 @@ lookup, and the table stays an ``nn.Embedding`` (analysis reads ``message_embedd
 Position encoder: the paper lists ``Linear(2, 4)`` without an activation and the authors' code
 uses a bare ``nn.Linear``; the default follows them (``position_activation=None``).
 
-``encoder="none"`` is the no-encoder control of issue 6: the LSTM reads the concatenation of the
+``encoder="none"`` is a no-encoder control (docs/plateau.md): the LSTM reads the concatenation of the
 flattened grid, the position and the one-hot message directly.
 """
 

@@ -19,8 +19,8 @@ Design (see docs/architecture.md, "Agents"):
 The default for ``value_grad_to_lstm`` is ``True`` because it is what the paper and its code
 train (the representation is shaped by the value loss too; with the detach the LSTM of a
 freshly initialised agent learns only from the small-advantage policy gradient, and the critic
-is a linear probe on it), and because issue 6 lists it among the authors' plateau-breaking
-settings; ``False`` stays available for the controlled experiment.
+is a linear probe on it), and because the authors' code trains this way (docs/plateau.md);
+``False`` stays available for the controlled experiment.
 """
 
 from __future__ import annotations
