@@ -19,9 +19,9 @@ What differs from ``RecurrentPPO`` (nothing of ``train`` is copied):
 * ``num_threads`` (default ``None``: leave torch's setting; scripts choose it, see below);
 * ``partner_experience`` (default False): each ``train()`` also uses the complete episodes this
   agent's frozen snapshots played as other learners' partners since its last update (on-policy:
-  same weights), fetched through ``partner_experience_source`` (the population driver sets it;
-  see :mod:`sb3_foraging.population.experience`). Their minibatches follow the rollout's own in
-  each epoch of the stock ``train()``.
+  same weights), handed down by the population driver before each update through
+  ``set_partner_experience`` (:class:`sb3_foraging.population.experience.PartnerExperienceCallback`).
+  Their minibatches follow the rollout's own in each epoch.
 
 Saved zips are ordinary ``RecurrentPPO`` zips: ``RecurrentPPO.load(path)`` works (the policy class
 is pickled by reference to ``sb3_foraging.agents.policy``).
@@ -139,8 +139,8 @@ class ForagingRPPO(RecurrentPPO):
         self.partner_experience = bool(partner_experience)
         #: partner-experience rows trained on so far (own rollout rows are num_timesteps)
         self.partner_experience_rows = 0
-        #: ``f(version) -> rows or None``: this agent's partner episodes played with weights ``version``
-        self.partner_experience_source: Callable[[int], dict | None] | None = None
+        #: partner episodes handed down for the next update (``set_partner_experience``)
+        self._partner_experience_data: dict | None = None
         super().__init__(policy, env, ent_coef=ent_coef, **kwargs)
 
     def _setup_model(self) -> None:
@@ -197,14 +197,21 @@ class ForagingRPPO(RecurrentPPO):
                 setattr(self.policy, name, float(value(self._current_progress_remaining) if callable(value) else value))
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "partner_experience_source"]
+        return [*super()._excluded_save_params(), "_partner_experience_data"]
+
+    def set_partner_experience(self, data: dict | None) -> None:
+        """Partner episodes for the next update (the population driver hands them down before each one).
+
+        :param data: rows as :func:`sb3_foraging.population.experience.gather_partner_experience`
+            returns them, played with exactly this agent's current weights; ``None``: none.
+        """
+        self._partner_experience_data = data
 
     def _partner_experience_buffer(self) -> FastRecurrentDictRolloutBuffer | None:
-        """This agent's partner episodes played with its current weights, as a filled buffer (or None)."""
-        source = getattr(self, "partner_experience_source", None)
-        if not getattr(self, "partner_experience", False) or source is None:
+        """The partner episodes handed down for this update, as a filled buffer (or None); consumed."""
+        data, self._partner_experience_data = getattr(self, "_partner_experience_data", None), None
+        if not getattr(self, "partner_experience", False):
             return None
-        data = source(int(self._n_updates))
         if data is None or len(data["rewards"]) < 2:  # a 1-row minibatch has no advantage std
             return None
         lstm = self.policy.lstm_actor

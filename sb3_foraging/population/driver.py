@@ -26,7 +26,6 @@ Ctrl-C (``KeyboardInterrupt``) saves the population to ``save_path`` before re-r
 
 from __future__ import annotations
 
-import functools
 import os
 import sys
 import time
@@ -37,7 +36,7 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 from stable_baselines3.common.logger import CSVOutputFormat, HumanOutputFormat, Logger, TensorBoardOutputFormat
 
 from sb3_foraging.population.callbacks import PopulationSamplingCallback, RolloutTimingCallback
-from sb3_foraging.population.experience import discard_partner_experience, gather_partner_experience
+from sb3_foraging.population.experience import PartnerExperienceCallback, discard_partner_experience
 from sb3_foraging.population.sampling import PartnerSampler
 from sb3_foraging.population.turn_callbacks import TurnCallback, emit
 from sb3_foraging.utils.io import atomic_save_model
@@ -171,7 +170,8 @@ class TurnDriver:
         if any(getattr(m, "partner_experience", False) for m in self.models):
             self.partner_recorders = [vec.record_partner_experience() for vec in self.vec_envs]
             for i, model in enumerate(self.models):
-                model.partner_experience_source = functools.partial(self._partner_experience, i)
+                if getattr(model, "partner_experience", False):  # handed down before each update
+                    self._agent_callbacks[i].callbacks.append(PartnerExperienceCallback(self.partner_recorders, i))
         self.turn = int(manifest.turns) if manifest is not None else 0
         self.learn_time = np.zeros(n)
         self._wall_time_before = float(manifest.wall_time_s) if manifest is not None else 0.0
@@ -228,10 +228,6 @@ class TurnDriver:
         }
 
     # ------------------------------------------------------------------ training
-    def _partner_experience(self, agent: int, version: int) -> Optional[dict]:
-        """Agent ``agent``'s partner-seat episodes played with weights ``version`` (popped)."""
-        return gather_partner_experience(self.partner_recorders, agent, version)
-
     def _set_progress_budget(self, total: int) -> None:
         for model in self.models:
             if hasattr(model, "progress_total_timesteps"):

@@ -22,8 +22,9 @@ from collections.abc import Mapping, Sequence
 from typing import Any, Optional
 
 import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
 
-__all__ = ["PartnerExperienceRecorder", "gather_partner_experience", "discard_partner_experience", "EXPERIENCE_FIELDS"]
+__all__ = ["PartnerExperienceRecorder", "PartnerExperienceCallback", "gather_partner_experience", "discard_partner_experience", "EXPERIENCE_FIELDS"]
 
 #: Per-row arrays of a gathered batch (observations are under ``"obs"``, a dict).
 EXPERIENCE_FIELDS = ("actions", "log_probs", "values", "rewards", "episode_starts", "hidden", "cell")
@@ -168,3 +169,25 @@ def discard_partner_experience(recorders: Sequence[PartnerExperienceRecorder], p
     """Drop every finished episode of ``partner_id`` from every recorder (an owner that does not train on them)."""
     for rec in recorders:
         rec.discard(int(partner_id))
+
+
+class PartnerExperienceCallback(BaseCallback):
+    """Hands an owner its partner episodes just before its update (data flows down from the driver).
+
+    ``_on_rollout_end`` runs right before ``train()``: the episodes the owner's snapshots played
+    with exactly its current weights (version ``_n_updates``) are popped from the recorders and
+    given to ``model.set_partner_experience``.
+    """
+
+    def __init__(self, recorders: Sequence[PartnerExperienceRecorder], agent_id: int) -> None:
+        super().__init__()
+        self.recorders = recorders
+        self.agent_id = int(agent_id)
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_rollout_end(self) -> None:
+        self.model.set_partner_experience(
+            gather_partner_experience(self.recorders, self.agent_id, int(self.model._n_updates))
+        )

@@ -92,16 +92,17 @@ def test_partners_record_on_policy_data_that_their_owners_train_on(tmp_path, pre
     assert len(driver.partner_recorders) == 3
     seen = {}
     for i, model in enumerate(driver.models):
-        source = model.partner_experience_source
+        handed = model.set_partner_experience
 
-        def spy(version, _i=i, _source=source, _model=model):
-            data = _source(version)
+        def spy(data, _i=i, _handed=handed, _model=model):
             if data is not None:
                 seen.setdefault(_i, []).append((data, {k: v.clone() for k, v in _model.policy.state_dict().items()}))
-            return data
+            return _handed(data)
 
-        model.partner_experience_source = spy
+        model.set_partner_experience = spy
     driver.learn(max_turns=2)
+    for model in driver.models:
+        del model.set_partner_experience  # the spies are not part of the model (nor of its zip)
     # agent 0 is nobody's partner before its first update; 1 and 2 were partners in agent 0's turn
     assert set(seen) == {0, 1, 2}
     for i, records in seen.items():
@@ -126,7 +127,7 @@ def test_partners_record_on_policy_data_that_their_owners_train_on(tmp_path, pre
     path = tmp_path / "agent.zip"
     driver.models[1].save(path)
     loaded = RecurrentPPO.load(path)
-    assert loaded.partner_experience is True and getattr(loaded, "partner_experience_source", None) is None
+    assert loaded.partner_experience is True and getattr(loaded, "_partner_experience_data", None) is None
 
 
 def test_more_minibatches_with_partner_experience():
