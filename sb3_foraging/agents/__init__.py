@@ -1,11 +1,11 @@
 """Agents: the paper's features extractor and LSTM policy, the fast RecurrentPPO, the policy bank.
 
 Public names: :class:`ForagingExtractor`, :class:`ForagingLstmPolicy`,
-:class:`FastRecurrentDictRolloutBuffer`, :class:`ForagingRPPO`, :func:`load_agent`,
+:class:`FastRecurrentDictRolloutBuffer`, :class:`ForagingRPPO`, :func:`check_agent_spaces`,
 :class:`PolicyBank`.
 """
 
-from sb3_foraging.agents.algorithm import ForagingRPPO, load_agent
+from sb3_foraging.agents.algorithm import ForagingRPPO, check_agent_spaces
 from sb3_foraging.agents.bank import PolicyBank
 from sb3_foraging.agents.buffer import FastRecurrentDictRolloutBuffer
 from sb3_foraging.agents.extractor import ForagingExtractor
@@ -17,5 +17,5 @@ __all__ = [
     "ForagingLstmPolicy",
     "ForagingRPPO",
     "PolicyBank",
-    "load_agent",
+    "check_agent_spaces",
 ]

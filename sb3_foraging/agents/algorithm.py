@@ -398,20 +398,3 @@ def check_agent_spaces(path: str | Path, observation_space: Any, action_space: A
             f"cannot load {path} for this env: {reason}; agent observation_space={saved_obs}, "
             f"action_space={saved_act}; env observation_space={observation_space}, action_space={action_space}"
         )
-
-
-def load_agent(
-    path: str | Path,
-    env: Any = None,
-    cls: type[RecurrentPPO] = ForagingRPPO,
-    device: th.device | str = "auto",
-    **kwargs: Any,
-) -> RecurrentPPO:
-    """Load an agent zip, checking first that its spaces match ``env`` (if given).
-
-    A mismatch raises ``ValueError`` naming both vocabulary sizes (the usual cause: an agent
-    trained with ``vocab_size=4`` evaluated on a ``vocab_size=8`` game) and both spaces.
-    """
-    if env is not None:
-        check_agent_spaces(path, env.observation_space, env.action_space)
-    return cls.load(path, env=env, device=device, **kwargs)

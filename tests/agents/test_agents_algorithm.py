@@ -10,7 +10,7 @@ from stable_baselines3.common.env_util import make_vec_env
 from stable_baselines3.common.evaluation import evaluate_policy
 
 import sb3_foraging  # noqa: F401  (registers ids, makes the policy importable)
-from sb3_foraging.agents import ForagingLstmPolicy, ForagingRPPO, load_agent
+from sb3_foraging.agents import ForagingLstmPolicy, ForagingRPPO, check_agent_spaces
 
 
 def small_model(env=None, **kwargs):
@@ -47,17 +47,19 @@ def test_zip_loads_with_plain_recurrent_ppo(tmp_path):
     assert "train/entropy_loss" in loaded.logger.name_to_value
 
 
-def test_load_agent_vocab_mismatch(tmp_path):
+def test_zip_from_another_vocabulary_fails_clearly(tmp_path):
     path = tmp_path / "agent.zip"
     small_model().save(path)
+    other = CueEnv(vocab=8)
     with pytest.raises(ValueError, match=r"agent vocab_size=4, env vocab_size=8"):
-        load_agent(path, env=CueEnv(vocab=8))
+        check_agent_spaces(path, other.observation_space, other.action_space)
+    wide = CueEnv(view=5)
     with pytest.raises(ValueError, match="space mismatch"):
-        load_agent(path, env=CueEnv(view=5))
-    agent = load_agent(path, env=make_vec_env(CueEnv, n_envs=3))
-    assert isinstance(agent, ForagingRPPO) and agent.n_envs == 3
-    assert agent.rollout_buffer.compact
-    assert isinstance(load_agent(path, cls=RecurrentPPO), RecurrentPPO)
+        check_agent_spaces(path, wide.observation_space, wide.action_space)
+    env = make_vec_env(CueEnv, n_envs=3)
+    check_agent_spaces(path, env.observation_space, env.action_space)  # matching spaces: no error
+    agent = ForagingRPPO.load(path, env=env)
+    assert agent.n_envs == 3 and agent.rollout_buffer.compact
 
 
 def test_ent_coef_must_be_one():
