@@ -158,7 +158,7 @@ def curve_path(out_dir: str, name: str, seed: int) -> str:
 def run_setting(name: str, seed: int, budget: int, eval_every: int, eval_episodes: int, stop_at: Optional[float],
                 out_dir: str = RESULTS, device: str = "cpu", verbose: int = 1) -> list[dict]:
     """Train one setting / seed, writing its curve CSV after every evaluation; returns the rows."""
-    from sb3_foraging.population.callbacks import PopulationEvalCallback, TurnCallback
+    from sb3_foraging.population.turn_callbacks import PopulationEvalCallback, TurnCallback
     from sb3_foraging.population.curriculum import MaxStepsCurriculumCallback
     from sb3_foraging.population.diagnostics import PopulationDiagnosticsCallback
     from sb3_foraging.population.experiment import build_driver

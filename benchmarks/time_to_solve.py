@@ -49,7 +49,7 @@ def main(argv=None) -> list:
     import torch
 
     torch.set_num_threads(args.threads)
-    from sb3_foraging.population.callbacks import PopulationEvalCallback, TurnCallback
+    from sb3_foraging.population.turn_callbacks import PopulationEvalCallback, TurnCallback
     from sb3_foraging.population.experiment import ExperimentConfig, build_driver, load_entry
     from sb3_foraging.utils.hyperparams import parse_key_values
 

@@ -14,9 +14,6 @@ from typing import TYPE_CHECKING, Optional
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
-# benchmarks/ import the turn callbacks from this module
-from sb3_foraging.population.turn_callbacks import TurnCallback, PopulationEvalCallback  # noqa: F401
-
 if TYPE_CHECKING:  # pragma: no cover
     from sb3_foraging.population.sampling import PartnerSampler
 
