@@ -1,11 +1,22 @@
-"""``ForagingRPPO``: sb3-contrib ``RecurrentPPO`` with the fast buffer and population progress.
+"""``ForagingRPPO``: sb3-contrib ``RecurrentPPO`` with its own update, the fast buffer and population progress.
 
-What differs from ``RecurrentPPO`` (nothing of ``train`` is copied):
+What differs from ``RecurrentPPO`` (no SB3 code is copied):
+
+* ``train`` is written here (non-Foraging policies keep the stock one): per minibatch
+  ``policy.evaluate_heads`` gives values, per-head log-probs and raw entropies; the clipped
+  surrogate uses the joint ratio ``r_a * r_m`` (SB3's) or, with ``clip_per_head=True``, the
+  paper's ``J_a + J_m`` with each head's ratio clipped on its own (per-head old log-probs from a
+  no-grad pass before the first weight change); clipped value loss, weighted entropies, and the
+  opt-in biases as an explicit term. With joint clipping and fp32 it equals the stock update (tested);
+* ``precision="bf16"``: bf16 autocast around the update's forward passes (:mod:`.precision`);
+* ``message_explore`` / ``message_explore_steps``: the message head mixed with the uniform
+  distribution, annealed over the agent's first env steps (``ForagingLstmPolicy.actor_logits``);
 
 * ``_setup_model`` swaps the stock Dict buffer for :class:`FastRecurrentDictRolloutBuffer`
   (sb3-contrib's ``RecurrentPPO`` takes no ``rollout_buffer_class``);
-* ``ent_coef`` is fixed to 1.0: :class:`ForagingLstmPolicy` returns the weighted entropy
-  ``action_ent_coef * H_a + message_ent_coef * H_m``; optional ``action_ent_coef`` /
+* ``ent_coef`` is fixed to 1.0 (the policy's ``evaluate_actions`` returns the weighted entropy
+  ``action_ent_coef * H_a + message_ent_coef * H_m``, so a plain ``RecurrentPPO`` loading a zip
+  still trains the paper's loss); optional ``action_ent_coef`` /
   ``message_ent_coef`` arguments (floats or schedules of the progress remaining) drive the
   policy's coefficients before each ``train()``, which also logs the raw per-head entropies;
 * ``progress_total_timesteps``: when set, the learning-rate / clip schedules follow
@@ -51,7 +62,7 @@ from sb3_foraging.agents.buffer import (
     experience_buffer,
 )
 from sb3_foraging.agents.policy import ForagingLstmPolicy
-from sb3_foraging.agents.precision import PRECISIONS, autocast, resolve_precision
+from sb3_foraging.agents.precision import autocast, resolve_precision
 
 Coef = float | Callable[[float], float] | None
 

@@ -152,8 +152,8 @@ class ForagingLstmPolicy(RecurrentActorCriticPolicy):
             self.token_to_action = nn.Embedding(vocab, n_actions)
             nn.init.zeros_(self.token_to_action.weight)  # at init: exactly the factorised paper head
         #: opt-in centralised critic: the value head also reads the game's ``critic_scores`` (both
-        #: seats' scores, a training-time privileged input the actor never sees; not reward-only
-        #: in spirit: CTDE, as MAPPO-style critics)
+        #: seats' scores, a training-time privileged input the actor never sees: centralised
+        #: training, decentralised execution, as MAPPO-style critics; still reward-only)
         self.central_critic = isinstance(observation_space, spaces.Dict) and "critic_scores" in observation_space.spaces
         if self.central_critic:
             self.critic_net = nn.Sequential(nn.Linear(2, 16), nn.ReLU())

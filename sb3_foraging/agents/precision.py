@@ -1,7 +1,8 @@
 """``precision="bf16"``: bfloat16 autocast for the forward passes, everything else float32.
 
-Why: this CPU's AMX units run bf16 matrix products about twice as fast as fp32 on one core
-(``benchmarks/bench_train.py --precision``). Under :func:`autocast` the linear layers and the
+Why: this CPU's AMX units run bf16 matrix products faster than fp32 (measured with
+``benchmarks/bench_train.py --precision``: ``train()`` 1.41x faster on one core, 1.11-1.14x
+env steps/s overall; README speed table). Under :func:`autocast` the linear layers and the
 LSTM compute in bf16; master weights, Adam state, advantages, returns, log-probability
 differences, ratios and losses stay float32, and the policy casts its head logits and values to
 float32 before the softmax (``ForagingLstmPolicy._get_action_dist_from_latent``). Saved zips are
@@ -23,15 +24,11 @@ PRECISIONS = ("fp32", "bf16")
 
 @functools.cache
 def bf16_supported() -> bool:
-    """True when this CPU runs bf16 matrix products natively (AVX512-BF16 or AMX, per oneDNN)."""
-    mkldnn = getattr(th.backends, "mkldnn", None)
-    check = getattr(getattr(th.ops, "mkldnn", None), "_is_mkldnn_bf16_supported", None)
-    if check is not None:
-        try:
-            return bool(check())
-        except RuntimeError:  # pragma: no cover - build without oneDNN
-            return False
-    return bool(mkldnn is not None and mkldnn.is_available())  # pragma: no cover - older torch
+    """True when this CPU runs bf16 matrix products natively (AVX512-BF16 or AMX, as oneDNN reports)."""
+    try:
+        return bool(th.ops.mkldnn._is_mkldnn_bf16_supported())
+    except (AttributeError, RuntimeError):  # pragma: no cover - a torch build without oneDNN
+        return False
 
 
 def resolve_precision(precision: str) -> str:

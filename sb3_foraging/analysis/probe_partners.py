@@ -131,7 +131,6 @@ class ProbePartner(_SeatView):
         if int(vocab_size) < 2:
             raise ValueError(f"vocab_size must be >= 2 for the probes' two meanings, got {vocab_size}")
         self.vocab_size = int(vocab_size)
-        self.versions = np.zeros(1, dtype=np.int64)
 
     def initial_state(self, n: int) -> np.ndarray:
         return np.zeros((int(n), self.state_width), dtype=np.int64)
@@ -187,7 +186,7 @@ class FollowerPartner(ProbePartner):
 class _ScriptedLearner(_SeatView):
     """A hand-written learner seat: ``predict``-like ``act(obs, first_step)`` on the bound env."""
 
-    def act(self, obs: dict, received: np.ndarray) -> np.ndarray:  # pragma: no cover - abstract
+    def act(self, obs: dict, starts: np.ndarray) -> np.ndarray:  # pragma: no cover - abstract
         raise NotImplementedError
 
 

@@ -16,6 +16,7 @@ set's median) and high-score first tokens.
 from __future__ import annotations
 
 import csv
+import io
 import os
 import time
 from dataclasses import dataclass, field
@@ -51,7 +52,7 @@ class ProbeCurveCallback(BaseCallback):
         self.log_every = int(log_every)
         self.median_score = float(median_score)
         self.rows: list[dict] = []
-        self._episodes: list[tuple[int, int, bool]] = []
+        self._episodes: list[np.ndarray] = []  # per step: (done envs, 3) rows of token, score, success
         self._last_log = 0
         self._start = time.perf_counter()
 
@@ -75,9 +76,10 @@ class ProbeCurveCallback(BaseCallback):
         infos = self.locals["infos"]
         self._token[self._fresh] = actions[self._fresh, 1]
         self._fresh[:] = False
-        for b in np.flatnonzero(dones):
-            self._episodes.append((int(self._token[b]), int(self._score[b]), bool(infos[b].get("success", False))))
         if dones.any():
+            done = np.flatnonzero(dones)
+            success = np.array([infos[b].get("success", False) for b in done], dtype=np.int64)
+            self._episodes.append(np.stack([self._token[done], self._score[done], success], axis=1))
             self._score[dones] = self._learner_scores()[dones]
             self._fresh[dones] = True
         if self.num_timesteps - self._last_log >= self.log_every:
@@ -90,7 +92,7 @@ class ProbeCurveCallback(BaseCallback):
 
     def _log_row(self) -> None:
         vocab = int(self.training_env.game.vocab_size)
-        episodes = np.asarray(self._episodes, dtype=np.int64).reshape(-1, 3)
+        episodes = np.concatenate(self._episodes).astype(np.int64) if self._episodes else np.zeros((0, 3), np.int64)
         self._episodes, self._last_log = [], self.num_timesteps
         tokens, scores, success = episodes[:, 0], episodes[:, 1], episodes[:, 2].astype(bool)
         stay = tokens >= vocab // 2
@@ -165,8 +167,6 @@ def run_probe(probe: str, hyperparams: Mapping[str, Any], seed: int = 0, steps: 
 
 def write_curve(path: str, rows: list[dict], vocab_size: int) -> None:
     """The curve as CSV, written atomically."""
-    import io
-
     buffer = io.StringIO()
     writer = csv.DictWriter(buffer, fieldnames=curve_columns(vocab_size))
     writer.writeheader()
