@@ -10,7 +10,8 @@ from its own score; ceiling ~0.75, a constant speaker 0.5). See
 ``sb3_foraging/analysis/probe_partners.py``. Hyperparameters: the YAML entry (default the
 paper's values) with ``-params`` overrides, as in ``scripts/train.py``; schedules (``lin_``)
 run over the probe's ``--steps``. Writes ``<out>/<probe>_<tag>_seed<seed>.csv`` and prints a
-one-line summary (SR at 1e6 / 3e6 env steps, final MI and stay shares, wall time).
+one-line summary (training SR at 1e6 / 3e6 env steps, final MI and stay shares, the argmax SR
+on held-out test scores every ``--eval-every`` env steps, wall time).
 """
 
 from __future__ import annotations
@@ -37,6 +38,10 @@ def main(argv=None) -> dict:
     parser.add_argument("--tag", default=None, help="name of the setting in the file name (default: from -params)")
     parser.add_argument("--threads", type=int, default=1, help="torch.set_num_threads (default 1)")
     parser.add_argument("--log-every", type=int, default=20_480)
+    parser.add_argument("--eval-every", type=int, default=204_800,
+                        help="env steps between argmax evaluations on held-out test scores (0: never)")
+    parser.add_argument("--eval-episodes", type=int, default=2048)
+    parser.add_argument("--save", default=None, help="also save the trained learner as an SB3 zip here")
     parser.add_argument("--out", default=os.path.join(HERE, "results", "probes"))
     parser.add_argument("--verbose", type=int, default=1)
     args = parser.parse_args(argv)
@@ -65,7 +70,10 @@ def main(argv=None) -> dict:
     start = time.perf_counter()
     result = run_probe(args.probe, entry, seed=args.seed, steps=int(args.steps), log_every=args.log_every,
                        csv_path=csv_path, env_kwargs=parse_key_values(args.env_kwargs, "--env-kwargs"),
-                       where=where, verbose=args.verbose - 1)
+                       where=where, verbose=args.verbose - 1, eval_every=args.eval_every,
+                       eval_episodes=args.eval_episodes)
+    if args.save:
+        result.model.save(args.save)
     summary = {"probe": args.probe, "tag": tag, "seed": args.seed, **result.summary,
                "wall_s": round(time.perf_counter() - start, 1), "csv": os.path.relpath(csv_path)}
     print(json.dumps(summary), flush=True)

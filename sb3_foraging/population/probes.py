@@ -10,7 +10,10 @@ steps, over the episodes finished since the last row, the training success rate,
 information (bits) between the learner's first token and its score bin (10 bins of 25,
 :func:`~sb3_foraging.analysis.decoding.score_bins`), the share of each first token, and the
 share of the follower's "stay" class (tokens ``>= vocab / 2``) among low-score (below the score
-set's median) and high-score first tokens.
+set's median) and high-score first tokens. Those are *training* numbers: sampled tokens and
+actions (with any token exploration mixed in) on training scores. Every ``eval_every`` env steps
+(and at the end) :func:`evaluate_probe` also plays the learner's argmax policy on held-out test
+scores, as the population's Cross-SR does (columns ``det_*``; empty between evaluations).
 """
 
 from __future__ import annotations
@@ -33,23 +36,99 @@ from sb3_foraging.population.vec_env import PartnerVecEnv
 from sb3_foraging.utils.hyperparams import resolve_hyperparams
 from sb3_foraging.utils.io import atomic_write_text
 
-__all__ = ["ProbeCurveCallback", "ProbeResult", "make_probe", "run_probe", "curve_columns"]
+__all__ = ["ProbeCurveCallback", "ProbeResult", "make_probe", "run_probe", "curve_columns", "evaluate_probe", "probe_env"]
+
+#: the deterministic evaluation's columns (see :func:`evaluate_probe`)
+EVAL_COLUMNS = ("det_sr", "det_mi_first_token_score_bin", "det_stay_share_low_score", "det_stay_share_high_score")
 
 
 def curve_columns(vocab_size: int) -> list[str]:
     """Column names of a probe curve CSV."""
     return (["env_steps", "wall_s", "episodes", "sr", "mi_first_token_score_bin"]
             + [f"first_token_{k}" for k in range(vocab_size)]
-            + ["stay_share_low_score", "stay_share_high_score"])
+            + ["stay_share_low_score", "stay_share_high_score"] + list(EVAL_COLUMNS))
+
+
+def first_token_stats(tokens: np.ndarray, scores: np.ndarray, success: np.ndarray, vocab_size: int,
+                      median_score: float) -> dict:
+    """SR, MI(first token; score bin) and the "stay" share (tokens ``>= vocab / 2``) per score half."""
+    tokens, scores = np.asarray(tokens, np.int64), np.asarray(scores)
+    success = np.asarray(success, dtype=bool)
+    stay, low = tokens >= vocab_size // 2, scores < median_score
+    return {
+        "sr": float(success.mean()) if len(tokens) else float("nan"),
+        "mi_first_token_score_bin": mutual_information(tokens, score_bins(scores)) if len(tokens) > 1 else float("nan"),
+        "stay_share_low_score": float(stay[low].mean()) if low.any() else float("nan"),
+        "stay_share_high_score": float(stay[~low].mean()) if (~low).any() else float("nan"),
+    }
+
+
+def _learner_scores(vec: PartnerVecEnv) -> np.ndarray:
+    game = vec.game
+    rows = np.arange(game.num_envs)
+    return game.scores[rows, game.seen[rows, vec.seats]]
+
+
+def probe_env(probe: str, num_envs: int, seed: int | None, **game_kwargs: Any) -> PartnerVecEnv:
+    """A ScoreG PartnerVecEnv whose every copy plays against the scripted ``probe`` partner."""
+    if probe not in PROBES:
+        raise ValueError(f"unknown probe {probe!r}; valid probes: {sorted(PROBES)}")
+    vec = PartnerVecEnv("ScoreG", num_envs=int(num_envs), seed=seed, **game_kwargs)
+    vec.set_bank(PROBES[probe](vocab_size=int(vec.game.vocab_size)).bind(vec))
+    vec.assign_partners(np.arange(vec.num_envs), np.zeros(vec.num_envs, dtype=np.int64))
+    return vec
+
+
+def evaluate_probe(model: Any, probe: str, n_episodes: int = 2048, seed: int = 0, score_split: str = "test",
+                   deterministic: bool = True, num_envs: int = 256,
+                   env_kwargs: Mapping[str, Any] | None = None, vec: PartnerVecEnv | None = None) -> dict:
+    """The learner's (argmax) policy against the scripted ``probe`` partner on ``n_episodes`` episodes.
+
+    Why: the curve's training SR samples tokens and actions, so a learner whose threshold is right
+    but soft scores below what it has learnt; the population's Cross-SR is measured with argmax
+    policies on held-out test scores, and this is the same measurement for one learner. Returns
+    the keys of :data:`EVAL_COLUMNS` (the follower's stay shares per score half of ``score_split``).
+    ``model`` needs only SB3's ``predict(obs, state, episode_start, deterministic)``; ``vec`` (a
+    :func:`probe_env`) replaces the env built from ``probe``, ``num_envs``, ``seed`` and the kwargs.
+    """
+    if vec is None:
+        vec = probe_env(probe, num_envs, seed, **{**dict(env_kwargs or {}), "score_split": score_split})
+    obs, starts, state = vec.reset(), np.ones(vec.num_envs, dtype=bool), None
+    score, token = _learner_scores(vec).copy(), np.zeros(vec.num_envs, dtype=np.int64)
+    episodes: list[np.ndarray] = []
+    done_count = 0
+    while done_count < n_episodes:
+        actions, state = model.predict(obs, state=state, episode_start=starts, deterministic=deterministic)
+        actions = np.asarray(actions).reshape(vec.num_envs, -1)
+        token[starts] = actions[starts, 1]
+        obs, _, dones, infos = vec.step(actions)
+        if dones.any():
+            done = np.flatnonzero(dones)
+            success = np.array([infos[b].get("success", False) for b in done], dtype=np.int64)
+            episodes.append(np.stack([token[done], score[done], success], axis=1))
+            done_count += len(done)
+            score[dones] = _learner_scores(vec)[dones]
+        starts = np.asarray(dones, dtype=bool)
+    played = np.concatenate(episodes)[:n_episodes]
+    median = float(np.median(score_set(vec.game.score_split)))
+    stats = first_token_stats(played[:, 0], played[:, 1], played[:, 2], int(vec.game.vocab_size), median)
+    return {f"det_{k}": v for k, v in stats.items()}
 
 
 class ProbeCurveCallback(BaseCallback):
     """Per-episode first token, score and success of the learner seat; one curve row per ``log_every`` steps."""
 
-    def __init__(self, log_every: int, median_score: float, csv_path: str | None = None, verbose: int = 0) -> None:
+    def __init__(self, log_every: int, median_score: float, csv_path: str | None = None, verbose: int = 0,
+                 probe: str | None = None, eval_every: int = 0, eval_episodes: int = 2048, eval_seed: int = 0,
+                 env_kwargs: Mapping[str, Any] | None = None) -> None:
         super().__init__(verbose)
+        if eval_every and probe is None:
+            raise ValueError("eval_every > 0 needs the probe's name (probe=...) to build the evaluation partner")
         self.csv_path = csv_path
         self.log_every = int(log_every)
+        self.probe, self.eval_every, self.eval_episodes = probe, int(eval_every), int(eval_episodes)
+        self.eval_seed, self.env_kwargs = int(eval_seed), dict(env_kwargs or {})
+        self._last_eval = 0
         self.median_score = float(median_score)
         self.rows: list[dict] = []
         self._episodes: list[np.ndarray] = []  # per step: (done envs, 3) rows of token, score, success
@@ -57,10 +136,7 @@ class ProbeCurveCallback(BaseCallback):
         self._start = time.perf_counter()
 
     def _learner_scores(self) -> np.ndarray:
-        vec = self.training_env
-        game = vec.game
-        rows = np.arange(game.num_envs)
-        return game.scores[rows, game.seen[rows, vec.seats]]
+        return _learner_scores(self.training_env)
 
     def _on_training_start(self) -> None:
         n = self.training_env.num_envs
@@ -68,7 +144,7 @@ class ProbeCurveCallback(BaseCallback):
         self._token = np.zeros(n, dtype=np.int64)
         self._score = self._learner_scores().copy()
         self._start = time.perf_counter()
-        self._last_log = self.num_timesteps
+        self._last_log = self._last_eval = self.num_timesteps
 
     def _on_step(self) -> bool:
         actions = np.asarray(self.locals["actions"]).reshape(self.training_env.num_envs, -1)
@@ -88,31 +164,42 @@ class ProbeCurveCallback(BaseCallback):
 
     def _on_training_end(self) -> None:
         if self._episodes:
-            self._log_row()
+            self._log_row(final=True)
+        elif self.eval_every and self.rows and np.isnan(self.rows[-1]["det_sr"]):
+            self.rows[-1].update(self._evaluate())
+            if self.csv_path:
+                write_curve(self.csv_path, self.rows, int(self.training_env.game.vocab_size))
 
-    def _log_row(self) -> None:
+    def _evaluate(self) -> dict:
+        self._last_eval = self.num_timesteps
+        return evaluate_probe(self.model, self.probe, n_episodes=self.eval_episodes, seed=self.eval_seed,
+                              env_kwargs=self.env_kwargs)
+
+    def _log_row(self, final: bool = False) -> None:
         vocab = int(self.training_env.game.vocab_size)
         episodes = np.concatenate(self._episodes).astype(np.int64) if self._episodes else np.zeros((0, 3), np.int64)
         self._episodes, self._last_log = [], self.num_timesteps
-        tokens, scores, success = episodes[:, 0], episodes[:, 1], episodes[:, 2].astype(bool)
-        stay = tokens >= vocab // 2
-        low = scores < self.median_score
+        tokens, scores, success = episodes[:, 0], episodes[:, 1], episodes[:, 2]
+        stats = first_token_stats(tokens, scores, success, vocab, self.median_score)
         row = {
             "env_steps": int(self.num_timesteps),
             "wall_s": round(time.perf_counter() - self._start, 2),
             "episodes": int(len(tokens)),
-            "sr": float(success.mean()) if len(tokens) else float("nan"),
-            "mi_first_token_score_bin": mutual_information(tokens, score_bins(scores)) if len(tokens) > 1 else float("nan"),
+            "sr": stats["sr"], "mi_first_token_score_bin": stats["mi_first_token_score_bin"],
             **{f"first_token_{k}": float(np.mean(tokens == k)) if len(tokens) else float("nan") for k in range(vocab)},
-            "stay_share_low_score": float(stay[low].mean()) if low.any() else float("nan"),
-            "stay_share_high_score": float(stay[~low].mean()) if (~low).any() else float("nan"),
+            "stay_share_low_score": stats["stay_share_low_score"],
+            "stay_share_high_score": stats["stay_share_high_score"],
+            **{k: float("nan") for k in EVAL_COLUMNS},
         }
+        if self.eval_every and (final or self.num_timesteps - self._last_eval >= self.eval_every):
+            row.update(self._evaluate())
         self.rows.append(row)
         if self.csv_path:  # the curve so far, so an interrupted probe keeps what it measured
             write_curve(self.csv_path, self.rows, vocab)
         if self.verbose:
+            det = "" if np.isnan(row["det_sr"]) else f"  argmax test SR {row['det_sr']:.3f}"
             print(f"{row['env_steps']:>9d} steps  SR {row['sr']:.3f}  MI {row['mi_first_token_score_bin']:.3f} bits  "
-                  f"stay low/high {row['stay_share_low_score']:.2f}/{row['stay_share_high_score']:.2f}", flush=True)
+                  f"stay low/high {row['stay_share_low_score']:.2f}/{row['stay_share_high_score']:.2f}{det}", flush=True)
 
 
 @dataclass
@@ -139,11 +226,7 @@ def make_probe(probe: str, hyperparams: Mapping[str, Any], seed: int, steps: int
     kwargs = dict(resolved.algo_kwargs)
     if kwargs.pop("partner_experience", False):
         raise ValueError("partner_experience needs a population; a probe's partner is scripted (set it False)")
-    game_kwargs = {**resolved.env_kwargs, **dict(env_kwargs or {})}
-    vec = PartnerVecEnv("ScoreG", num_envs=resolved.n_envs, seed=seed, **game_kwargs)
-    partner = PROBES[probe](vocab_size=int(vec.game.vocab_size)).bind(vec)
-    vec.set_bank(partner)
-    vec.assign_partners(np.arange(vec.num_envs), np.zeros(vec.num_envs, dtype=np.int64))
+    vec = probe_env(probe, resolved.n_envs, seed, **{**resolved.env_kwargs, **dict(env_kwargs or {})})
     model = ForagingRPPO(resolved.policy, vec, seed=seed, progress_total_timesteps=int(steps), verbose=verbose,
                          **kwargs)
     return model, vec
@@ -151,15 +234,20 @@ def make_probe(probe: str, hyperparams: Mapping[str, Any], seed: int, steps: int
 
 def run_probe(probe: str, hyperparams: Mapping[str, Any], seed: int = 0, steps: int = 3_000_000,
               log_every: int = 20_480, csv_path: str | None = None, env_kwargs: Mapping[str, Any] | None = None,
-              where: str = "probe hyperparameters", verbose: int = 0) -> ProbeResult:
+              where: str = "probe hyperparameters", verbose: int = 0, eval_every: int = 204_800,
+              eval_episodes: int = 2048) -> ProbeResult:
     """Train one learner against the scripted ``probe`` partner for ``steps`` env steps; write the curve.
 
     ``hyperparams`` is a ``hyperparams/rppo.yml``-style entry (``n_envs``, ``policy_kwargs``,
-    ``lin_`` schedules over the probe's ``steps``).
+    ``lin_`` schedules over the probe's ``steps``). ``eval_every`` (0: never) and
+    ``eval_episodes`` set the argmax evaluation on held-out scores (:func:`evaluate_probe`,
+    seeded from ``seed``).
     """
     model, vec = make_probe(probe, hyperparams, seed, steps, env_kwargs, where)
     median = float(np.median(score_set(vec.game.score_split)))
-    callback = ProbeCurveCallback(log_every, median, csv_path=csv_path, verbose=verbose)
+    callback = ProbeCurveCallback(log_every, median, csv_path=csv_path, verbose=verbose, probe=probe,
+                                  eval_every=eval_every, eval_episodes=eval_episodes, eval_seed=seed + 10_000,
+                                  env_kwargs=env_kwargs)
     model.learn(int(steps), callback=callback)
     rows = callback.rows
     return ProbeResult(rows=rows, model=model, csv_path=csv_path, summary=summarise(rows))
@@ -188,28 +276,39 @@ def summarise(rows: list[dict]) -> dict:
     if not rows:
         return {}
     last = rows[-1]
+    evaluated = [r for r in rows if not np.isnan(r.get("det_sr", float("nan")))]
+    det_3e6 = [r for r in evaluated if r["env_steps"] <= 3e6 * 1.01]
     return {
         "env_steps": last["env_steps"], "wall_s": last["wall_s"],
         "sr_1e6": sr_at(rows, 1e6), "sr_3e6": sr_at(rows, 3e6), "sr_final": last["sr"],
         "best_sr": max(r["sr"] for r in rows),
         "mi_final": last["mi_first_token_score_bin"],
         "stay_low": last["stay_share_low_score"], "stay_high": last["stay_share_high_score"],
+        "det_sr_3e6": det_3e6[-1]["det_sr"] if det_3e6 and last["env_steps"] >= 0.99 * 3e6 else float("nan"),
+        "det_sr_final": evaluated[-1]["det_sr"] if evaluated else float("nan"),
+        "det_stay_low": evaluated[-1]["det_stay_share_low_score"] if evaluated else float("nan"),
+        "det_stay_high": evaluated[-1]["det_stay_share_high_score"] if evaluated else float("nan"),
     }
+
+
+def _cell(value: float, fmt: str) -> str:
+    return "-" if np.isnan(value) else format(value, fmt)
 
 
 def read_curve(path: str) -> list[dict]:
     """A probe curve CSV back as rows of numbers."""
     with open(path, newline="") as f:
-        return [{k: (int(v) if k in ("env_steps", "episodes") else float(v)) for k, v in row.items()}
-                for row in csv.DictReader(f)]
+        return [{k: (int(v) if k in ("env_steps", "episodes") else float(v) if v != "" else float("nan"))
+                 for k, v in row.items()} for row in csv.DictReader(f)]
 
 
 def summary_table(folder: str) -> str:
     """Markdown table of every ``<probe>_<tag>_seed<k>.csv`` in ``folder``: one row per curve."""
     import re
 
-    lines = ["| probe | setting | seed | SR at 1e6 | SR at 3e6 | best SR | last MI (bits) | stay share low / high score | steps | wall (s) |",
-             "|---|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| probe | setting | seed | SR at 1e6 | SR at 3e6 | best SR | last MI (bits) | stay share low / high score "
+             "| argmax test SR at 3e6 / last | argmax stay low / high | steps | wall (s) |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     pattern = re.compile(r"^(?P<probe>leader|follower)_(?P<tag>.+)_seed(?P<seed>\d+)\.csv$")
     found = []
     for name in sorted(os.listdir(folder)):
@@ -221,5 +320,8 @@ def summary_table(folder: str) -> str:
         if not s:
             continue
         lines.append(f"| {probe} | `{tag}` | {seed} | {s['sr_1e6']:.3f} | {s['sr_3e6']:.3f} | {s['best_sr']:.3f} | "
-                     f"{s['mi_final']:.3f} | {s['stay_low']:.2f} / {s['stay_high']:.2f} | {s['env_steps']:.2g} | {s['wall_s']:.0f} |")
+                     f"{s['mi_final']:.3f} | {s['stay_low']:.2f} / {s['stay_high']:.2f} | "
+                     f"{_cell(s['det_sr_3e6'], '.3f')} / {_cell(s['det_sr_final'], '.3f')} | "
+                     f"{_cell(s['det_stay_low'], '.2f')} / {_cell(s['det_stay_high'], '.2f')} | "
+                     f"{s['env_steps']:.2g} | {s['wall_s']:.0f} |")
     return "\n".join(lines)

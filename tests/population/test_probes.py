@@ -97,11 +97,43 @@ def test_run_probe_writes_a_curve(tmp_path):
     assert sum(shares) == pytest.approx(1.0)
     assert int(row["env_steps"]) == 512
     assert np.isnan(summarise(result.rows)["sr_1e6"])  # the run stopped short of 1e6
+    # the argmax evaluation on held-out scores runs at the end (eval_every is longer than the run)
+    assert np.isnan(float(rows[0]["det_sr"])) and 0.0 <= float(row["det_sr"]) <= 1.0
+    assert summarise(result.rows)["det_sr_final"] == float(row["det_sr"])
 
 
 def test_probe_is_reproducible_with_a_seed():
     params = dict(n_envs=8, n_steps=16, batch_size=64, n_epochs=1)
     a = run_probe("leader", params, seed=5, steps=256, log_every=128).rows
     b = run_probe("leader", params, seed=5, steps=256, log_every=128).rows
-    strip = lambda rows: [{k: v for k, v in r.items() if k != "wall_s"} for r in rows]  # noqa: E731
+    strip = lambda rows: [{k: (None if v != v else v) for k, v in r.items() if k != "wall_s"} for r in rows]  # noqa: E731
     assert strip(a) == strip(b)
+    assert not np.isnan(a[-1]["det_sr"])  # the argmax evaluation at the end is seeded too
+
+
+class _ScriptedModel:
+    """SB3's ``predict`` over a hand-written learner seat (it keeps its own state)."""
+
+    def __init__(self, learner):
+        self.learner = learner
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        return self.learner.act(obs, np.asarray(episode_start, dtype=bool)), state
+
+
+@pytest.mark.parametrize("threshold, expected_sr, low_stay, high_stay", [("median", 0.75, 1.0, 0.0), (None, 0.5, 0.0, 0.0)])
+def test_evaluate_probe_measures_known_speakers_on_test_scores(threshold, expected_sr, low_stay, high_stay):
+    from sb3_foraging.games.scores import score_set
+    from sb3_foraging.population.probes import evaluate_probe, probe_env
+
+    if threshold == "median":  # "stay" exactly for the test scores below the test set's median
+        threshold = float(np.median(score_set("test"))) - 0.5
+    vec = probe_env("follower", 128, seed=5, score_split="test")
+    speaker = ThresholdSpeaker(threshold=threshold).bind(vec)
+    result = evaluate_probe(_ScriptedModel(speaker), "follower", n_episodes=3000, vec=vec)
+    assert result["det_sr"] == pytest.approx(expected_sr, abs=0.03)
+    assert result["det_stay_share_low_score"] == low_stay and result["det_stay_share_high_score"] == high_stay
+    # a threshold speaker's token is (but for the bin holding the median) a function of the score bin:
+    # MI close to H(token) = 1 bit; a constant speaker's token says nothing
+    mi = result["det_mi_first_token_score_bin"]
+    assert 0.9 < mi <= 1.0 if threshold else mi == 0.0
