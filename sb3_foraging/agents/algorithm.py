@@ -243,6 +243,9 @@ class ForagingRPPO(RecurrentPPO):
         for extra in buffers[1:]:
             yield from extra.get(balanced_batch_size(extra.buffer_size * extra.n_envs, self.batch_size))
 
+    #: rows per no-grad pass of :meth:`_store_old_head_log_probs` (None: the whole buffer at once)
+    old_log_prob_batch_size: int | None = None
+
     @th.no_grad()
     def _store_old_head_log_probs(self, buffer: FastRecurrentDictRolloutBuffer) -> None:
         """Per-head log-probs of the stored actions under the weights that collected them.
@@ -252,7 +255,7 @@ class ForagingRPPO(RecurrentPPO):
         """
         policy, rows = self.policy, buffer.buffer_size * buffer.n_envs
         values = th.zeros((rows + 1, 2), device=self.device)
-        for data in buffer.get(self.batch_size, shuffle=False):
+        for data in buffer.get(self.old_log_prob_batch_size, shuffle=False):
             with self._autocast():
                 out = policy.evaluate_heads(data.observations, data.actions, data.lstm_states, data.episode_starts)
             values[data.rows] = out.log_probs.float()

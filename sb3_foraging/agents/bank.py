@@ -62,15 +62,14 @@ class PolicyBank:
     :param policies: K ``ForagingLstmPolicy`` objects or models (``model.policy``).
     :param device: torch device of the copies.
     :param seed: seed of the bank's own sampling generator (``None``: nondeterministic).
-    :param precision: ``"fp32"`` or ``"bf16"`` (autocast for the forward, see
-        :mod:`sb3_foraging.agents.precision`); ``None``: ``"bf16"`` when every source is a model
-        trained with ``precision="bf16"``, else ``"fp32"``.
+    :param precision: ``"fp32"`` (default) or ``"bf16"`` (autocast for the forward, see
+        :mod:`sb3_foraging.agents.precision`). fp32 even for bf16-trained models: partners act as
+        their owners do in their own rollouts (which run in fp32), and one step over ~100 rows
+        is faster in fp32 here (``bench_train.py``: partner inference 1.07 s fp32 vs 1.65 s bf16).
     """
 
     def __init__(self, policies: Sequence[Any], device: th.device | str = "cpu", seed: int | None = None,
-                 precision: str | None = None) -> None:
-        if precision is None:
-            precision = "bf16" if policies and all(getattr(p, "precision", None) == "bf16" for p in policies) else "fp32"
+                 precision: str = "fp32") -> None:
         self.precision = resolve_precision(precision)
         sources = [_as_policy(p) for p in policies]
         if not sources:

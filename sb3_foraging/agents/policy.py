@@ -118,9 +118,13 @@ class ForagingLstmPolicy(RecurrentActorCriticPolicy):
         self.lstm_init = bool(lstm_init)
         self.biases = BiasConfig(positive_signalling_coef, positive_listening_coef,
                                  positive_signalling_target_entropy, positive_signalling_target_coef)
-        if kwargs.get("optimizer_kwargs") is None and kwargs.get("optimizer_class", th.optim.Adam) is th.optim.Adam:
-            # paper: Adam eps 1e-5 (SB3's default too); the fused kernel saves ~3% of train() here
-            kwargs["optimizer_kwargs"] = {"eps": 1e-5, "fused": True}
+        if kwargs.get("optimizer_class", th.optim.Adam) is th.optim.Adam:
+            # paper: Adam eps 1e-5 (SB3's default too). The fused kernel, unless asked otherwise
+            # (fused=False): the per-tensor loop took 11 % of a bf16 training step (py-spy)
+            given = {"eps": 1e-5} if kwargs.get("optimizer_kwargs") is None else dict(kwargs["optimizer_kwargs"])
+            if "fused" not in given and "foreach" not in given:
+                given["fused"] = True
+            kwargs["optimizer_kwargs"] = given
         super().__init__(
             observation_space,
             action_space,

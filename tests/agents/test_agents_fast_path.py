@@ -166,3 +166,17 @@ def test_one_train_call_equals_stock(compact):
     a, m = logged_fast["train/action_entropy"], logged_fast["train/message_entropy"]
     assert 0 < a <= np.log(5) + 1e-6 and 0 < m <= np.log(4) + 1e-6
     assert np.isclose(-(0.01 * a + 0.002 * m), logged_fast["train/entropy_loss"], rtol=2e-2)
+
+
+@pytest.mark.parametrize("optimizer_kwargs, expected", [
+    (None, {"eps": 1e-5, "fused": True}),
+    ({"eps": 1e-5}, {"eps": 1e-5, "fused": True}),  # the YAML entries' form
+    ({"eps": 1e-8, "foreach": True}, {"eps": 1e-8, "foreach": True}),  # an explicit choice is kept
+    ({"fused": False}, {"fused": False}),
+])
+def test_adam_is_fused_unless_asked_otherwise(optimizer_kwargs, expected):
+    model = make_model(policy_kwargs=dict(optimizer_kwargs=optimizer_kwargs))
+    group = model.policy.optimizer.param_groups[0]
+    assert model.policy.optimizer_kwargs == expected
+    assert bool(group["fused"]) == bool(expected.get("fused"))
+    assert group["eps"] == expected.get("eps", 1e-8)

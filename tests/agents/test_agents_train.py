@@ -118,10 +118,10 @@ def test_bf16_first_epoch_ratio_is_one_and_weights_stay_fp32():
 
 
 @needs_bf16
-def test_bank_follows_the_models_precision_and_stays_close_to_fp32():
+def test_bank_runs_fp32_unless_asked_and_bf16_stays_close_to_it():
     models = [make_model(precision="bf16", seed=s) for s in (0, 1)]
-    bank, bank32 = PolicyBank(models, seed=0), PolicyBank(models, seed=0, precision="fp32")
-    assert bank.precision == "bf16" and bank32.precision == "fp32"
+    bank, bank32 = PolicyBank(models, seed=0, precision="bf16"), PolicyBank(models, seed=0)
+    assert bank.precision == "bf16" and bank32.precision == "fp32"  # bf16 models, fp32 partners by default
     env = CueEnv()
     obs = [env.reset(seed=i)[0] for i in range(6)]
     batch = {k: np.stack([o[k] for o in obs]) for k in obs[0]}

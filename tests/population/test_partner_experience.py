@@ -82,10 +82,10 @@ def _config(precision="fp32", **kwargs):
                             seed=5, n_timesteps=3 * 128, device="cpu", verbose=0, **kwargs)
 
 
-@pytest.mark.parametrize("precision, atol", [("fp32", 2e-5), ("bf16", 2e-2)])
+@pytest.mark.parametrize("precision, atol", [("fp32", 2e-5), ("bf16", 2e-5)])
 def test_partners_record_on_policy_data_that_their_owners_train_on(tmp_path, precision, atol):
-    """fp32: the snapshots' numbers are the owner's own to float rounding. bf16: the bank's bf16
-    forward differs by bf16 rounding (the update recomputes old log-probs in its own precision)."""
+    """The snapshots' numbers are the owner's own to float rounding, for bf16-trained agents too:
+    rollouts and the bank run in fp32 (the update recomputes old log-probs in its own precision)."""
     if precision == "bf16" and not bf16_supported():
         pytest.skip("this CPU has no native bf16")
     driver, _ = build_driver(_config(precision))
