@@ -243,8 +243,9 @@ class ForagingRPPO(RecurrentPPO):
         for extra in buffers[1:]:
             yield from extra.get(balanced_batch_size(extra.buffer_size * extra.n_envs, self.batch_size))
 
-    #: rows per no-grad pass of :meth:`_store_old_head_log_probs` (None: the whole buffer at once)
-    old_log_prob_batch_size: int | None = None
+    #: rows per no-grad pass of :meth:`_store_old_head_log_probs`: large passes are ~9 % faster
+    #: than minibatch-sized ones (bf16, 1 thread); the cap bounds the pass's activation memory
+    old_log_prob_batch_size: int = 8192
 
     @th.no_grad()
     def _store_old_head_log_probs(self, buffer: FastRecurrentDictRolloutBuffer) -> None:
