@@ -2,7 +2,8 @@
 
     python benchmarks/probes.py --probe leader|follower [--seed 0] [--steps 3e6]
         [--conf-entry ScoreG-v0-paper] [-params key:value ...] [--env-kwargs key:value ...]
-        [--tag NAME] [--threads 1] [--out benchmarks/results/probes]
+        [--tag NAME] [--threads 1] [--out benchmarks/results/probes] [--save learner.zip]
+    python benchmarks/probes.py --breakdown learner.zip [--env-kwargs own_message:True]
 
 ``leader``: the partner knows both scores and says who should come (the learner must listen;
 ceiling ~1.0). ``follower``: the partner obeys the learner's first token (the learner must speak
@@ -29,6 +30,8 @@ def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--probe", choices=["leader", "follower"])
     parser.add_argument("--summary", action="store_true", help="print the table of all curves in --out and exit")
+    parser.add_argument("--breakdown", default=None, metavar="ZIP",
+                        help="print the per-score-bin table of a saved learner (argmax, test scores) and exit")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--steps", type=float, default=3e6)
     parser.add_argument("--conf-entry", default="ScoreG-v0-paper")
@@ -50,8 +53,19 @@ def main(argv=None) -> dict:
 
         print(summary_table(args.out))
         return {"summary": True}
+    if args.breakdown:
+        from sb3_foraging.agents import ForagingRPPO
+        from sb3_foraging.population.probes import breakdown_table, play_probe, probe_env
+        from sb3_foraging.utils.hyperparams import parse_key_values
+
+        vec = probe_env(args.probe or "follower", 256, args.seed + 10_000, score_split="test",
+                        **parse_key_values(args.env_kwargs, "--env-kwargs"))
+        played = play_probe(ForagingRPPO.load(args.breakdown, device="cpu"), vec, args.eval_episodes)
+        print(f"argmax SR {played[:, 2].mean():.3f} over {len(played)} test episodes")
+        print(breakdown_table(played, int(vec.game.vocab_size)))
+        return {"breakdown": True}
     if args.probe is None:
-        parser.error("--probe leader|follower is required (or --summary)")
+        parser.error("--probe leader|follower is required (or --summary / --breakdown)")
 
     import torch
 

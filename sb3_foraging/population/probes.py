@@ -36,7 +36,7 @@ from sb3_foraging.population.vec_env import PartnerVecEnv
 from sb3_foraging.utils.hyperparams import resolve_hyperparams
 from sb3_foraging.utils.io import atomic_write_text
 
-__all__ = ["ProbeCurveCallback", "ProbeResult", "make_probe", "run_probe", "curve_columns", "evaluate_probe", "probe_env"]
+__all__ = ["ProbeCurveCallback", "ProbeResult", "make_probe", "run_probe", "curve_columns", "evaluate_probe", "probe_env", "play_probe", "breakdown_table"]
 
 #: the deterministic evaluation's columns (see :func:`evaluate_probe`)
 EVAL_COLUMNS = ("det_sr", "det_mi_first_token_score_bin", "det_stay_share_low_score", "det_stay_share_high_score")
@@ -79,6 +79,50 @@ def probe_env(probe: str, num_envs: int, seed: int | None, **game_kwargs: Any) -
     return vec
 
 
+def play_probe(model: Any, vec: PartnerVecEnv, n_episodes: int, deterministic: bool = True) -> np.ndarray:
+    """``(n_episodes, 4)`` int64 rows of the learner's first token, its score, success (0/1) and
+    episode length, from ``model.predict`` on a :func:`probe_env`."""
+    obs, starts, state = vec.reset(), np.ones(vec.num_envs, dtype=bool), None
+    score, token = _learner_scores(vec).copy(), np.zeros(vec.num_envs, dtype=np.int64)
+    length = np.zeros(vec.num_envs, dtype=np.int64)
+    episodes: list[np.ndarray] = []
+    done_count = 0
+    while done_count < n_episodes:
+        actions, state = model.predict(obs, state=state, episode_start=starts, deterministic=deterministic)
+        actions = np.asarray(actions).reshape(vec.num_envs, -1)
+        token[starts] = actions[starts, 1]
+        obs, _, dones, infos = vec.step(actions)
+        length += 1
+        if dones.any():
+            done = np.flatnonzero(dones)
+            success = np.array([infos[b].get("success", False) for b in done], dtype=np.int64)
+            episodes.append(np.stack([token[done], score[done], success, length[done]], axis=1))
+            done_count += len(done)
+            score[dones] = _learner_scores(vec)[dones]
+            length[dones] = 0
+        starts = np.asarray(dones, dtype=bool)
+    return np.concatenate(episodes)[:n_episodes]
+
+
+def breakdown_table(played: np.ndarray, vocab_size: int) -> str:
+    """Markdown table per score bin (25 wide) of :func:`play_probe` rows: how often the learner
+    says "stay" (tokens ``>= vocab / 2``), and its SR and episode length after each class.
+
+    Why: it separates a wrong speaking threshold (the stay share) from failing to act on what was
+    said (a low SR after "stay" for low scores, where the partner's item almost always wins).
+    """
+    tokens, scores, success, length = (played[:, k] for k in range(4))
+    stay, bins = tokens >= vocab_size // 2, score_bins(scores)
+    lines = ["| score bin | episodes | stay share | SR after stay | SR after come | length after stay / come |",
+             "|---|---|---|---|---|---|"]
+    mean = lambda x: "-" if len(x) == 0 else f"{x.mean():.2f}"  # noqa: E731
+    for b in np.unique(bins):
+        m = bins == b
+        lines.append(f"| {25 * b + 1}-{25 * b + 25} | {int(m.sum())} | {stay[m].mean():.2f} | {mean(success[m & stay])} | "
+                     f"{mean(success[m & ~stay])} | {mean(length[m & stay])} / {mean(length[m & ~stay])} |")
+    return "\n".join(lines)
+
+
 def evaluate_probe(model: Any, probe: str, n_episodes: int = 2048, seed: int = 0, score_split: str = "test",
                    deterministic: bool = True, num_envs: int = 256,
                    env_kwargs: Mapping[str, Any] | None = None, vec: PartnerVecEnv | None = None) -> dict:
@@ -93,23 +137,7 @@ def evaluate_probe(model: Any, probe: str, n_episodes: int = 2048, seed: int = 0
     """
     if vec is None:
         vec = probe_env(probe, num_envs, seed, **{**dict(env_kwargs or {}), "score_split": score_split})
-    obs, starts, state = vec.reset(), np.ones(vec.num_envs, dtype=bool), None
-    score, token = _learner_scores(vec).copy(), np.zeros(vec.num_envs, dtype=np.int64)
-    episodes: list[np.ndarray] = []
-    done_count = 0
-    while done_count < n_episodes:
-        actions, state = model.predict(obs, state=state, episode_start=starts, deterministic=deterministic)
-        actions = np.asarray(actions).reshape(vec.num_envs, -1)
-        token[starts] = actions[starts, 1]
-        obs, _, dones, infos = vec.step(actions)
-        if dones.any():
-            done = np.flatnonzero(dones)
-            success = np.array([infos[b].get("success", False) for b in done], dtype=np.int64)
-            episodes.append(np.stack([token[done], score[done], success], axis=1))
-            done_count += len(done)
-            score[dones] = _learner_scores(vec)[dones]
-        starts = np.asarray(dones, dtype=bool)
-    played = np.concatenate(episodes)[:n_episodes]
+    played = play_probe(model, vec, n_episodes, deterministic)
     median = float(np.median(score_set(vec.game.score_split)))
     stats = first_token_stats(played[:, 0], played[:, 1], played[:, 2], int(vec.game.vocab_size), median)
     return {f"det_{k}": v for k, v in stats.items()}

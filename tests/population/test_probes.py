@@ -137,3 +137,13 @@ def test_evaluate_probe_measures_known_speakers_on_test_scores(threshold, expect
     # MI close to H(token) = 1 bit; a constant speaker's token says nothing
     mi = result["det_mi_first_token_score_bin"]
     assert 0.9 < mi <= 1.0 if threshold else mi == 0.0
+
+
+def test_breakdown_table_known_answer():
+    from sb3_foraging.population.probes import breakdown_table
+
+    # token, score, success, length: bin 1-25 says stay twice (one success), come once (failure)
+    played = np.array([[2, 10, 1, 5], [3, 20, 0, 10], [0, 5, 0, 6], [0, 240, 1, 4]])
+    table = breakdown_table(played, vocab_size=4).splitlines()
+    assert table[2] == "| 1-25 | 3 | 0.67 | 0.50 | 0.00 | 7.50 / 6.00 |"
+    assert table[3] == "| 226-250 | 1 | 0.00 | - | 1.00 | - / 4.00 |"
