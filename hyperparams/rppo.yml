@@ -48,7 +48,8 @@ ScoreG-v0:
   <<: *paper
   n_timesteps: !!float 1e7
   partner_experience: True
-  # bf16 autocast (fp32 fallback on CPUs without bf16): same leader-probe curves, 1.1x env steps/s
+  # bf16 autocast of the update (fp32 fallback on CPUs without bf16): same leader-probe curves,
+  # 1.2x env steps/s at 1 thread (README speed table)
   precision: bf16
   # uniform token exploration annealed over each agent's first 3e6 env steps (follower probe:
   # 0.50 -> 0.56-0.59 at 3e6; docs/plateau.md)

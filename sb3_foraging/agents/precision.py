@@ -1,9 +1,10 @@
 """``precision="bf16"``: bfloat16 autocast for the forward passes, everything else float32.
 
 Why: this CPU's AMX units run bf16 matrix products faster than fp32 (measured with
-``benchmarks/bench_train.py --precision``: ``train()`` 1.41x faster on one core, 1.11-1.14x
-env steps/s overall; README speed table). Under :func:`autocast` the linear layers and the
-LSTM compute in bf16; master weights, Adam state, advantages, returns, log-probability
+``benchmarks/bench_train.py --precision``: ``train()`` 1.3-1.6x faster on one core, 1.20-1.30x
+env steps/s overall, no gain at 2 threads with partner experience; README speed table). Rollouts
+and partners stay fp32 (one step over ~100 rows is not faster in bf16 here). Under
+:func:`autocast` the linear layers and the LSTM compute in bf16; master weights, Adam state, advantages, returns, log-probability
 differences, ratios and losses stay float32, and the policy casts its head logits and values to
 float32 before the softmax (``ForagingLstmPolicy._get_action_dist_from_latent``). Saved zips are
 ordinary float32 ``RecurrentPPO`` zips. A machine without bf16 support falls back to fp32 with
