@@ -249,6 +249,16 @@ class ForagingLstmPolicy(RecurrentActorCriticPolicy):
         latent_vf = latent if self.value_grad_to_lstm else latent.detach()
         return self.mlp_extractor.forward_actor(latent), self.critic_latent(latent_vf, obs), new_states
 
+    def head_probs(
+        self, obs: dict[str, th.Tensor], lstm_states: tuple[th.Tensor, th.Tensor], episode_starts: th.Tensor
+    ) -> tuple[th.Tensor, th.Tensor]:
+        """(action probs, message probs) per row, the message mixture included: what analysis
+        reads (e.g. how much a received token moves the heads) without building a distribution."""
+        latent_pi, _, _ = self._latents(obs, lstm_states, episode_starts)
+        logits = self.actor_logits(latent_pi)
+        n_actions, _ = self.head_sizes
+        return th.softmax(logits[:, :n_actions], dim=1), th.softmax(logits[:, n_actions:], dim=1)
+
     def critic_latent(self, latent: th.Tensor, obs: dict[str, th.Tensor]) -> th.Tensor:
         """What the value head reads: the critic latent, plus the encoded ``critic_scores`` when present."""
         latent_vf = self.mlp_extractor.forward_critic(latent)

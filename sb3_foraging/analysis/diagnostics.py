@@ -120,19 +120,14 @@ def _distribution_probs(policy: Any, obs: dict, states: tuple, starts: Any) -> t
 
 
 def _head_probs(policy: Any, obs: dict, states: tuple, starts: Any) -> tuple[Any, Any]:
-    """(action probs, message probs) per row: a ``ForagingLstmPolicy`` through its own trunk and
-    :meth:`~sb3_foraging.agents.policy.ForagingLstmPolicy.actor_logits` (the message mixture
+    """(action probs, message probs) per row: a ``ForagingLstmPolicy`` through
+    :meth:`~sb3_foraging.agents.policy.ForagingLstmPolicy.head_probs` (the message mixture
     included), any other policy through ``get_distribution``."""
-    import torch as th
-
     from sb3_foraging.agents import ForagingLstmPolicy
 
     if not isinstance(policy, ForagingLstmPolicy):
         return _distribution_probs(policy, obs, states, starts)
-    latent_pi, _, _ = policy._latents(obs, states, starts)
-    logits = policy.actor_logits(latent_pi)
-    n_actions, _ = policy.head_sizes
-    return th.softmax(logits[:, :n_actions], dim=1), th.softmax(logits[:, n_actions:], dim=1)
+    return policy.head_probs(obs, states, starts)
 
 
 def message_sensitivity(policy: Any, obs: dict, states: tuple[np.ndarray, np.ndarray], vocab_size: int) -> dict:
