@@ -11,6 +11,9 @@ Prints the curve (env steps, wall seconds, Cross-SR, Self-SR) and writes it as C
         [--conf-entry ScoreG-v0-paper] [-params learning_rate:lin_1e-3] [--threads 2]
         [--log-path logs/tts]   # also keep the population (resumable with train.py -i)
         [--max-wall-s 2700]     # also stop at the issue's 45-minute limit
+    python benchmarks/time_to_solve.py -i logs/tts --out <the curve> --max-wall-s 5400 ...
+                                # continue a saved population to the same budget; the curve is
+                                # appended (env steps and training seconds count from the start)
 """
 
 from __future__ import annotations
@@ -43,7 +46,10 @@ def main(argv=None) -> list:
     parser.add_argument("--log-path", default=None, help="save the population here")
     parser.add_argument("--out", default=None, help="CSV path of the curve")
     parser.add_argument("--max-wall-s", type=float, default=None,
-                        help="also stop after this many training seconds (the issue's 45 min: 2700)")
+                        help="also stop after this many training seconds (the issue's 45 min: 2700); "
+                             "with -i counted from the run's start")
+    parser.add_argument("-i", "--trained-agent", default=None,
+                        help="population folder (a --log-path) to continue; give the same -params / --env-kwargs")
     args = parser.parse_args(argv)
 
     import torch
@@ -56,13 +62,24 @@ def main(argv=None) -> list:
     entry, where = load_entry(args.env, args.conf_file, args.conf_entry)
     entry.update(parse_key_values(args.hyperparams, "--hyperparams"))
     per_agent = int(args.budget) // args.population_size
+    earlier: list[dict] = []
+    if args.trained_agent:  # -i: the steps still missing per agent, and the curve so far
+        from sb3_foraging.utils.run_folder import PopulationManifest
+
+        done = max(PopulationManifest.load(args.trained_agent).steps_per_agent)
+        per_agent = max(1, per_agent - int(done))
+        if args.out and os.path.isfile(args.out):
+            with open(args.out, newline="", encoding="utf-8") as handle:
+                earlier = list(csv.DictReader(handle))
     cfg = ExperimentConfig(env_id=args.env, hyperparams=entry, hyperparams_source=where,
                            population_size=args.population_size, regime=args.regime, network=args.network,
                            seed=args.seed, n_timesteps=per_agent, env_kwargs=parse_key_values(args.env_kwargs, "--env-kwargs"),
-                           device=args.device, verbose=0, log_path=args.log_path, final_eval=False)
+                           device=args.device, verbose=0, log_path=args.log_path, final_eval=False,
+                           trained_agent=args.trained_agent)
     driver, _ = build_driver(cfg)
     curve = PopulationEvalCallback(args.eval_every, args.env, driver.manifest.env_kwargs, args.eval_episodes,
-                                   seed=10_000 + args.seed, stop_cross_sr=args.target, verbose=0, eval_at_start=True)
+                                   seed=10_000 + args.seed, stop_cross_sr=args.target, verbose=0,
+                                   eval_at_start=not earlier)
     out = args.out or os.path.join(
         HERE, "results", f"time_to_solve_{args.env}_N{args.population_size}_{args.regime}_seed{args.seed}.csv")
     os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
@@ -79,6 +96,7 @@ def main(argv=None) -> list:
             return not (args.max_wall_s and drv.wall_time >= args.max_wall_s)
 
     def write(rows):
+        rows = earlier + rows
         if rows:
             with open(out, "w", newline="", encoding="utf-8") as handle:
                 writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
