@@ -55,6 +55,12 @@ ScoreG-v0:
   # 0.50 -> 0.56-0.59 at 3e6; docs/plateau.md)
   message_explore: 1.0
   message_explore_steps: 3000000
+  # constant learning rate (the paper's linear decay runs over 2e9 steps, so it is near-constant
+  # at this scale) and the own previous token as an input: follower probe 0.62 / 0.62 at 3e6; with
+  # both, ScoreG N=2 XP reached Cross-SR 0.955 at 1.46e7 env steps (docs/plateau.md). Reward-only;
+  # the paper's network without the extra input is the ScoreG-v0-paper entry.
+  learning_rate: !!float 2.5e-4
+  env_kwargs: "dict(own_message=True)"
 
 TemporalG-v0:
   <<: *paper

@@ -42,10 +42,10 @@ def test_layout_of_a_run(trained):
     manifest = yaml.safe_load(open(run / "population.yml"))
     assert manifest["n_agents"] == 2 and manifest["regime"] == "xp" and manifest["network"] == "fc"
     assert manifest["network_edges"] == [[0, 1]] and manifest["seed"] == 5
-    assert manifest["steps_per_agent"] == [128, 128] and manifest["env_kwargs"] == {"max_steps": 8}
+    assert manifest["steps_per_agent"] == [128, 128] and manifest["env_kwargs"] == {"max_steps": 8, "own_message": True}
     assert yaml.safe_load(open(run / "args.yml"))["population_size"] == 2
     config = yaml.safe_load(open(run / "config.yml"))["ScoreG-v0"]
-    assert config["n_envs"] == 8 and config["learning_rate"] == "lin_2.5e-4" and config["n_timesteps"] == 128
+    assert config["n_envs"] == 8 and config["learning_rate"] == 2.5e-4 and config["n_timesteps"] == 128
     assert len(list(csv.DictReader(open(run / "evaluations.csv")))) == 2
     assert "Cross-SR" in proc.stdout and "Self-SR" in proc.stdout
     model = RecurrentPPO.load(str(run / "agent_0.zip"), device="cpu")
@@ -59,7 +59,7 @@ def test_continue_a_population_into_the_next_folder(trained):
     assert proc.returncode == 0, proc.stderr
     manifest = yaml.safe_load(open(folder / "logs" / "ppo_lstm" / "ScoreG-v0_2" / "population.yml"))
     assert manifest["steps_per_agent"] == [192, 192] and manifest["turns"] == 3
-    assert manifest["env_kwargs"] == {"max_steps": 8} and manifest["seed"] == 5
+    assert manifest["env_kwargs"] == {"max_steps": 8, "own_message": True} and manifest["seed"] == 5
 
 
 def _ignore_sigint():

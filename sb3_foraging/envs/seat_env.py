@@ -41,13 +41,18 @@ def make_core(game: str, **game_kwargs):
     return make_game(game, num_envs=1, seed=game_kwargs.pop("seed", None), **game_kwargs)
 
 
+#: observation keys that are one Discrete token (the others are float32 Boxes)
+TOKEN_KEYS = ("message", "own_message")
+
+
 def seat_observation(batch_obs: dict, seat: int, index: int = 0) -> dict:
-    """One seat's observation of copy ``index`` as fresh arrays (the core may reuse buffers)."""
-    return {
-        "grid": np.array(batch_obs["grid"][index, seat], dtype=np.float32),
-        "position": np.array(batch_obs["position"][index, seat], dtype=np.float32),
-        "message": np.int64(batch_obs["message"][index, seat]),
-    }
+    """One seat's observation of copy ``index`` as fresh arrays (the core may reuse buffers).
+
+    Every key of the core's observation is kept, so the optional inputs (``own_message``,
+    ``critic_scores``) reach single-seat and PettingZoo users as they reach the trainer.
+    """
+    return {key: np.int64(value[index, seat]) if key in TOKEN_KEYS else np.array(value[index, seat], dtype=np.float32)
+            for key, value in batch_obs.items()}
 
 
 def copy_semantics(semantics: dict, index: int = 0) -> dict:

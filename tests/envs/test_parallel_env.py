@@ -19,7 +19,8 @@ def test_parallel_api(game):
     assert not [str(w.message) for w in caught]
 
 
-@pytest.mark.parametrize("kwargs", [{"vocab_size": 8}, {"partner_visible": True}, {"unseen_positions": "train"}])
+@pytest.mark.parametrize("kwargs", [{"vocab_size": 8}, {"partner_visible": True}, {"unseen_positions": "train"},
+                                    {"own_message": True}])
 def test_parallel_api_variants(kwargs):
     parallel_api_test(parallel_env(game="ScoreG", **kwargs), num_cycles=100)
 

@@ -21,6 +21,8 @@ VARIANTS = [
     ("ScoreG-v0", {"talk": False, "message_ablation": "noise"}),
     ("TemporalG-v0", {"vocab_size": 8, "partner_visible": True}),
     ("IndividualG-v0", {"vocab_size": 16}),
+    ("ScoreG-v0", {"own_message": True}),  # the optional inputs reach the single-seat view too
+    ("ScoreG-v0", {"critic_scores": True}),
 ]
 # SB3's checker flags any 3-D Box as a would-be image; the (C, K, K) float crop is by design
 # (the features extractor flattens it), so only those warnings are tolerated.

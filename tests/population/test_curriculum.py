@@ -104,7 +104,7 @@ def test_schedule_from_the_yaml_entry_is_saved_and_conflicts_are_errors(tmp_path
     result = run_experiment(tiny_config(tmp_path, n_timesteps=ROLLOUT, hyperparams={"max_steps_schedule": "20->10@0.5"}))
     saved = yaml.safe_load(open(tmp_path / "config.yml"))["ScoreG-v0"]
     assert saved["max_steps_schedule"] == "20->10@0.5"
-    assert yaml.safe_load(open(tmp_path / "population.yml"))["env_kwargs"] == {"max_steps": 10}
+    assert yaml.safe_load(open(tmp_path / "population.yml"))["env_kwargs"]["max_steps"] == 10
     assert result.driver.steps_per_agent == [ROLLOUT, ROLLOUT]
     with pytest.raises(ValueError, match="conflicts with max_steps_schedule"):
         make_plan(tiny_config(max_steps_schedule="30->10@0.5", env_kwargs={"max_steps": 20}))

@@ -61,7 +61,8 @@ def test_same_seed_same_weights_and_zips_load_with_recurrent_ppo(tmp_path):
         for key in a:
             assert th.equal(a[key], b[key]), key
     model = RecurrentPPO.load(str(tmp_path / "run0" / "agent_1.zip"), device="cpu")
-    env = PartnerVecEnv("ScoreG-v0", num_envs=3, seed=0)
+    # the game the population was trained on (the ScoreG-v0 defaults add the own-token input)
+    env = PartnerVecEnv("ScoreG-v0", num_envs=3, seed=0, **PopulationManifest.load(str(tmp_path / "run0")).env_kwargs)
     actions, state = model.predict(env.reset(), episode_start=np.ones(3, bool))
     assert actions.shape == (3, 2) and (actions[:, 0] < 5).all() and (actions[:, 1] < 4).all()
     other = tiny_config(tmp_path / "run2", n_timesteps=2 * ROLLOUT, seed=4)
@@ -70,12 +71,14 @@ def test_same_seed_same_weights_and_zips_load_with_recurrent_ppo(tmp_path):
 
 
 def test_resume_keeps_step_counts_turns_and_schedule(tmp_path):
-    first = run_experiment(tiny_config(tmp_path / "a", n_timesteps=2 * ROLLOUT, final_eval=False))
+    linear = {"learning_rate": "lin_2.5e-4"}  # the schedule must follow the population's budget
+    first = run_experiment(tiny_config(tmp_path / "a", n_timesteps=2 * ROLLOUT, final_eval=False, hyperparams=linear))
     manifest = PopulationManifest.load(str(tmp_path / "a"))
     assert manifest.steps_per_agent == [2 * ROLLOUT] * 2 and manifest.turns == 2
     assert manifest.network_edges == [[0, 1]] and manifest.n_agents == 2 and manifest.regime == "xp"
     # no -n: finish the saved budget (nothing left); -n: that many more steps per agent
-    cfg = tiny_config(tmp_path / "b", n_timesteps=3 * ROLLOUT, trained_agent=str(tmp_path / "a"), final_eval=False)
+    cfg = tiny_config(tmp_path / "b", n_timesteps=3 * ROLLOUT, trained_agent=str(tmp_path / "a"), final_eval=False,
+                      hyperparams={"learning_rate": "lin_2.5e-4"})
     driver, _ = build_driver(cfg)
     assert driver.steps_per_agent == [2 * ROLLOUT] * 2 and driver.turn == 2
     assert driver.total_timesteps_per_agent == 5 * ROLLOUT
@@ -90,7 +93,7 @@ def test_resume_keeps_step_counts_turns_and_schedule(tmp_path):
 
 
 def test_learning_rate_follows_the_population_budget_not_the_turn():
-    driver, _ = build_driver(tiny_config(n_timesteps=4 * ROLLOUT))
+    driver, _ = build_driver(tiny_config(n_timesteps=4 * ROLLOUT, hyperparams={"learning_rate": "lin_2.5e-4"}))
     driver.learn(max_turns=1)
     for model in driver.models:
         assert model.progress_total_timesteps == 4 * ROLLOUT
@@ -121,11 +124,12 @@ class _MoveUpBank(FakeBank):
 
 def test_evaluate_population_known_answer_and_shapes():
     driver, _ = build_driver(tiny_config(population_size=3))
-    never = evaluate_population(driver.models, "ScoreG-v0", {}, n_episodes=10, seed=0, bank=_MoveUpBank(3))
+    kwargs = driver.manifest.env_kwargs
+    never = evaluate_population(driver.models, "ScoreG-v0", kwargs, n_episodes=10, seed=0, bank=_MoveUpBank(3))
     assert never["cross_sr"] == 0 and never["self_sr"] == 0 and np.isnan(never["ic"])  # metrics.ic: all pairs fail
     assert never["outcome_shares"]["timeout"] == 1 and never["mean_return"] == pytest.approx(-1)
-    real = evaluate_population(driver.models, "ScoreG-v0", {}, n_episodes=16, seed=1)
-    again = evaluate_population(driver.models, "ScoreG-v0", {}, n_episodes=16, seed=1)
+    real = evaluate_population(driver.models, "ScoreG-v0", kwargs, n_episodes=16, seed=1)
+    again = evaluate_population(driver.models, "ScoreG-v0", kwargs, n_episodes=16, seed=1)
     assert real["sr"].shape == (3, 3) and np.allclose(real["sr"], real["sr"].T)
     assert np.array_equal(real["sr"], again["sr"])  # deterministic policies, same seeded states
     assert sum(real["outcome_shares"].values()) == pytest.approx(1)

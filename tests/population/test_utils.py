@@ -53,13 +53,17 @@ def test_repository_yaml_has_every_game_and_the_paper_values():
             assert resolved.n_envs == 128 and kw["n_steps"] == 32 and kw["batch_size"] == 1024 and kw["n_epochs"] == 4
             assert (kw["gamma"], kw["gae_lambda"], kw["clip_range"], kw["clip_range_vf"]) == (0.99, 0.95, 0.1, 0.1)
             assert kw["normalize_advantage"] is True and kw["vf_coef"] == 0.5 and kw["max_grad_norm"] == 0.5
-            assert isinstance(kw["learning_rate"], LinearSchedule) and kw["learning_rate"](1.0) == 2.5e-4
-            assert kw["learning_rate"](0.5) == pytest.approx(1.25e-4)
+            if name == "ScoreG-v0":  # the fastest setting found: constant lr and the own-token input
+                assert kw["learning_rate"] == 2.5e-4 and resolved.env_kwargs == {"own_message": True}
+            else:  # the paper's: linear to 0 over the run, the paper's observation
+                assert isinstance(kw["learning_rate"], LinearSchedule) and kw["learning_rate"](1.0) == 2.5e-4
+                assert kw["learning_rate"](0.5) == pytest.approx(1.25e-4)
+                assert resolved.saved["learning_rate"] == "lin_2.5e-4"  # config.yml keeps the zoo string
+                assert resolved.env_kwargs == {}
             pk = kw["policy_kwargs"]
             assert pk["optimizer_kwargs"] == {"eps": 1e-5}
             assert (pk["action_ent_coef"], pk["message_ent_coef"]) == (0.01, 0.002)
             assert resolved.policy == "ForagingLstmPolicy" and resolved.n_timesteps > 0
-            assert resolved.saved["learning_rate"] == "lin_2.5e-4"  # config.yml keeps the zoo string
 
 
 def test_overrides_win_and_bad_values_name_the_key():
