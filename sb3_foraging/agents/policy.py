@@ -120,7 +120,7 @@ class ForagingLstmPolicy(RecurrentActorCriticPolicy):
                                  positive_signalling_target_entropy, positive_signalling_target_coef)
         if kwargs.get("optimizer_class", th.optim.Adam) is th.optim.Adam:
             # paper: Adam eps 1e-5 (SB3's default too). The fused kernel, unless asked otherwise
-            # (fused=False): the per-tensor loop took 11 % of a bf16 training step (py-spy)
+            # (fused=False): ~3 % of an fp32 train() here, no measurable change under bf16
             given = {"eps": 1e-5} if kwargs.get("optimizer_kwargs") is None else dict(kwargs["optimizer_kwargs"])
             if "fused" not in given and "foreach" not in given:
                 given["fused"] = True
