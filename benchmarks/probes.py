@@ -3,7 +3,7 @@
     python benchmarks/probes.py --probe leader|follower [--seed 0] [--steps 3e6]
         [--conf-entry ScoreG-v0-paper] [-params key:value ...] [--env-kwargs key:value ...]
         [--tag NAME] [--threads 1] [--out benchmarks/results/probes] [--save learner.zip]
-    python benchmarks/probes.py --breakdown learner.zip [--env-kwargs own_message:True]
+    python benchmarks/probes.py --breakdown learner.zip [--conf-entry ScoreG-v0] [--env-kwargs own_message:True]
 
 ``leader``: the partner knows both scores and says who should come (the learner must listen;
 ceiling ~1.0). ``follower``: the partner obeys the learner's first token (the learner must speak
@@ -55,11 +55,15 @@ def main(argv=None) -> dict:
         return {"summary": True}
     if args.breakdown:
         from sb3_foraging.agents import ForagingRPPO
+        from sb3_foraging.population.experiment import load_entry
         from sb3_foraging.population.probes import breakdown_table, play_probe, probe_env
-        from sb3_foraging.utils.hyperparams import parse_key_values
+        from sb3_foraging.utils.hyperparams import parse_key_values, resolve_hyperparams
 
-        vec = probe_env(args.probe or "follower", 256, args.seed + 10_000, score_split="test",
-                        **parse_key_values(args.env_kwargs, "--env-kwargs"))
+        # the game the learner trained on: the entry's env_kwargs, then --env-kwargs (test scores unless given)
+        entry, where = load_entry("ScoreG-v0", conf_file=args.conf_file, entry=args.conf_entry)
+        game = {**resolve_hyperparams(entry, ForagingRPPO, where=where).env_kwargs, "score_split": "test",
+                **parse_key_values(args.env_kwargs, "--env-kwargs")}
+        vec = probe_env(args.probe or "follower", 256, args.seed + 10_000, **game)
         played = play_probe(ForagingRPPO.load(args.breakdown, device="cpu"), vec, args.eval_episodes)
         print(f"argmax SR {played[:, 2].mean():.3f} over {len(played)} test episodes")
         print(breakdown_table(played, int(vec.game.vocab_size)))

@@ -12,7 +12,8 @@ Prints the curve (env steps, wall seconds, Cross-SR, Self-SR) and writes it as C
         [--log-path logs/tts]   # also keep the population (resumable with train.py -i)
         [--max-wall-s 2700]     # also stop at the issue's 45-minute limit
     python benchmarks/time_to_solve.py -i logs/tts --out <the curve> --max-wall-s 5400 ...
-                                # continue a saved population to the same budget; the curve is
+                                # continue a saved population (its size and seed) to the same
+                                # budget, saved back into logs/tts unless --log-path; the curve is
                                 # appended (env steps and training seconds count from the start)
 """
 
@@ -21,7 +22,6 @@ from __future__ import annotations
 import argparse
 import csv
 import os
-import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 
@@ -33,17 +33,17 @@ def main(argv=None) -> list:
     parser.add_argument("-conf", "--conf-file", default=None)
     parser.add_argument("-params", "--hyperparams", nargs="+", default=None, metavar="KEY:VALUE")
     parser.add_argument("--env-kwargs", nargs="+", default=None, metavar="KEY:VALUE")
-    parser.add_argument("--population-size", type=int, default=3)
+    parser.add_argument("--population-size", type=int, default=None, help="default 3 (with -i: the saved run's)")
     parser.add_argument("--regime", default="xp")
     parser.add_argument("--network", default="fc")
     parser.add_argument("--budget", type=float, default=3e7, help="env steps over the whole population")
     parser.add_argument("--target", type=float, default=0.95, help="Cross-SR to reach")
     parser.add_argument("--eval-every", type=int, default=100_000, help="steps per agent between evaluations")
     parser.add_argument("--eval-episodes", type=int, default=200, help="episodes per ordered pair")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=int, default=None, help="default 0 (with -i: the saved run's)")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--device", default="cpu")
-    parser.add_argument("--log-path", default=None, help="save the population here")
+    parser.add_argument("--log-path", default=None, help="save the population here (with -i: default the -i folder)")
     parser.add_argument("--out", default=None, help="CSV path of the curve")
     parser.add_argument("--max-wall-s", type=float, default=None,
                         help="also stop after this many training seconds (the issue's 45 min: 2700); "
@@ -61,16 +61,36 @@ def main(argv=None) -> list:
 
     entry, where = load_entry(args.env, args.conf_file, args.conf_entry)
     entry.update(parse_key_values(args.hyperparams, "--hyperparams"))
-    per_agent = int(args.budget) // args.population_size
     earlier: list[dict] = []
-    if args.trained_agent:  # -i: the steps still missing per agent, and the curve so far
+    done = 0
+    if args.trained_agent:  # -i: the saved run's size and seed, the steps still missing, the curve so far
         from sb3_foraging.utils.run_folder import PopulationManifest
 
-        done = max(PopulationManifest.load(args.trained_agent).steps_per_agent)
-        per_agent = max(1, per_agent - int(done))
-        if args.out and os.path.isfile(args.out):
-            with open(args.out, newline="", encoding="utf-8") as handle:
-                earlier = list(csv.DictReader(handle))
+        saved = PopulationManifest.load(args.trained_agent)
+        for flag, given, kept in (("--population-size", args.population_size, saved.n_agents),
+                                  ("--seed", args.seed, saved.seed)):
+            if given is not None and kept is not None and given != kept:
+                raise SystemExit(f"{flag} {given} does not match the saved run in {args.trained_agent!r} ({kept})")
+        args.population_size, args.seed = saved.n_agents, saved.seed if saved.seed is not None else 0
+        args.log_path = args.log_path or args.trained_agent
+        done = int(max(saved.steps_per_agent))
+    args.population_size = 3 if args.population_size is None else args.population_size
+    args.seed = 0 if args.seed is None else args.seed
+    out = args.out or os.path.join(
+        HERE, "results", f"time_to_solve_{args.env}_N{args.population_size}_{args.regime}_seed{args.seed}.csv")
+    per_agent = int(args.budget) // args.population_size - done
+    if args.trained_agent:
+        if os.path.isfile(out):  # rows past the saved state come from a continuation that was killed
+            with open(out, newline="", encoding="utf-8") as handle:
+                earlier = [r for r in csv.DictReader(handle) if int(r["total_env_steps"]) <= sum(saved.steps_per_agent)]
+        reason = ("the budget is spent" if per_agent <= 0 else
+                  "the saved run is past --max-wall-s" if args.max_wall_s and saved.wall_time_s >= args.max_wall_s else
+                  "the saved run already reached the target" if any(float(r["cross_sr"]) >= args.target for r in earlier)
+                  else None)
+        if reason:
+            print(f"Nothing to continue in {args.trained_agent}: {reason} "
+                  f"({sum(saved.steps_per_agent)} env steps, {saved.wall_time_s:.0f} s)")
+            return earlier
     cfg = ExperimentConfig(env_id=args.env, hyperparams=entry, hyperparams_source=where,
                            population_size=args.population_size, regime=args.regime, network=args.network,
                            seed=args.seed, n_timesteps=per_agent, env_kwargs=parse_key_values(args.env_kwargs, "--env-kwargs"),
@@ -80,8 +100,6 @@ def main(argv=None) -> list:
     curve = PopulationEvalCallback(args.eval_every, args.env, driver.manifest.env_kwargs, args.eval_episodes,
                                    seed=10_000 + args.seed, stop_cross_sr=args.target, verbose=0,
                                    eval_at_start=not earlier)
-    out = args.out or os.path.join(
-        HERE, "results", f"time_to_solve_{args.env}_N{args.population_size}_{args.regime}_seed{args.seed}.csv")
     os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
 
     class Printer(TurnCallback):
@@ -113,23 +131,23 @@ def main(argv=None) -> list:
     print(f"{args.env} N={args.population_size} {args.regime}/{args.network}, seed {args.seed}, from {where}; "
           f"budget {int(args.budget)} env steps, target Cross-SR {args.target}")
     print(f"{'env_steps':>11} {'wall_s':>9} {'cross_sr':>8} {'self_sr':>8} {'wrong':>8} {'timeout':>8}")
-    start = time.perf_counter()
     try:
         driver.learn()
     except KeyboardInterrupt:
         print("interrupted")
     printer.on_turn_end(driver)
-    solved = [r for r in curve.history if r["cross_sr"] >= args.target]
-    if solved:
-        print(f"Solved: Cross-SR {solved[0]['cross_sr']:.3f} at {solved[0]['total_env_steps']} env steps, "
-              f"{solved[0]['wall_s']:.0f} s")
-    else:
-        best = max(curve.history, key=lambda r: r["cross_sr"])
-        print(f"Not solved within {driver.total_steps} env steps ({time.perf_counter() - start:.0f} s); "
-              f"best Cross-SR {best['cross_sr']:.3f} at {best['total_env_steps']} env steps")
-    print(f"Curve written to {out}")
-    if args.log_path:
+    if args.log_path:  # before the summary, so nothing trained is lost
         driver.save(args.log_path)
+    rows = earlier + curve.history
+    solved = [r for r in rows if float(r["cross_sr"]) >= args.target]
+    if solved:
+        print(f"Solved: Cross-SR {float(solved[0]['cross_sr']):.3f} at {solved[0]['total_env_steps']} env steps, "
+              f"{float(solved[0]['wall_s']):.0f} s")
+    elif rows:
+        best = max(rows, key=lambda r: float(r["cross_sr"]))
+        print(f"Not solved within {driver.total_steps} env steps ({driver.wall_time:.0f} s of training); "
+              f"best Cross-SR {float(best['cross_sr']):.3f} at {best['total_env_steps']} env steps")
+    print(f"Curve written to {out}")
     driver.close()
     return curve.history
 

@@ -4,9 +4,12 @@ import csv
 import importlib.util
 import os
 
+import pytest
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-TINY = ["--threads", "1", "--population-size", "2", "--eval-every", "1024", "--eval-episodes", "4",
-        "-params", "n_envs:8", "n_steps:16", "batch_size:64", "--env-kwargs", "max_steps:6"]
+SMALL = ["--threads", "1", "--eval-every", "1024", "--eval-episodes", "4",
+         "-params", "n_envs:8", "n_steps:16", "batch_size:64", "--env-kwargs", "max_steps:6"]
+TINY = ["--population-size", "2", *SMALL]
 
 
 def time_to_solve_main():
@@ -28,3 +31,28 @@ def test_continue_appends_to_the_curve_and_counts_from_the_start(tmp_path):
     walls = [float(r["wall_s"]) for r in rows]
     assert walls == sorted(walls) and walls[3] > walls[2]  # training seconds go on from the saved run's
     assert [int(r["turn"]) for r in rows] == sorted(int(r["turn"]) for r in rows)
+
+
+def test_continue_takes_the_saved_run_and_drops_rows_it_did_not_save(tmp_path):
+    from sb3_foraging.utils.run_folder import PopulationManifest
+
+    main, out, saved = time_to_solve_main(), str(tmp_path / "curve.csv"), str(tmp_path / "a")
+    main(["--budget", "4096", "--seed", "3", "--log-path", saved, "--out", out, *TINY])
+    with pytest.raises(SystemExit, match=r"--population-size 3 does not match the saved run .* \(2\)"):
+        main(["-i", saved, "--population-size", "3", "--out", out, *SMALL])
+    with pytest.raises(SystemExit, match=r"--seed 0 does not match the saved run .* \(3\)"):
+        main(["-i", saved, "--seed", "0", "--out", out, *SMALL])
+    with open(out, newline="") as f:  # a row written by a continuation killed before it saved
+        rows = list(csv.DictReader(f))
+    with open(out, "a", newline="") as f:
+        csv.DictWriter(f, fieldnames=list(rows[0])).writerow({**rows[-1], "total_env_steps": 6144})
+    # the budget is spent: nothing trains, and the unsaved row is gone from what is kept
+    kept = main(["-i", saved, "--budget", "4096", "--out", out, *SMALL])
+    assert [int(r["total_env_steps"]) for r in kept] == [0, 2048, 4096]
+    # neither size, seed nor --log-path given: the saved pair goes on and is saved back in place
+    more = main(["-i", saved, "--budget", "8192", "--out", out, *SMALL])
+    assert [r["total_env_steps"] for r in more] == [6144, 8192]
+    with open(out, newline="") as f:
+        assert [int(r["total_env_steps"]) for r in csv.DictReader(f)] == [0, 2048, 4096, 6144, 8192]
+    manifest = PopulationManifest.load(saved)
+    assert manifest.n_agents == 2 and manifest.seed == 3 and manifest.steps_per_agent == [4096, 4096]

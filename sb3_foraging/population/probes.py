@@ -13,7 +13,7 @@ share of the follower's "stay" class (tokens ``>= vocab / 2``) among low-score (
 set's median) and high-score first tokens. Those are *training* numbers: sampled tokens and
 actions (with any token exploration mixed in) on training scores. Every ``eval_every`` env steps
 (and at the end) :func:`evaluate_probe` also plays the learner's argmax policy on held-out test
-scores, as the population's Cross-SR does (columns ``det_*``; empty between evaluations).
+scores, as the population's Cross-SR does (columns ``det_*``; nan between evaluations).
 """
 
 from __future__ import annotations
@@ -85,23 +85,26 @@ def play_probe(model: Any, vec: PartnerVecEnv, n_episodes: int, deterministic: b
     obs, starts, state = vec.reset(), np.ones(vec.num_envs, dtype=bool), None
     score, token = _learner_scores(vec).copy(), np.zeros(vec.num_envs, dtype=np.int64)
     length = np.zeros(vec.num_envs, dtype=np.int64)
+    # a fixed quota per copy (as SB3's evaluate_policy): stopping at the first n_episodes to finish
+    # would leave out the long episodes still running at the cut, and the timeouts among them
+    quota = (int(n_episodes) + np.arange(vec.num_envs)) // vec.num_envs
+    counted = np.zeros(vec.num_envs, dtype=np.int64)
     episodes: list[np.ndarray] = []
-    done_count = 0
-    while done_count < n_episodes:
+    while (counted < quota).any():
         actions, state = model.predict(obs, state=state, episode_start=starts, deterministic=deterministic)
         actions = np.asarray(actions).reshape(vec.num_envs, -1)
         token[starts] = actions[starts, 1]
         obs, _, dones, infos = vec.step(actions)
         length += 1
         if dones.any():
-            done = np.flatnonzero(dones)
+            done = np.flatnonzero(dones & (counted < quota))
             success = np.array([infos[b].get("success", False) for b in done], dtype=np.int64)
             episodes.append(np.stack([token[done], score[done], success, length[done]], axis=1))
-            done_count += len(done)
+            counted[done] += 1
             score[dones] = _learner_scores(vec)[dones]
             length[dones] = 0
         starts = np.asarray(dones, dtype=bool)
-    return np.concatenate(episodes)[:n_episodes]
+    return np.concatenate(episodes)
 
 
 def breakdown_table(played: np.ndarray, vocab_size: int) -> str:
@@ -151,7 +154,8 @@ class ProbeCurveCallback(BaseCallback):
                  env_kwargs: Mapping[str, Any] | None = None) -> None:
         super().__init__(verbose)
         if eval_every and probe is None:
-            raise ValueError("eval_every > 0 needs the probe's name (probe=...) to build the evaluation partner")
+            raise ValueError(f"eval_every={eval_every!r} > 0 needs the probe's name (probe=...) to build the "
+                             "evaluation partner")
         self.csv_path = csv_path
         self.log_every = int(log_every)
         self.probe, self.eval_every, self.eval_episodes = probe, int(eval_every), int(eval_episodes)
@@ -242,8 +246,9 @@ class ProbeResult:
 
 def make_probe(probe: str, hyperparams: Mapping[str, Any], seed: int, steps: int,
                env_kwargs: Mapping[str, Any] | None = None, where: str = "probe hyperparameters",
-               verbose: int = 0) -> tuple[Any, PartnerVecEnv]:
-    """A ForagingRPPO learner on a PartnerVecEnv whose partner is the scripted ``probe`` partner."""
+               verbose: int = 0) -> tuple[Any, PartnerVecEnv, dict]:
+    """A ForagingRPPO learner on a PartnerVecEnv whose partner is the scripted ``probe`` partner,
+    and the game kwargs it trains on (the entry's ``env_kwargs`` updated by ``env_kwargs``)."""
     from sb3_foraging.agents import ForagingRPPO
 
     if probe not in PROBES:
@@ -254,10 +259,11 @@ def make_probe(probe: str, hyperparams: Mapping[str, Any], seed: int, steps: int
     kwargs = dict(resolved.algo_kwargs)
     if kwargs.pop("partner_experience", False):
         raise ValueError("partner_experience needs a population; a probe's partner is scripted (set it False)")
-    vec = probe_env(probe, resolved.n_envs, seed, **{**resolved.env_kwargs, **dict(env_kwargs or {})})
+    game_kwargs = {**resolved.env_kwargs, **dict(env_kwargs or {})}
+    vec = probe_env(probe, resolved.n_envs, seed, **game_kwargs)
     model = ForagingRPPO(resolved.policy, vec, seed=seed, progress_total_timesteps=int(steps), verbose=verbose,
                          **kwargs)
-    return model, vec
+    return model, vec, game_kwargs
 
 
 def run_probe(probe: str, hyperparams: Mapping[str, Any], seed: int = 0, steps: int = 3_000_000,
@@ -271,11 +277,11 @@ def run_probe(probe: str, hyperparams: Mapping[str, Any], seed: int = 0, steps: 
     ``eval_episodes`` set the argmax evaluation on held-out scores (:func:`evaluate_probe`,
     seeded from ``seed``).
     """
-    model, vec = make_probe(probe, hyperparams, seed, steps, env_kwargs, where)
+    model, vec, game_kwargs = make_probe(probe, hyperparams, seed, steps, env_kwargs, where)
     median = float(np.median(score_set(vec.game.score_split)))
     callback = ProbeCurveCallback(log_every, median, csv_path=csv_path, verbose=verbose, probe=probe,
                                   eval_every=eval_every, eval_episodes=eval_episodes, eval_seed=seed + 10_000,
-                                  env_kwargs=env_kwargs)
+                                  env_kwargs=game_kwargs)
     model.learn(int(steps), callback=callback)
     rows = callback.rows
     return ProbeResult(rows=rows, model=model, csv_path=csv_path, summary=summarise(rows))

@@ -147,3 +147,34 @@ def test_breakdown_table_known_answer():
     table = breakdown_table(played, vocab_size=4).splitlines()
     assert table[2] == "| 1-25 | 3 | 0.67 | 0.50 | 0.00 | 7.50 / 6.00 |"
     assert table[3] == "| 226-250 | 1 | 0.00 | - | 1.00 | - / 4.00 |"
+
+
+class _HalfStalling(_ScriptedModel):
+    """Even copies play the learner-seat speaker; odd copies walk up and never pick up (timeouts)."""
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        actions, state = super().predict(obs, state, episode_start, deterministic)
+        actions = np.array(actions)
+        actions[1::2, 0] = ACTION_UP
+        return actions, state
+
+
+def test_play_probe_counts_a_fixed_quota_of_episodes_per_copy():
+    from sb3_foraging.population.probes import play_probe, probe_env
+
+    vec = probe_env("follower", 16, seed=3, score_split="test")
+    played = play_probe(_HalfStalling(ThresholdSpeaker(threshold=127.5).bind(vec)), vec, n_episodes=64)
+    assert len(played) == 64
+    # 4 episodes from each copy: the 8 stalling copies give 32 timeouts, although their episodes are the
+    # longest (stopping at the first 64 episodes to finish would count mostly the quick copies')
+    stalled = (played[:, 3] == 10) & (played[:, 2] == 0)
+    assert stalled.sum() >= 32 and played[:, 2].sum() > 0
+
+
+def test_run_probe_evaluates_on_the_game_it_trains_on():
+    # the entry's env_kwargs (own_message) reach the argmax evaluation too: the learner's
+    # observation has the own-token key there, so predict works
+    params = dict(n_envs=8, n_steps=16, batch_size=64, n_epochs=1, env_kwargs="dict(own_message=True)")
+    result = run_probe("follower", params, seed=0, steps=256, log_every=128)
+    assert "own_message" in result.model.observation_space.spaces
+    assert 0.0 <= result.rows[-1]["det_sr"] <= 1.0
