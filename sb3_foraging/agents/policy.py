@@ -119,8 +119,9 @@ class ForagingLstmPolicy(RecurrentActorCriticPolicy):
         self.biases = BiasConfig(positive_signalling_coef, positive_listening_coef,
                                  positive_signalling_target_entropy, positive_signalling_target_coef)
         if kwargs.get("optimizer_class", th.optim.Adam) is th.optim.Adam:
-            # paper: Adam eps 1e-5 (SB3's default too). The fused kernel, unless asked otherwise
-            # (fused=False): ~3 % of an fp32 train() here, no measurable change under bf16
+            # paper: Adam eps 1e-5 (SB3's default when optimizer_kwargs is None; a dict given here
+            # replaces it, as in SB3, so write eps=1e-5 in it too). The fused kernel, unless asked
+            # otherwise (fused=False): ~3 % of an fp32 train() here, no measurable change under bf16
             given = {"eps": 1e-5} if kwargs.get("optimizer_kwargs") is None else dict(kwargs["optimizer_kwargs"])
             if "fused" not in given and "foreach" not in given:
                 given["fused"] = True
