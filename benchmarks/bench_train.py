@@ -82,6 +82,9 @@ def main(argv=None) -> dict:
     print(f"{args.agents} agents, {args.env} {args.regime}/{args.network}, {args.n_envs} envs x {args.n_steps} steps, "
           f"torch threads {args.threads}, device {args.device}, partner experience {args.partner_experience}, "
           f"precision {entry.get('precision', 'fp32')}, clip_per_head {entry.get('clip_per_head', False)}")
+    from sb3_foraging.utils.machine import machine_description
+
+    print(f"on {machine_description()}")
     print(f"{steps} env steps in {wall:.2f} s: {result['steps_per_s']:.0f} env steps/s")
     print(f"  rollout  {split['rollout']:7.2f} s ({100 * split['rollout'] / wall:4.1f} %)"
           f"  of which partner inference {split['partner']:.2f} s, game core {split['game']:.2f} s")

@@ -58,6 +58,7 @@ def main(argv=None) -> list:
     from sb3_foraging.population.turn_callbacks import PopulationEvalCallback, TurnCallback
     from sb3_foraging.population.experiment import ExperimentConfig, build_driver, load_entry
     from sb3_foraging.utils.hyperparams import parse_key_values
+    from sb3_foraging.utils.machine import machine_description
 
     entry, where = load_entry(args.env, args.conf_file, args.conf_entry)
     entry.update(parse_key_values(args.hyperparams, "--hyperparams"))
@@ -130,6 +131,7 @@ def main(argv=None) -> list:
     driver.turn_callbacks = [*callbacks[:at], curve, printer, *callbacks[at:]]
     print(f"{args.env} N={args.population_size} {args.regime}/{args.network}, seed {args.seed}, from {where}; "
           f"budget {int(args.budget)} env steps, target Cross-SR {args.target}")
+    print(f"on {machine_description()}, {args.threads} torch thread(s)")
     print(f"{'env_steps':>11} {'wall_s':>9} {'cross_sr':>8} {'self_sr':>8} {'wrong':>8} {'timeout':>8}")
     try:
         driver.learn()

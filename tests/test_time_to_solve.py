@@ -56,3 +56,4 @@ def test_continue_takes_the_saved_run_and_drops_rows_it_did_not_save(tmp_path):
         assert [int(r["total_env_steps"]) for r in csv.DictReader(f)] == [0, 2048, 4096, 6144, 8192]
     manifest = PopulationManifest.load(saved)
     assert manifest.n_agents == 2 and manifest.seed == 3 and manifest.steps_per_agent == [4096, 4096]
+    assert "cores" in manifest.versions["machine"] and "bf16" in manifest.versions["machine"]  # what the wall times ran on

@@ -1,6 +1,7 @@
 """``precision="bf16"``: bfloat16 autocast for the forward passes, everything else float32.
 
-Why: this CPU's AMX units run bf16 matrix products faster than fp32 (measured with
+Why: a CPU with native bf16 (AMX; :func:`sb3_foraging.utils.machine.bf16_supported`) runs bf16
+matrix products faster than fp32 (measured on such a machine with
 ``benchmarks/bench_train.py --precision``: ``train()`` 1.3-1.6x faster on one core, 1.20-1.30x
 env steps/s overall, no gain at 2 threads with partner experience; README speed table). Rollouts
 and partners stay fp32 (one step over ~100 rows is not faster in bf16 here). Under
@@ -14,22 +15,14 @@ one warning.
 from __future__ import annotations
 
 import contextlib
-import functools
 import warnings
 
 import torch as th
 
+from sb3_foraging.utils.machine import bf16_supported
+
 #: accepted values of ``precision``
 PRECISIONS = ("fp32", "bf16")
-
-
-@functools.cache
-def bf16_supported() -> bool:
-    """True when this CPU runs bf16 matrix products natively (AVX512-BF16 or AMX, as oneDNN reports)."""
-    try:
-        return bool(th.ops.mkldnn._is_mkldnn_bf16_supported())
-    except (AttributeError, RuntimeError):  # pragma: no cover - a torch build without oneDNN
-        return False
 
 
 def resolve_precision(precision: str) -> str:

@@ -7,7 +7,8 @@ the next free ``n`` (:func:`next_run_folder`), ``exp_id = 0`` names the latest o
 ``population.yml`` (:class:`PopulationManifest`) is written atomically after the agent zips by
 every save, so that a folder can be resumed (``train.py -i``) and analysed without the command
 line that made it: population size, regime, network name and edges, seeds, env id and kwargs,
-rollout geometry, steps per agent, turn count and the library versions.
+rollout geometry, steps per agent, turn count, the library versions and the machine (wall
+times are only comparable on the same kind of CPU, and bf16 runs as fp32 where it is not native).
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from typing import Any, Optional
 import yaml
 
 from sb3_foraging.utils.io import atomic_write_yaml
+from sb3_foraging.utils.machine import machine_description
 
 __all__ = [
     "MANIFEST_NAME",
@@ -43,7 +45,7 @@ def agent_filename(index: int) -> str:
 
 
 def library_versions() -> dict[str, str]:
-    """Versions of the libraries a population depends on."""
+    """Versions of the libraries a population depends on, and the machine it ran on."""
     import gymnasium
     import numpy
     import sb3_contrib
@@ -60,6 +62,7 @@ def library_versions() -> dict[str, str]:
         "gymnasium": gymnasium.__version__,
         "numpy": numpy.__version__,
         "python": platform.python_version(),
+        "machine": machine_description(),
     }
 
 
