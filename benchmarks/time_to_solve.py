@@ -13,8 +13,8 @@ Prints the curve (env steps, wall seconds, Cross-SR, Self-SR) and writes it as C
         [--max-wall-s 2700]     # also stop at the issue's 45-minute limit
     python benchmarks/time_to_solve.py -i logs/tts --out <the curve> --max-wall-s 5400 ...
                                 # continue a saved population (its size and seed) to the same
-                                # budget, saved back into logs/tts unless --log-path; the curve is
-                                # appended (env steps and training seconds count from the start)
+                                # budget, saved to logs/tts_1 (or --log-path, not logs/tts); the
+                                # curve is appended (env steps and training seconds count from the start)
 """
 
 from __future__ import annotations
@@ -43,7 +43,8 @@ def main(argv=None) -> list:
     parser.add_argument("--seed", type=int, default=None, help="default 0 (with -i: the saved run's)")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--device", default="cpu")
-    parser.add_argument("--log-path", default=None, help="save the population here (with -i: default the -i folder)")
+    parser.add_argument("--log-path", default=None,
+                        help="save the population here (with -i: default <the -i folder>_<k>, the first free k)")
     parser.add_argument("--out", default=None, help="CSV path of the curve")
     parser.add_argument("--max-wall-s", type=float, default=None,
                         help="also stop after this many training seconds (the issue's 45 min: 2700); "
@@ -73,7 +74,11 @@ def main(argv=None) -> list:
             if given is not None and kept is not None and given != kept:
                 raise SystemExit(f"{flag} {given} does not match the saved run in {args.trained_agent!r} ({kept})")
         args.population_size, args.seed = saved.n_agents, saved.seed if saved.seed is not None else 0
-        args.log_path = args.log_path or args.trained_agent
+        if args.log_path is None:  # a new folder, as the zoo's -i: the saved run's logs stay as they are
+            k = 1
+            while os.path.exists(f"{args.trained_agent.rstrip(os.sep)}_{k}"):
+                k += 1
+            args.log_path = f"{args.trained_agent.rstrip(os.sep)}_{k}"
         done = int(max(saved.steps_per_agent))
     args.population_size = 3 if args.population_size is None else args.population_size
     args.seed = 0 if args.seed is None else args.seed

@@ -49,11 +49,14 @@ def test_continue_takes_the_saved_run_and_drops_rows_it_did_not_save(tmp_path):
     # the budget is spent: nothing trains, and the unsaved row is gone from what is kept
     kept = main(["-i", saved, "--budget", "4096", "--out", out, *SMALL])
     assert [int(r["total_env_steps"]) for r in kept] == [0, 2048, 4096]
-    # neither size, seed nor --log-path given: the saved pair goes on and is saved back in place
+    with pytest.raises(ValueError, match="is the trained_agent folder"):  # its logs would be overwritten
+        main(["-i", saved, "--budget", "8192", "--log-path", saved, "--out", out, *SMALL])
+    # neither size, seed nor --log-path given: the saved pair goes on and is saved to a new folder
     more = main(["-i", saved, "--budget", "8192", "--out", out, *SMALL])
     assert [r["total_env_steps"] for r in more] == [6144, 8192]
     with open(out, newline="") as f:
         assert [int(r["total_env_steps"]) for r in csv.DictReader(f)] == [0, 2048, 4096, 6144, 8192]
-    manifest = PopulationManifest.load(saved)
+    assert PopulationManifest.load(saved).steps_per_agent == [2048, 2048]  # the saved run is left as it was
+    manifest = PopulationManifest.load(saved + "_1")
     assert manifest.n_agents == 2 and manifest.seed == 3 and manifest.steps_per_agent == [4096, 4096]
     assert "cores" in manifest.versions["machine"] and "bf16" in manifest.versions["machine"]  # what the wall times ran on

@@ -310,6 +310,11 @@ def _check_fields(cfg: ExperimentConfig) -> None:
         raise ValueError(f"eval_episodes={cfg.eval_episodes!r} must be >= 1")
     if cfg.trained_agent is not None and not os.path.isdir(cfg.trained_agent):
         raise ValueError(f"trained_agent={cfg.trained_agent!r} is not a folder")
+    if (cfg.trained_agent is not None and cfg.log_path and os.path.isdir(cfg.log_path)
+            and os.path.samefile(cfg.trained_agent, cfg.log_path)):
+        # the new run's loggers would start its progress and monitor CSVs afresh over the saved run's
+        raise ValueError(f"log_path={cfg.log_path!r} is the trained_agent folder; continue into a new folder "
+                         "(the saved run's progress and monitor logs would be overwritten)")
     if not _is_count(cfg.diagnostics_samples, 0):
         raise ValueError(f"diagnostics_samples={cfg.diagnostics_samples!r} must be an integer >= 0")
     if cfg.save_freq and cfg.save_freq > 0 and not cfg.log_path:
