@@ -55,11 +55,12 @@ ScoreG-v0:
   # 0.50 -> 0.56-0.59 at 3e6; docs/plateau.md)
   message_explore: 1.0
   message_explore_steps: 3000000
-  # constant learning rate (the paper's linear decay runs over 2e9 steps, so it is near-constant
-  # at this scale) and the own previous token as an input: follower probe 0.62 / 0.62 at 3e6; with
-  # both, ScoreG N=2 XP reached Cross-SR 0.955 at 1.46e7 env steps (docs/plateau.md). Reward-only;
-  # the paper's network without the extra input is the ScoreG-v0-paper entry.
-  learning_rate: !!float 2.5e-4
+  # constant learning rate 5e-4 (the paper's linear decay from 2.5e-4 runs over 2e9 steps, so it
+  # is near-constant at this scale) and the own previous token as an input. Follower probe at 3e6:
+  # 0.62 / 0.75 / 0.76 (seeds 0-2; 2.5e-4: 0.62 / 0.62). ScoreG N=3 XP solved at 1.65e7 env steps
+  # with 5e-4 (2.5e-4: 2.70e7), N=2 XP with 2.5e-4 at 1.46e7 / 1.52e7 (seeds 0 / 1); one N=3 seed
+  # each (docs/plateau.md). Reward-only; the paper's network and schedule: ScoreG-v0-paper.
+  learning_rate: !!float 5e-4
   env_kwargs: "dict(own_message=True)"
 
 TemporalG-v0:
