@@ -54,7 +54,7 @@ def test_repository_yaml_has_every_game_and_the_paper_values():
             assert (kw["gamma"], kw["gae_lambda"], kw["clip_range"], kw["clip_range_vf"]) == (0.99, 0.95, 0.1, 0.1)
             assert kw["normalize_advantage"] is True and kw["vf_coef"] == 0.5 and kw["max_grad_norm"] == 0.5
             if name == "ScoreG-v0":  # the fastest setting found: constant lr and the own-token input
-                assert kw["learning_rate"] == 2.5e-4 and resolved.env_kwargs == {"own_message": True}
+                assert kw["learning_rate"] == 5e-4 and resolved.env_kwargs == {"own_message": True}
             else:  # the paper's: linear to 0 over the run, the paper's observation
                 assert isinstance(kw["learning_rate"], LinearSchedule) and kw["learning_rate"](1.0) == 2.5e-4
                 assert kw["learning_rate"](0.5) == pytest.approx(1.25e-4)
