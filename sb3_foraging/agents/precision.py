@@ -8,14 +8,14 @@ and partners stay fp32 (one step over ~100 rows is not faster in bf16 here). Und
 :func:`autocast` the linear layers and the LSTM compute in bf16; master weights, Adam state, advantages, returns, log-probability
 differences, ratios and losses stay float32, and the policy casts its head logits and values to
 float32 before the softmax (``ForagingLstmPolicy._get_action_dist_from_latent``). Saved zips are
-ordinary float32 ``RecurrentPPO`` zips. A machine without bf16 support falls back to fp32 with
-one warning.
+ordinary float32 ``RecurrentPPO`` zips. A machine without bf16 support falls back to fp32 and
+says so in one plain line on stderr, once per process (every agent of every population asks).
 """
 
 from __future__ import annotations
 
 import contextlib
-import warnings
+import sys
 
 import torch as th
 
@@ -24,13 +24,20 @@ from sb3_foraging.utils.machine import bf16_supported
 #: accepted values of ``precision``
 PRECISIONS = ("fp32", "bf16")
 
+#: whether this process has said that bf16 falls back to fp32
+_fallback_reported = False
+
 
 def resolve_precision(precision: str) -> str:
     """The precision to use for ``precision``: ``"bf16"`` only where the CPU supports it."""
     if precision not in PRECISIONS:
         raise ValueError(f"precision must be one of {PRECISIONS}, got {precision!r}")
+    global _fallback_reported
     if precision == "bf16" and not bf16_supported():
-        warnings.warn("precision='bf16' asked for, but this CPU has no native bf16 support: using fp32", stacklevel=3)
+        if not _fallback_reported:
+            _fallback_reported = True
+            print("note: precision='bf16' asked for, but this CPU has no native bf16: training in fp32",
+                  file=sys.stderr, flush=True)
         return "fp32"
     return precision
 

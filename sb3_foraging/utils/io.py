@@ -3,7 +3,9 @@
 Every writer here writes to a temporary file in the destination's own folder (so the final
 ``os.replace`` is a same-filesystem rename, which POSIX makes atomic) and renames it over the
 destination only once the bytes are flushed to disk. A reader therefore sees either the old file
-or the new one, never a truncated mix.
+or the new one, never a truncated mix. The file gets the mode ``open()`` would give it
+(``0o666`` less the process umask), not the temporary file's private ``0o600``: on a shared
+cluster colleagues must be able to read the agents and manifests.
 """
 
 from __future__ import annotations
@@ -15,7 +17,25 @@ from typing import Any
 
 import yaml
 
-__all__ = ["to_plain", "atomic_write_bytes", "atomic_write_text", "atomic_write_yaml", "atomic_save_model"]
+__all__ = ["to_plain", "file_mode", "atomic_write_bytes", "atomic_write_text", "atomic_write_yaml", "atomic_save_model"]
+
+
+def file_mode() -> int:
+    """The mode ``open(path, "w")`` gives a new file: ``0o666`` less the process umask.
+
+    Linux shows the umask in ``/proc/self/status``; elsewhere it is read by setting it and back
+    (``os.umask`` has no read-only form).
+    """
+    try:
+        with open("/proc/self/status", encoding="ascii") as handle:
+            for line in handle:
+                if line.startswith("Umask:"):
+                    return 0o666 & ~int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    umask = os.umask(0o022)
+    os.umask(umask)
+    return 0o666 & ~umask
 
 
 def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> str:
@@ -26,6 +46,7 @@ def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> str:
     fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", suffix=".tmp", dir=folder)
     try:
         with os.fdopen(fd, "wb") as handle:
+            os.fchmod(handle.fileno(), file_mode())  # mkstemp's file is 0o600
             handle.write(data)
             handle.flush()
             os.fsync(handle.fileno())

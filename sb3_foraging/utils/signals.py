@@ -10,14 +10,23 @@ SIGTERM (what ``timeout``, SLURM and most schedulers send) kills Python outright
 (SIGTERM as its subclass :class:`Terminated`), so every ``except KeyboardInterrupt`` that saves a
 population also saves it on SIGTERM; :func:`stop_exit_status` gives the conventional exit status
 (128 + the signal number: 130 for SIGINT, 143 for SIGTERM).
+
+Only the main thread receives the exception. Work that runs in other threads (Optuna trials with
+``--n-jobs`` above 1) polls :func:`raise_if_stop_requested` at its own safe points, so that it
+saves and stops too instead of running to its end while the main thread waits for it.
 """
 
 from __future__ import annotations
 
 import signal
 import threading
+from typing import Optional
 
-__all__ = ["Terminated", "install_sigint_handler", "install_stop_handlers", "stop_exit_status"]
+__all__ = ["Terminated", "install_sigint_handler", "install_stop_handlers", "raise_if_stop_requested",
+           "stop_exit_status", "stop_requested"]
+
+#: the signal number of the stop received since the handlers were installed (None: none)
+_requested: Optional[int] = None
 
 
 class Terminated(KeyboardInterrupt):
@@ -27,8 +36,28 @@ class Terminated(KeyboardInterrupt):
     signum = signal.SIGTERM
 
 
-def _raise_terminated(signum, frame):  # noqa: ARG001  (signal handler signature)
-    raise Terminated(f"received signal {signal.Signals(signum).name}")
+def _stop_exception(signum: int) -> KeyboardInterrupt:
+    if signum == signal.SIGTERM:
+        return Terminated(f"received signal {signal.Signals(signum).name}")
+    return KeyboardInterrupt()
+
+
+def _raise_stop(signum, frame):  # noqa: ARG001  (signal handler signature)
+    global _requested
+    _requested = int(signum)
+    raise _stop_exception(signum)
+
+
+def stop_requested() -> Optional[int]:
+    """The number of the stop signal received since :func:`install_stop_handlers` (else None)."""
+    return _requested
+
+
+def raise_if_stop_requested() -> None:
+    """Raise the stop's exception (:class:`Terminated` or ``KeyboardInterrupt``) in this thread if
+    a stop signal has been received: the poll of work running outside the main thread."""
+    if _requested is not None:
+        raise _stop_exception(_requested)
 
 
 def install_sigint_handler() -> bool:
@@ -38,16 +67,18 @@ def install_sigint_handler() -> bool:
     """
     if threading.current_thread() is not threading.main_thread():
         return False
-    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGINT, _raise_stop)
     return True
 
 
 def install_stop_handlers() -> bool:
     """SIGINT raises ``KeyboardInterrupt`` and SIGTERM raises :class:`Terminated`; returns whether
-    they were installed (only the main thread may set handlers)."""
+    they were installed (only the main thread may set handlers). Clears an earlier stop request."""
+    global _requested
     if not install_sigint_handler():
         return False
-    signal.signal(signal.SIGTERM, _raise_terminated)
+    signal.signal(signal.SIGTERM, _raise_stop)
+    _requested = None
     return True
 
 

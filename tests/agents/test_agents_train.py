@@ -132,12 +132,15 @@ def test_bank_runs_fp32_unless_asked_and_bf16_stays_close_to_it():
     np.testing.assert_allclose(out16[3], out32[3], atol=2e-2)
 
 
-def test_no_bf16_falls_back_with_one_warning(monkeypatch):
+def test_no_bf16_falls_back_with_one_plain_line_per_process(monkeypatch, capsys):
     import sb3_foraging.agents.precision as precision
 
     monkeypatch.setattr(precision, "bf16_supported", lambda: False)
-    with pytest.warns(UserWarning, match="bf16"):
+    monkeypatch.setattr(precision, "_fallback_reported", False)
+    for _ in range(3):  # every agent asks; the process says it once
         assert precision.resolve_precision("bf16") == "fp32"
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "no native bf16" in err and "fp32" in err and "Warning" not in err
 
 
 def test_message_mixture_is_the_uniform_mix_of_the_policy():

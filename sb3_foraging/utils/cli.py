@@ -1,0 +1,57 @@
+"""What every command-line entry point shares: one-line argument errors and the torch thread count.
+
+:class:`ArgumentParser` is argparse's with one change: an argument error prints one line naming
+the bad value and a pointer to ``--help``, not the usage block first (as git, cargo or GNU tools
+do); the exit status stays 2. :func:`set_num_threads` is the one place a command sets torch's
+thread count: one thread per population by default, because torch's default of one OpenMP
+thread per core spin-waits and crushes every other job on a shared machine (two runs on two
+cores: minutes instead of seconds), while several seeds side by side are the common case.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import NoReturn, Optional
+
+__all__ = ["ArgumentParser", "DEFAULT_NUM_THREADS", "add_num_threads_arg", "set_num_threads"]
+
+#: torch threads per population unless ``--num-threads`` asks for more
+DEFAULT_NUM_THREADS = 1
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """``argparse.ArgumentParser`` whose errors are one line plus a pointer to ``--help``."""
+
+    def error(self, message: str) -> NoReturn:
+        first = " ".join(str(message).split())  # one line, whatever the message holds
+        self.exit(2, f"{self.prog}: error: {first}\nTry '{self.prog} --help' for more information.\n")
+
+
+def add_num_threads_arg(parser: argparse.ArgumentParser, *aliases: str) -> None:
+    """``--num-threads N`` (default :data:`DEFAULT_NUM_THREADS`), plus any older spellings."""
+    parser.add_argument("--num-threads", *aliases, dest="num_threads", type=int, default=DEFAULT_NUM_THREADS,
+                        help=f"torch threads (default {DEFAULT_NUM_THREADS}: one per population, so that "
+                             "several runs share a machine; more only on an otherwise idle machine)")
+
+
+def set_num_threads(n: Optional[int], parser: Optional[argparse.ArgumentParser] = None) -> int:
+    """``torch.set_num_threads(n)`` (``None``: the default); a bad ``n`` is an argument error."""
+    n = DEFAULT_NUM_THREADS if n is None else n
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        message = f"--num-threads must be an integer >= 1, got {n!r}"
+        if parser is not None:
+            parser.error(message)
+        raise ValueError(message)
+    import torch
+
+    if torch.get_num_threads() != n:
+        torch.set_num_threads(n)
+    return n
+
+
+def print_error(prog: str, message: object) -> int:
+    """Print ``prog: error: message`` on one line to stderr; returns the exit status 2."""
+    first = " ".join(str(message).split())
+    print(f"{prog}: error: {first}", file=sys.stderr)
+    return 2
