@@ -10,7 +10,8 @@ training kwargs come from the manifest, the test-time condition from the argumen
 Files (``<tag>`` empty for the default condition, else e.g. ``_ablation-zero_split-hard``):
 ``report<tag>.json`` and ``sr_matrix<tag>.png``, ``ls_matrix<tag>.png``, ``decoding<tag>.png``,
 ``tsne<tag>.png``, ``ls_vs_distance<tag>.png``, ``sr_vs_distance<tag>.png``,
-``rendezvous<tag>.png`` (TemporalG). JSON holds plain numbers (NaN / inf written as ``null``).
+``rendezvous<tag>.png`` (TemporalG), and ``learning_curves.png`` from the run's training CSVs
+(:mod:`.curves`; the same for every condition). JSON holds plain numbers (NaN / inf written as ``null``).
 """
 
 from __future__ import annotations
@@ -200,6 +201,10 @@ def evaluate_run(
         t0 = time.perf_counter()
         plot_files = _plots(out_dir, tag, pm, lang if language else None, dist, report,
                             lang.get("tsne") if (lang and tsne) else None, seed)
+        from sb3_foraging.analysis.curves import write_run_curves
+
+        curves_png = write_run_curves(folder, out_dir)  # the run's training curves; None without CSVs
+        plot_files += [curves_png] if curves_png else []
         timing["plots_s"] = time.perf_counter() - t0
     timing["total_s"] = time.perf_counter() - t_start
     report["plots"] = [os.path.basename(p) for p in plot_files]
