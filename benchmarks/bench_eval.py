@@ -1,4 +1,4 @@
-"""Wall time of the full pair matrix: N agents x N partners x E episodes (issue 4: <= 60 s).
+"""Wall time of the full pair matrix: N agents x N partners x E episodes (target: <= 60 s at 15 x 1000).
 
 Freshly initialised paper-network agents (``ForagingRPPO`` + ``ForagingLstmPolicy``) are the
 worst case: they never pick up together, so every episode runs to T_max. The pair matrix runs

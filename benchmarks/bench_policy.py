@@ -8,7 +8,8 @@
    compact minibatches (+ no padding rows outside the LSTM). All use ``ForagingLstmPolicy``, so
    the network and the losses are identical.
 2. ``learn()`` env steps/s on a trivial NumPy-batched VecEnv with the Foraging spaces, with the
-   rollout / train split (the issue's "stock ~7.2e3 env steps/s, train ~90%").
+   rollout / train split (on a 2-core CPU the stock path ran at ~7.2e3 env steps/s with train()
+   ~90 % of the time: the reason for the fast path).
 3. ``PolicyBank.act`` over 128 rows from 3 policies vs one ``policy.predict`` call per env.
 Prints a table; numbers depend on the machine's load (2 shared cores here).
 """

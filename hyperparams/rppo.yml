@@ -11,10 +11,10 @@
 # The "<env>-paper" entries hold the paper's PPO values (Table of hyperparameters) and stay
 # unchanged; run them with  --conf-entry ScoreG-v0-paper. The plain "<env>" entries are the
 # defaults: the paper's values, a training budget that fits one machine, and (ScoreG-v0,
-# TemporalG-v0) partner_experience: True, the fastest reward-only setting of the issue-6
-# experiments (docs/plateau.md): every agent also trains on the complete episodes its frozen
-# snapshots played as the other learners' partners, so each env step trains both seats, as the
-# paper's simultaneous pair updates do.
+# TemporalG-v0) partner_experience: True, the fastest reward-only setting of the controlled
+# plateau experiments (docs/plateau.md): every agent also trains on the complete episodes its
+# frozen snapshots played as the other learners' partners, so each env step trains both seats,
+# as the paper's simultaneous pair updates do.
 
 ScoreG-v0-paper: &paper
   n_timesteps: !!float 2e8
