@@ -1,0 +1,90 @@
+"""Many independent runs as Ray tasks: one CPU each, torch pinned to one thread.
+
+:func:`run_tasks` is what the suite schedules its populations with; Ray does the scheduling
+(no process pool of our own). With ``address=None`` Ray starts on this machine (``ray.init()``);
+``"auto"`` or ``"ray://host:port"`` joins a running cluster. Each call of ``fn`` runs in a Ray
+worker with the keyword ``node`` set to where it landed (``host:node-id``); results come back in
+the order they finish, through ``on_done(index, result, error)``, so a failed task is reported
+with its error and the others go on. Ctrl-C / SIGTERM in the driver cancels the tasks (a
+``KeyboardInterrupt`` inside each, so they save), waits for them a little, and propagates.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any, Callable, Optional, Sequence
+
+__all__ = ["init_ray", "node_label", "run_tasks"]
+
+
+def init_ray(address: Optional[str] = None, num_cpus: Optional[int] = None) -> dict:
+    """Start Ray here (``address=None``) or join a cluster; returns the cluster's resources."""
+    import ray
+
+    if not ray.is_initialized():
+        kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": True,
+                                  "ignore_reinit_error": True}
+        if address is None:
+            kwargs["num_cpus"] = num_cpus
+        else:
+            if num_cpus is not None:
+                raise ValueError(f"num_cpus={num_cpus} applies only to a local Ray (no --address); "
+                                 f"a cluster's CPUs are set by its `ray start --num-cpus`")
+            kwargs["address"] = address
+        ray.init(**kwargs)
+    return dict(ray.cluster_resources())
+
+
+def node_label() -> str:
+    """``host:node-id`` (first 8 hex digits) of the Ray node this process runs on."""
+    import socket
+
+    import ray
+
+    return f"{socket.gethostname()}:{ray.get_runtime_context().get_node_id()[:8]}"
+
+
+def _call(fn: Callable, args: tuple, kwargs: dict, threads: int) -> Any:
+    """The body of every task: one torch thread, the node recorded, then ``fn``."""
+    os.environ.setdefault("OMP_NUM_THREADS", str(threads))
+    import torch
+
+    torch.set_num_threads(threads)
+    return fn(*args, node=node_label(), **kwargs)
+
+
+def run_tasks(fn: Callable, calls: Sequence[tuple[tuple, dict]],
+              on_done: Callable[[int, Any, Optional[BaseException]], None],
+              address: Optional[str] = None, num_cpus: Optional[int] = None, retries: int = 1,
+              threads: int = 1, stop_wait_s: float = 60.0) -> None:
+    """Run ``fn(*args, node=..., **kwargs)`` for every ``(args, kwargs)`` of ``calls`` as a Ray task.
+
+    ``retries``: how often Ray reruns a task whose worker or node died (the run then resumes from
+    its checkpoint); an exception raised by ``fn`` is not retried. ``fn`` must be importable by
+    the workers (a module-level function of an installed package).
+    """
+    import ray
+
+    if isinstance(retries, bool) or not isinstance(retries, int) or retries < 0:
+        raise ValueError(f"retries={retries!r} must be an integer >= 0")
+    init_ray(address, num_cpus)
+    task = ray.remote(num_cpus=1, max_retries=retries, retry_exceptions=False)(_call)
+    pending = {task.remote(fn, tuple(args), dict(kwargs), threads): i for i, (args, kwargs) in enumerate(calls)}
+    try:
+        while pending:
+            ready, _ = ray.wait(list(pending), num_returns=1)
+            for ref in ready:
+                index = pending.pop(ref)
+                try:
+                    result, error = ray.get(ref), None
+                except ray.exceptions.RayTaskError as exc:  # fn raised: hand over its own exception
+                    result, error = None, exc.as_instanceof_cause() if hasattr(exc, "as_instanceof_cause") else exc
+                except ray.exceptions.RayError as exc:  # the worker or node died
+                    result, error = None, exc
+                on_done(index, result, error)
+    except KeyboardInterrupt:
+        for ref in pending:
+            ray.cancel(ref)  # a KeyboardInterrupt inside the task: it saves its population
+        if pending:
+            ray.wait(list(pending), num_returns=len(pending), timeout=stop_wait_s)
+        raise

@@ -1,0 +1,180 @@
+"""``scripts/reproduce.py``: run the paper's experiments as one suite on Ray, then report.
+
+    python scripts/reproduce.py --group table1 --seeds 0 1 2          # Ray on this machine
+    python scripts/reproduce.py --group popsize --address auto        # join a running cluster
+    python scripts/reproduce.py --only ScoreG-P3-FC-XP --budget 2e6 --dry-run
+    python scripts/reproduce.py --report                              # rebuild results/paper/README.md
+
+Each run (a setting and a seed) is one Ray task of one CPU with torch on one thread; its folder is
+``<out>/runs/<setting>/seed<k>/`` (:mod:`sb3_foraging.suite.runner`). A finished run is never
+redone; a stopped or failed one goes on from its last checkpoint when the same command runs again.
+``<out>/runs.csv`` and ``<out>/README.md`` are rebuilt as runs finish.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import sys
+import time
+from typing import Optional, Sequence
+
+from sb3_foraging.suite.report import build_report
+from sb3_foraging.suite.runner import load_result, read_status, run_setting, write_status
+from sb3_foraging.suite.settings import RunSpec, Suite, load_suite
+from sb3_foraging.utils.signals import install_stop_handlers, stop_exit_status
+
+__all__ = ["build_parser", "main", "measure_rate", "plan_lines"]
+
+
+def build_parser():
+    from sb3_foraging.utils.cli import ArgumentParser
+
+    p = ArgumentParser(prog="reproduce.py", description=__doc__.split("\n\n")[0])
+    p.add_argument("--group", nargs="+", default=[], metavar="GROUP",
+                   help="groups of the suite file: table1, popsize, networks, temporal, implicit, ablations")
+    p.add_argument("--only", nargs="+", default=[], metavar="SETTING", help="settings by name, e.g. ScoreG-P3-FC-XP")
+    p.add_argument("--seeds", nargs="+", type=int, default=None, help="seeds (default: each setting's, 0 1 2)")
+    p.add_argument("--budget", type=float, default=None, help="env steps per agent for every selected run")
+    p.add_argument("--address", default=None,
+                   help="Ray cluster to join ('auto', 'ray://host:port', 'host:port'); default: start Ray here")
+    p.add_argument("--num-cpus", type=int, default=None, help="CPUs of the local Ray (default: all of them)")
+    p.add_argument("--retries", type=int, default=1, help="reruns of a run whose worker or node died (default 1)")
+    p.add_argument("--out", default=os.path.join("results", "paper"), help="output folder (default results/paper)")
+    p.add_argument("--suite", default=None, help="suite YAML (default: the packaged sb3_foraging/suite/paper.yml)")
+    p.add_argument("-conf", "--conf-file", default=None, help="hyperparameter YAML (default hyperparams/rppo.yml)")
+    p.add_argument("--dry-run", action="store_true", help="list the runs and estimate the core-hours; run nothing")
+    p.add_argument("--report", action="store_true", help="rebuild runs.csv and the report only")
+    return p
+
+
+def measure_rate(spec: RunSpec, hyperparams_file: Optional[str] = None, seconds_floor: float = 2.0) -> float:
+    """Population env steps per second of one core for ``spec``'s game and hyperparameters,
+    measured now on this machine with a two-agent population (one training turn per agent)."""
+    import torch
+
+    from sb3_foraging.population.experiment import ExperimentConfig, build_driver, load_entry
+
+    torch.set_num_threads(1)
+    s = spec.setting
+    entry, where = load_entry(s.env_id, hyperparams_file, s.conf_entry)
+    entry.update(s.hyperparams)
+    rollout = int(entry.get("n_steps", 32)) * int(entry.get("n_envs", 128))
+    cfg = ExperimentConfig(env_id=s.env_id, hyperparams=entry, hyperparams_source=where, population_size=2,
+                           seed=0, n_timesteps=rollout, env_kwargs=dict(s.env_kwargs), device="cpu", verbose=0,
+                           final_eval=False)
+    driver, _ = build_driver(cfg)
+    start = time.perf_counter()
+    driver.learn()
+    elapsed = max(time.perf_counter() - start, 1e-9)
+    steps = driver.total_steps
+    driver.close()
+    return steps / elapsed
+
+
+def _state(spec: RunSpec, out: str) -> tuple[str, int]:
+    """(``done`` / ``partial`` / ``failed`` / ``new``, env steps per agent still to train)."""
+    folder = spec.folder(out)
+    if (load_result(folder) or {}).get("status") == "done":
+        return "done", 0
+    manifest = os.path.join(folder, "population", "population.yml")
+    if os.path.isfile(manifest):
+        from sb3_foraging.utils.run_folder import PopulationManifest
+
+        steps = int(max(PopulationManifest.load(os.path.dirname(manifest)).steps_per_agent))
+        status = (read_status(folder) or {}).get("status", "partial")
+        return ("failed" if status == "failed" else "partial"), max(0, spec.setting.budget - steps)
+    return "new", spec.setting.budget
+
+
+def plan_lines(specs: list[RunSpec], out: str, rates: dict) -> list[str]:
+    """The dry run's listing: one line per run and the estimated core-hours."""
+    lines = [f"{'setting':<34} {'seed':>4} {'state':>8} {'steps/agent left':>17} {'core-h':>7}"]
+    total = 0.0
+    for spec in specs:
+        state, left = _state(spec, out)
+        rate = rates.get(spec.setting.env_id)
+        hours = spec.setting.n_agents * left / rate / 3600 if rate else float("nan")
+        total += hours if hours == hours else 0.0
+        lines.append(f"{spec.setting.name:<34} {spec.seed:>4} {state:>8} {left:>17.3g} {hours:>7.2f}")
+    lines.append(f"{len(specs)} runs, ~{total:.1f} core-hours of training at "
+                 + ", ".join(f"{env} {rate:,.0f} env steps/s per core" for env, rate in rates.items())
+                 + " (measured now, one thread; evaluation during training adds ~10 %, the final "
+                   "decoding ~2 min per agent)")
+    return lines
+
+
+def _select(suite: Suite, args) -> list[RunSpec]:
+    specs = suite.select(args.group, args.only, args.seeds)
+    if args.budget is not None:
+        if args.budget <= 0 or int(args.budget) != args.budget:
+            raise ValueError(f"--budget {args.budget:g} must be a positive whole number of env steps per agent")
+        specs = [RunSpec(dataclasses.replace(s.setting, budget=int(args.budget)), s.seed) for s in specs]
+    return specs
+
+
+def _report_specs(suite: Suite, specs: list[RunSpec]) -> list[RunSpec]:
+    """The report lists every planned run of the suite, with the selected ones' overrides."""
+    chosen = {spec.key: spec for spec in specs}
+    merged = [chosen.pop(spec.key, spec) for spec in suite.select()]
+    return merged + list(chosen.values())
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        suite = load_suite(args.suite)
+        specs = _select(suite, args)
+    except ValueError as exc:
+        parser.error(str(exc))
+    out = os.path.abspath(args.out)
+    report_specs = _report_specs(suite, specs)
+    if args.report:
+        print(f"Wrote {build_report(suite, out, report_specs)}")
+        return 0
+    if args.dry_run:
+        rates = {}
+        for spec in specs:
+            if spec.setting.env_id not in rates:
+                rates[spec.setting.env_id] = measure_rate(spec, args.conf_file)
+        print("\n".join(plan_lines(specs, out, rates)))
+        return 0
+    todo = [spec for spec in specs if _state(spec, out)[0] != "done"]
+    print(f"{len(specs)} runs selected, {len(specs) - len(todo)} already done, {len(todo)} to run; output {out}",
+          flush=True)
+    failed = []
+
+    def on_done(index: int, row, error) -> None:
+        spec = todo[index]
+        if error is not None:  # a dead worker cannot say so itself: mark its folder here
+            failed.append(spec)
+            write_status(spec.folder(out), "failed", error=f"{type(error).__name__}: {error}")
+            print(f"FAILED {spec.setting.name} seed {spec.seed}: {type(error).__name__}: {error}", flush=True)
+        else:
+            print(f"{row.get('status')} {spec.setting.name} seed {spec.seed}: Cross-SR {row.get('cross_sr')}, "
+                  f"Self-SR {row.get('self_sr')}, LS {row.get('ls')} on {row.get('node')}", flush=True)
+        build_report(suite, out, report_specs)
+
+    from sb3_foraging.distributed.suite_tasks import init_ray, run_tasks
+
+    calls = [((spec, spec.folder(out)), {"hyperparams_file": os.path.abspath(args.conf_file) if args.conf_file else None,
+                                          "log": print}) for spec in todo]
+    try:
+        if todo:
+            init_ray(args.address, args.num_cpus)
+            install_stop_handlers()  # after ray.init, which installs a SIGTERM handler that aborts
+            run_tasks(run_setting, calls, on_done, address=args.address, num_cpus=args.num_cpus, retries=args.retries)
+    except KeyboardInterrupt as exc:
+        build_report(suite, out, report_specs)
+        print("Stopped; the runs saved their populations. Run the same command again to go on.", flush=True)
+        return stop_exit_status(exc)
+    except ValueError as exc:
+        parser.error(str(exc))
+    path = build_report(suite, out, report_specs)
+    print(f"Report: {path}" + (f"; {len(failed)} run(s) failed (see status.json in their folders)" if failed else ""))
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,379 @@
+"""One run of a setting, recorded and resumable: train to the budget, checkpoint, evaluate.
+
+This is the one way a named setting is trained and its curve recorded; the suite runs it as one
+Ray task per run (:mod:`sb3_foraging.distributed.suite_tasks`) and ``benchmarks/time_to_solve.py``
+calls it in-process. It uses no Ray.
+
+Run folder (``<out>/runs/<setting>/seed<k>/``)::
+
+    setting.yml          the setting and seed, as run
+    status.json          running / stopped / failed / done, with pid, node, legs, error
+    population/          the latest population (agent_<i>.zip + population.yml): the resume point,
+                         replaced as a whole (written to population.new/, then renamed)
+    curve.csv            Cross-SR / Self-SR / outcome shares every ``eval_every`` env steps per agent
+    leg<k>/              leg k's training logs (today's run-folder layout: progress CSVs, config.yml)
+    report.json, *.png   the final evaluation (analysis.report.evaluate_run) and its plots
+    report_<tag>.json    each extra test-time condition
+    result.json          the row of runs.csv, written last: a finished run is never redone
+
+Nothing is lost: the population is saved every ``checkpoint_every`` env steps per agent (the curve
+with it), on Ctrl-C / SIGTERM (``KeyboardInterrupt``), at the wall limit and at the end; the next
+call with the same folder resumes from ``population/`` and drops curve rows newer than it.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import shutil
+import socket
+import time
+import traceback
+from typing import Any, Callable, Optional
+
+from sb3_foraging.population.turn_callbacks import EveryNSteps, PopulationEvalCallback, TurnCallback
+from sb3_foraging.suite.settings import RunSpec
+from sb3_foraging.utils.io import atomic_write_text, atomic_write_yaml
+
+__all__ = ["CURVE_FILE", "RESULT_FILE", "STATUS_FILE", "SOLVED_CROSS_SR", "load_result", "read_curve",
+           "read_status", "run_setting", "write_status"]
+
+POPULATION = "population"
+CURVE_FILE = "curve.csv"
+STATUS_FILE = "status.json"
+RESULT_FILE = "result.json"
+#: the Cross-SR at which a ScoreG population counts as talking (``steps_to_solve`` in the result)
+SOLVED_CROSS_SR = 0.95
+
+
+# --------------------------------------------------------------------------- small files
+def _write_json(path: str, data: dict) -> None:
+    atomic_write_text(path, json.dumps(data, indent=1, default=str) + "\n")
+
+
+def _read_json(path: str) -> Optional[dict]:
+    try:
+        with open(path, encoding="utf-8") as handle:
+            return json.load(handle)
+    except (FileNotFoundError, json.JSONDecodeError):
+        return None
+
+
+def read_status(folder: str) -> Optional[dict]:
+    return _read_json(os.path.join(folder, STATUS_FILE))
+
+
+def write_status(folder: str, status: str, **fields: Any) -> dict:
+    """Update ``status.json`` (keeps earlier fields such as ``legs``)."""
+    data = read_status(folder) or {}
+    data.update(fields, status=status, updated=time.strftime("%Y-%m-%dT%H:%M:%S"))
+    _write_json(os.path.join(folder, STATUS_FILE), data)
+    return data
+
+
+def load_result(folder: str) -> Optional[dict]:
+    """The finished run's row (``result.json``), or ``None`` if the run has not finished."""
+    return _read_json(os.path.join(folder, RESULT_FILE))
+
+
+def read_curve(path: str) -> list[dict]:
+    """The rows of a curve CSV (numbers as floats; ``turn`` / steps as ints)."""
+    if not os.path.isfile(path):
+        return []
+    with open(path, newline="", encoding="utf-8") as handle:
+        rows = list(csv.DictReader(handle))
+    out = []
+    for row in rows:
+        parsed = {}
+        for key, value in row.items():
+            try:
+                parsed[key] = int(value) if key in ("turn", "steps_per_agent", "total_env_steps") else float(value)
+            except (TypeError, ValueError):
+                parsed[key] = value
+        out.append(parsed)
+    return out
+
+
+def _write_curve(path: str, rows: list[dict]) -> None:
+    if not rows:
+        return
+    fields: list[str] = []
+    for row in rows:
+        fields.extend(k for k in row if k not in fields)
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=fields)
+    writer.writeheader()
+    writer.writerows(rows)
+    atomic_write_text(path, buffer.getvalue())
+
+
+# --------------------------------------------------------------------------- turn callbacks
+class _Checkpoint(EveryNSteps):
+    """Every ``freq`` steps per agent: the population to ``population/`` (as a whole), then the curve."""
+
+    def __init__(self, freq: int, save: Callable[[], None]) -> None:
+        super().__init__(freq)
+        self.save = save
+
+    def on_turn_end(self, driver) -> bool:
+        if self._due(driver):
+            self.save()
+        return True
+
+
+class _WallLimit(TurnCallback):
+    """Stop once the run's training time (all legs) passes ``max_wall_s``."""
+
+    def __init__(self, max_wall_s: Optional[float]) -> None:
+        self.max_wall_s = max_wall_s
+        self.hit = False
+
+    def on_turn_end(self, driver) -> bool:
+        if self.max_wall_s is not None and driver.wall_time >= self.max_wall_s:
+            self.hit = True
+            return False
+        return True
+
+
+# --------------------------------------------------------------------------- the run
+def _save_population(driver, folder: str) -> None:
+    """Write the population to ``population.new/`` and swap it in, so that ``population/`` is
+    always one complete checkpoint (a kill during the write leaves the previous one)."""
+    target = os.path.join(folder, POPULATION)
+    fresh, old = target + ".new", target + ".old"
+    shutil.rmtree(fresh, ignore_errors=True)
+    driver.save(fresh)
+    shutil.rmtree(old, ignore_errors=True)
+    if os.path.isdir(target):
+        os.replace(target, old)
+    os.replace(fresh, target)
+    shutil.rmtree(old, ignore_errors=True)
+
+
+def _resume_point(folder: str) -> Optional[str]:
+    """``population/`` if complete, else the ``population.old/`` a kill during the swap left."""
+    for name in (POPULATION, POPULATION + ".old"):
+        path = os.path.join(folder, name)
+        if os.path.isfile(os.path.join(path, "population.yml")):
+            return path
+    return None
+
+
+def _entry(spec: RunSpec, hyperparams_file: Optional[str]) -> tuple[dict, str]:
+    from sb3_foraging.population.experiment import load_entry
+
+    setting = spec.setting
+    entry, where = load_entry(setting.env_id, hyperparams_file, setting.conf_entry)
+    entry.update(setting.hyperparams)
+    return entry, where
+
+
+def _config(spec: RunSpec, folder: str, leg: int, resume: Optional[str], per_agent: int,
+            hyperparams_file: Optional[str], device: str):
+    import dataclasses
+
+    from sb3_foraging.population.experiment import ExperimentConfig
+
+    setting = spec.setting
+    entry, where = _entry(spec, hyperparams_file)
+    fields = dict(env_id=setting.env_id, hyperparams=entry, hyperparams_source=where,
+                  population_size=setting.n_agents, regime=setting.regime, network=setting.network,
+                  seed=spec.seed, n_timesteps=per_agent, env_kwargs=dict(setting.env_kwargs), device=device,
+                  verbose=0, log_path=os.path.join(folder, f"leg{leg}"), final_eval=False, trained_agent=resume)
+    if "rounds" in {f.name for f in dataclasses.fields(ExperimentConfig)}:
+        fields["rounds"] = setting.rounds
+    return ExperimentConfig(**fields)
+
+
+def _train(spec: RunSpec, folder: str, curve_path: str, hyperparams_file: Optional[str], device: str,
+           max_wall_s: Optional[float], log: Callable[[str], None]) -> dict:
+    """Train (or go on training) the run's population; returns what happened."""
+    from sb3_foraging.population.experiment import build_driver
+    from sb3_foraging.utils.run_folder import PopulationManifest
+
+    setting = spec.setting
+    resume = _resume_point(folder)
+    done_steps, earlier = 0, []
+    if resume is not None:
+        saved = PopulationManifest.load(resume)
+        done_steps = int(max(saved.steps_per_agent))
+        total = sum(saved.steps_per_agent)
+        earlier = [r for r in read_curve(curve_path) if int(r["total_env_steps"]) <= total]
+        if max_wall_s is not None and saved.wall_time_s >= max_wall_s:
+            return {"trained": False, "why": "past the wall limit", "population": resume, "curve": earlier}
+    solved_before = setting.stop_cross_sr is not None and any(
+        float(r["cross_sr"]) >= setting.stop_cross_sr for r in earlier)
+    per_agent = setting.budget - done_steps
+    if per_agent <= 0 or solved_before:
+        return {"trained": False, "why": "budget spent" if per_agent <= 0 else "target reached",
+                "population": resume, "curve": earlier}
+    status = read_status(folder) or {}
+    leg = int(status.get("legs", 0)) + 1
+    write_status(folder, "running", legs=leg, resumed_from_steps_per_agent=done_steps)
+    cfg = _config(spec, folder, leg, resume, per_agent, hyperparams_file, device)
+    driver, plan = build_driver(cfg)
+    curve = PopulationEvalCallback(setting.eval_every, setting.env_id, driver.manifest.env_kwargs,
+                                   setting.eval_episodes, seed=10_000 + spec.seed,
+                                   stop_cross_sr=setting.stop_cross_sr, verbose=0, eval_at_start=not earlier)
+
+    def save() -> None:
+        _save_population(driver, folder)
+        _write_curve(curve_path, earlier + curve.history)
+
+    wall = _WallLimit(max_wall_s)
+
+    class _Log(TurnCallback):
+        printed = 0
+
+        def on_turn_end(self, drv) -> bool:
+            for row in curve.history[self.printed:]:
+                log(f"{setting.name} seed {spec.seed}: {row['total_env_steps']} env steps, {row['wall_s']:.0f} s, "
+                    f"Cross-SR {row['cross_sr']:.3f}, Self-SR {row['self_sr']:.3f}")
+            self.printed = len(curve.history)
+            return True
+
+    callbacks = list(driver.turn_callbacks)
+    from sb3_foraging.population.curriculum import MaxStepsCurriculumCallback
+
+    # evaluation and checkpoint after the diagnostics, before a T_max curriculum (which sets the next turn)
+    at = next((i for i, cb in enumerate(callbacks) if isinstance(cb, MaxStepsCurriculumCallback)), len(callbacks))
+    driver.turn_callbacks = [*callbacks[:at], curve, _Log(), _Checkpoint(setting.checkpoint_every, save), wall,
+                             *callbacks[at:]]
+    log(f"{setting.name} seed {spec.seed}: leg {leg}, {per_agent} env steps per agent to go"
+        + (f" (resumed at {done_steps})" if resume else ""))
+    try:
+        driver.learn()
+    except KeyboardInterrupt:
+        save()  # Ctrl-C, SIGTERM or a cancelled Ray task: keep what was trained
+        driver.close()
+        raise
+    except BaseException:
+        driver.close()
+        raise
+    save()
+    driver.close()
+    return {"trained": True, "why": "wall limit" if wall.hit else "done",
+            "population": os.path.join(folder, POPULATION), "curve": earlier + curve.history}
+
+
+def _condition_args(condition: dict) -> dict:
+    return {"score_split": condition.get("score_split", "test"), "ablation": condition.get("message_ablation"),
+            "partner_visible": condition.get("partner_visible")}
+
+
+def _evaluate(spec: RunSpec, folder: str, population: str, quick: Optional[dict]) -> dict:
+    """The final report and every extra condition's; returns their paths by condition tag."""
+    from sb3_foraging.analysis.report import condition_tag, evaluate_run
+
+    evaluation = dict(spec.setting.evaluation)
+    if quick:
+        evaluation.update(quick)
+    score_split = evaluation.pop("score_split", "test")
+    reports = {"": evaluate_run(population, score_split=score_split, output=folder, progress=False, **evaluation)}
+    for condition in spec.setting.conditions:
+        args = _condition_args(condition)
+        tag = condition_tag(**args)
+        reports[tag] = evaluate_run(population, **args, output=folder, progress=False, plots=False,
+                                    decoding=False, n_episodes=evaluation.get("n_episodes", 1000))
+    return reports
+
+
+def _metrics(report: dict, suffix: str = "") -> dict:
+    """The runs.csv numbers of one report (``suffix`` ``@<tag>`` for an extra condition)."""
+    pm = report.get("pair_matrix", {})
+    out = {"cross_sr": pm.get("cross_sr"), "self_sr": pm.get("self_sr"), "ic": pm.get("ic")}
+    episodes = pm.get("episodes", {})
+    group = episodes.get("cross") or episodes.get("all") or {}
+    out["mean_length_success"] = group.get("mean_length_success")
+    lang = report.get("language")
+    if lang:
+        out["ls"] = lang.get("population_ls")
+        topsim = lang.get("topsim") or {}
+        out["topsim"] = (topsim.get("mean") or {}).get("topsim")
+    for attr, by_source in ((report.get("decoding") or {}).get("mean") or {}).items():
+        integer = by_source.get("integer") or {}
+        out[f"decode_{attr}"] = integer.get("accuracy_mean")
+        out[f"decode_{attr}_chance"] = integer.get("chance_majority")
+    if suffix:
+        return {f"{k}@{suffix}": v for k, v in out.items() if k in ("cross_sr", "self_sr", "ic", "mean_length_success")}
+    return out
+
+
+def run_setting(spec: RunSpec, folder: str, *, hyperparams_file: Optional[str] = None, device: str = "cpu",
+                threads: int = 1, node: Optional[str] = None, max_wall_s: Optional[float] = None,
+                evaluate: bool = True, quick_evaluation: Optional[dict] = None,
+                curve_path: Optional[str] = None, log: Optional[Callable[[str], None]] = None) -> dict:
+    """Train, checkpoint, resume and evaluate one run in ``folder``; returns its runs.csv row.
+
+    A finished run (``result.json``) is returned as it is. ``KeyboardInterrupt`` (Ctrl-C, SIGTERM
+    through :func:`~sb3_foraging.utils.signals.install_stop_handlers`, a cancelled Ray task) saves
+    the population, marks the run ``stopped`` and propagates; any other error marks it ``failed``
+    with the error and propagates. ``quick_evaluation`` overrides the setting's evaluation keys
+    (tests, smoke runs); ``evaluate=False`` stops after training (``status`` ``trained``).
+    """
+    import torch
+
+    if threads and threads > 0:
+        torch.set_num_threads(int(threads))
+    log = log or (lambda line: None)
+    os.makedirs(folder, exist_ok=True)
+    finished = load_result(folder)
+    if finished is not None and finished.get("status") == "done":
+        return finished
+    curve_path = curve_path or os.path.join(folder, CURVE_FILE)
+    setting = spec.setting
+    node = node or socket.gethostname()
+    atomic_write_yaml(os.path.join(folder, "setting.yml"), {"seed": spec.seed, **setting.as_dict()})
+    write_status(folder, "running", pid=os.getpid(), node=node, host=socket.gethostname(), error=None)
+    try:
+        trained = _train(spec, folder, curve_path, hyperparams_file, device, max_wall_s, log)
+        population = trained["population"]
+        if population is None:
+            raise RuntimeError("nothing to evaluate: no population was saved")
+        row = _row(spec, folder, population, trained["curve"], node)
+        if trained["why"] == "wall limit" or (trained["why"] == "past the wall limit"):
+            write_status(folder, "stopped", error=None, why="wall limit")
+            return {**row, "status": "stopped"}
+        if not evaluate:
+            write_status(folder, "trained", error=None)
+            return {**row, "status": "trained"}
+        write_status(folder, "evaluating")
+        log(f"{setting.name} seed {spec.seed}: evaluating")
+        reports = _evaluate(spec, folder, population, quick_evaluation)
+        row.update(_metrics(reports[""]))
+        for tag, report in reports.items():
+            if tag:
+                row.update(_metrics(report, tag.lstrip("_")))
+        row["status"] = "done"
+        row["finished"] = time.strftime("%Y-%m-%dT%H:%M:%S")
+        _write_json(os.path.join(folder, RESULT_FILE), row)
+        write_status(folder, "done", error=None)
+        log(f"{setting.name} seed {spec.seed}: done, Cross-SR {row.get('cross_sr')}")
+        return row
+    except KeyboardInterrupt:
+        write_status(folder, "stopped", error=None, why="interrupted")
+        raise
+    except BaseException as exc:
+        write_status(folder, "failed", error=f"{type(exc).__name__}: {exc}", traceback=traceback.format_exc())
+        raise
+
+
+def _row(spec: RunSpec, folder: str, population: str, curve: list, node: str) -> dict:
+    from sb3_foraging.utils.machine import machine_description
+    from sb3_foraging.utils.run_folder import PopulationManifest
+
+    setting = spec.setting
+    manifest = PopulationManifest.load(population)
+    solved = [r for r in curve if float(r["cross_sr"]) >= SOLVED_CROSS_SR]
+    status = read_status(folder) or {}
+    return {
+        "setting": setting.name, "seed": spec.seed, "status": "trained",
+        "env_steps": int(sum(manifest.steps_per_agent)), "wall_s": round(float(manifest.wall_time_s), 1),
+        "game": setting.game, "n_agents": setting.n_agents, "network": setting.network, "regime": setting.regime,
+        "variant": setting.variant or "", "budget_per_agent": setting.budget,
+        "steps_to_solve": int(solved[0]["total_env_steps"]) if solved else None,
+        "best_curve_cross_sr": max((float(r["cross_sr"]) for r in curve), default=None),
+        "legs": int(status.get("legs", 0)), "node": node, "machine": machine_description(),
+    }

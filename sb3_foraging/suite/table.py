@@ -1,0 +1,93 @@
+"""``runs.csv``: one row per run of the suite, rebuilt from the run folders as runs finish.
+
+The run folders are the source of truth (``result.json`` of a finished run, ``status.json`` and
+the checkpoint's ``population.yml`` of one that is under way, stopped or failed); the table is
+regenerated from them, so it can never disagree with what is on disk.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import os
+from typing import Iterable, Optional
+
+from sb3_foraging.suite.runner import CURVE_FILE, load_result, read_curve, read_status
+from sb3_foraging.suite.settings import RunSpec
+from sb3_foraging.utils.io import atomic_write_text
+
+__all__ = ["RUN_COLUMNS", "collect_row", "collect_rows", "read_runs", "write_runs"]
+
+#: the leading columns, in this order; condition metrics (``cross_sr@split-hard``), decoding
+#: accuracies and the rest follow in the order they first appear
+RUN_COLUMNS = ["setting", "seed", "status", "env_steps", "wall_s", "cross_sr", "self_sr", "ic", "ls", "topsim",
+               "node", "game", "n_agents", "network", "regime", "variant", "budget_per_agent", "steps_to_solve",
+               "best_curve_cross_sr", "mean_length_success", "legs", "machine", "finished", "error", "folder"]
+
+
+def collect_row(spec: RunSpec, out: str) -> dict:
+    """The row of one run as its folder stands (status ``missing`` when it never started)."""
+    folder = spec.folder(out)
+    rel = os.path.relpath(folder, out)
+    result = load_result(folder)
+    if result is not None:
+        return {**result, "folder": rel}
+    status = read_status(folder)
+    row = {"setting": spec.setting.name, "seed": spec.seed, "game": spec.setting.game,
+           "n_agents": spec.setting.n_agents, "network": spec.setting.network, "regime": spec.setting.regime,
+           "variant": spec.setting.variant or "", "budget_per_agent": spec.setting.budget, "folder": rel}
+    if status is None:
+        return {**row, "status": "missing"}
+    row.update(status=status.get("status"), node=status.get("node"), legs=status.get("legs"),
+               error=status.get("error"))
+    manifest_path = os.path.join(folder, "population", "population.yml")
+    if os.path.isfile(manifest_path):
+        from sb3_foraging.utils.run_folder import PopulationManifest
+
+        manifest = PopulationManifest.load(os.path.dirname(manifest_path))
+        row.update(env_steps=int(sum(manifest.steps_per_agent)), wall_s=round(float(manifest.wall_time_s), 1))
+    curve = read_curve(os.path.join(folder, CURVE_FILE))
+    if curve:
+        row["best_curve_cross_sr"] = max(float(r["cross_sr"]) for r in curve)
+    return row
+
+
+def collect_rows(specs: Iterable[RunSpec], out: str) -> list[dict]:
+    return [collect_row(spec, out) for spec in specs]
+
+
+def write_runs(path: str, rows: list[dict]) -> str:
+    """Write ``rows`` as ``runs.csv`` atomically (missing values empty, never zero)."""
+    fields = list(RUN_COLUMNS)
+    for row in rows:
+        fields.extend(k for k in row if k not in fields)
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=fields, extrasaction="ignore")
+    writer.writeheader()
+    for row in rows:
+        writer.writerow({k: ("" if row.get(k) is None else row.get(k)) for k in fields})
+    return atomic_write_text(path, buffer.getvalue())
+
+
+def read_runs(path: str) -> list[dict]:
+    """``runs.csv`` as dicts; empty cells become ``None``, numbers floats (``seed`` an int)."""
+    if not os.path.isfile(path):
+        return []
+    with open(path, newline="", encoding="utf-8") as handle:
+        rows = list(csv.DictReader(handle))
+    out = []
+    for row in rows:
+        parsed: dict[str, Optional[object]] = {}
+        for key, value in row.items():
+            if value == "":
+                parsed[key] = None
+            elif key in ("setting", "status", "node", "game", "network", "regime", "variant", "machine",
+                         "finished", "error", "folder"):
+                parsed[key] = value
+            else:
+                try:
+                    parsed[key] = int(value) if key == "seed" else float(value)
+                except ValueError:
+                    parsed[key] = value
+        out.append(parsed)
+    return out
