@@ -83,6 +83,9 @@ def install_stop_handlers() -> bool:
 
 
 def stop_exit_status(exc: BaseException) -> int:
-    """The shell's status for a process stopped by ``exc``: 143 for SIGTERM, 130 for SIGINT."""
-    signum = getattr(exc, "signum", signal.SIGINT)
+    """The shell's status for a process stopped by ``exc``: 143 for SIGTERM, 130 for SIGINT.
+
+    A library that catches the stop and raises a plain ``KeyboardInterrupt`` of its own (Ray's
+    ``ray.wait`` does) loses the exception's signal; the recorded request still has it."""
+    signum = getattr(exc, "signum", None) or _requested or signal.SIGINT
     return 128 + int(signum)
