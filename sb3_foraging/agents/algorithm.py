@@ -28,11 +28,17 @@ What differs from ``RecurrentPPO`` (no SB3 code is copied):
   rows instead of ~1.5-1.7x as many (same samples, same sequence cuts; equal to the stock path
   within float rounding, tested);
 * ``num_threads`` (default ``None``: leave torch's setting; scripts choose it, see below);
-* ``partner_experience`` (default False): each ``train()`` also uses the complete episodes this
-  agent's frozen snapshots played as other learners' partners since its last update (on-policy:
-  same weights), handed down by the population driver before each update through
-  ``set_partner_experience`` (:class:`sb3_foraging.population.experience.PartnerExperienceCallback`).
-  Their minibatches follow the rollout's own in each epoch.
+* ``partner_experience`` (default False): each ``train()`` also uses the steps this agent's
+  frozen snapshots played as other learners' partners with its current weights (on-policy),
+  handed down by the population driver before each update through ``set_partner_experience``
+  (:class:`sb3_foraging.population.experience.PartnerExperienceCallback`): complete episodes
+  and fragments of episodes that straddle a turn boundary. A fragment cut at the turn boundary is
+  bootstrapped with this agent's value at the cut (computed here, before the update, with the
+  snapshot's weights); one that starts there starts from the LSTM state its snapshot acted from.
+  Their minibatches follow the rollout's own in each epoch;
+* ``train/message_entropy`` is the entropy of the message distribution the agent samples from
+  (with ``message_explore`` the mixture, ``log V`` at weight 1); ``train/message_entropy_head``
+  that of the message head alone (the policy's own softmax, what the mixture anneals to).
 
 Saved zips are ordinary ``RecurrentPPO`` zips: ``RecurrentPPO.load(path)`` works (the policy class
 is pickled by reference to ``sb3_foraging.agents.policy``).
@@ -52,7 +58,7 @@ from sb3_contrib import RecurrentPPO
 from sb3_contrib.common.recurrent.buffers import RecurrentDictRolloutBuffer
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.save_util import load_from_zip_file
-from stable_baselines3.common.utils import explained_variance
+from stable_baselines3.common.utils import explained_variance, obs_as_tensor
 
 from sb3_foraging.agents.biases import bias_loss
 from sb3_foraging.agents.buffer import (
@@ -208,7 +214,7 @@ class ForagingRPPO(RecurrentPPO):
                 setattr(self.policy, name, float(value(self._current_progress_remaining) if callable(value) else value))
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "_partner_experience_data"]
+        return [*super()._excluded_save_params(), "_partner_experience_data", "_action_net_outputs"]
 
     def set_partner_experience(self, data: dict | None) -> None:
         """Partner episodes for the next update (the population driver hands them down before each one).
@@ -226,12 +232,33 @@ class ForagingRPPO(RecurrentPPO):
         if data is None or len(data["rewards"]) < 2:  # a 1-row minibatch has no advantage std
             return None
         lstm = self.policy.lstm_actor
+        cut_values = self._partner_cut_values(data) if "cut_hidden" in data else None
         buffer = experience_buffer(
             data, self.observation_space, self.action_space, lstm.num_layers, lstm.hidden_size, self.device,
-            self.gamma, self.gae_lambda,
+            self.gamma, self.gae_lambda, cut_values=cut_values,
         )
         buffer.compact = self.rollout_buffer.compact
         return buffer
+
+    @th.no_grad()
+    def _partner_cut_values(self, data: dict) -> np.ndarray:
+        """This agent's values where its truncated partner fragments were cut.
+
+        Called before the update, so the weights are the snapshot's; fp32 and eval mode, as SB3
+        bootstraps the end of a rollout (``collect_rollouts``).
+        """
+        policy, was_training = self.policy, self.policy.training
+        obs = obs_as_tensor({key: np.asarray(value) for key, value in data["cut_obs"].items()}, self.device)
+        state = tuple(
+            th.as_tensor(np.asarray(data[name], dtype=np.float32), device=self.device).swapaxes(0, 1).contiguous()
+            for name in ("cut_hidden", "cut_cell")
+        )
+        policy.set_training_mode(False)
+        try:
+            values = policy.predict_values(obs, state, th.zeros(state[0].shape[1], device=self.device))
+        finally:
+            policy.set_training_mode(was_training)
+        return values.float().cpu().numpy().reshape(-1)
 
     def _autocast(self) -> contextlib.AbstractContextManager:
         """bf16 autocast for the forward passes when ``precision="bf16"`` (a no-op context otherwise)."""
@@ -266,8 +293,12 @@ class ForagingRPPO(RecurrentPPO):
         """PPO loss of one minibatch and its parts (see the class docstring for the terms)."""
         policy = self.policy
         mask = data.mask > 1e-8
+        captured = getattr(self, "_action_net_outputs", None)
+        if captured is not None:
+            captured.clear()
         with self._autocast():
             out = policy.evaluate_heads(data.observations, data.actions, data.lstm_states, data.episode_starts)
+        raw_logits = captured[0].detach() if captured else None
         advantages = data.advantages
         if self.normalize_advantage:
             advantages = (advantages - advantages[mask].mean()) / (advantages[mask].std() + 1e-8)
@@ -300,6 +331,12 @@ class ForagingRPPO(RecurrentPPO):
         with th.no_grad():
             approx_kl = ((th.exp(log_ratio) - 1) - log_ratio)[mask].mean()
             head_entropies = out.entropies[mask].mean(dim=0)
+            # the message head's own entropy (= the mixture's when there is no mixture)
+            message_head = head_entropies[1:]
+            if raw_logits is not None:
+                log_p = th.log_softmax(raw_logits[:, policy.head_sizes[0]:].float(), dim=1)
+                message_head = -(log_p.exp() * log_p).sum(dim=1)[mask].mean().reshape(1)
+            head_entropies = th.cat((head_entropies, message_head))
         return loss, policy_loss, value_loss, entropy_loss, bias, approx_kl, clip_fraction, head_entropies
 
     def train(self) -> None:
@@ -318,7 +355,34 @@ class ForagingRPPO(RecurrentPPO):
             for buffer in buffers:
                 self._store_old_head_log_probs(buffer)
         logs: dict[str, list] = {key: [] for key in ("pg", "value", "entropy", "bias", "kl", "clip", "heads")}
-        continue_training = True
+        with self._capture_message_logits():
+            loss = self._epochs(buffers, clip_range, clip_range_vf, logs)
+        self._record_update(logs, loss, clip_range, clip_range_vf, extra)
+        # the next rollout's mixture: set after the update, so the weights and the mixture of a
+        # snapshot taken now are exactly what this agent's next rollout and update use
+        self._set_message_mix()
+
+    @contextlib.contextmanager
+    def _capture_message_logits(self) -> Iterator[None]:
+        """With a message mixture on, keep the raw head logits of each forward (``action_net``'s
+        output) for ``train/message_entropy_head``: the mixture hides them from the distribution."""
+        if float(self.policy.message_mix) <= 0.0:
+            yield
+            return
+        self._action_net_outputs: list | None = []
+        handle = self.policy.action_net.register_forward_hook(
+            lambda module, inputs, output: self._action_net_outputs.append(output)
+        )
+        try:
+            yield
+        finally:
+            handle.remove()
+            self._action_net_outputs = None
+
+    def _epochs(self, buffers: list[FastRecurrentDictRolloutBuffer], clip_range: float, clip_range_vf: float | None,
+                logs: dict[str, list]) -> th.Tensor:
+        """The update's epochs over ``buffers``; returns the last minibatch's loss."""
+        policy, continue_training = self.policy, True
         for epoch in range(self.n_epochs):
             approx_kls = []
             for data in self._minibatches(buffers):
@@ -344,10 +408,7 @@ class ForagingRPPO(RecurrentPPO):
             self._n_updates += 1
             if not continue_training:
                 break
-        self._record_update(logs, loss, clip_range, clip_range_vf, extra)
-        # the next rollout's mixture: set after the update, so the weights and the mixture of a
-        # snapshot taken now are exactly what this agent's next rollout and update use
-        self._set_message_mix()
+        return loss
 
     def _record_update(self, logs: dict, loss: th.Tensor, clip_range: float, clip_range_vf: float | None,
                        extra: FastRecurrentDictRolloutBuffer | None) -> None:
@@ -371,6 +432,7 @@ class ForagingRPPO(RecurrentPPO):
         heads = np.mean(logs["heads"], axis=0)
         record("train/action_entropy", float(heads[0]))
         record("train/message_entropy", float(heads[1]))
+        record("train/message_entropy_head", float(heads[2]))
         record("train/action_ent_coef", self.policy.action_ent_coef)
         record("train/message_ent_coef", self.policy.message_ent_coef)
         if self.message_explore > 0.0:

@@ -99,6 +99,10 @@ class FastRecurrentDictRolloutBuffer(RecurrentDictRolloutBuffer):
     unchanged: it passes ``episode_starts`` untouched to ``policy.evaluate_actions``. Only a policy
     that understands the layout may consume compact minibatches (``ForagingRPPO`` checks).
 
+    ``sequence_starts`` (optional, ``(buffer_size, n_envs)``, set after filling): extra rows where
+    an LSTM sequence restarts from the stored state without an episode start (partner-experience
+    fragments cut mid-episode); ``None`` (the default) cuts at episode starts and env changes only.
+
     Every minibatch also carries ``rows`` (the flat buffer row of each sample; the zero row for
     padding) and, once :meth:`set_old_head_log_probs` has stored them, ``old_head_log_prob``
     ``(rows, 2)`` (``ForagingRPPO.train`` needs per-head old log-probabilities for per-head clipping).
@@ -108,6 +112,7 @@ class FastRecurrentDictRolloutBuffer(RecurrentDictRolloutBuffer):
 
     def reset(self) -> None:
         super().reset()
+        self.sequence_starts: np.ndarray | None = None
         self._torch: dict[str, th.Tensor] = {}
         self._torch_obs: dict[str, th.Tensor] = {}
 
@@ -119,6 +124,8 @@ class FastRecurrentDictRolloutBuffer(RecurrentDictRolloutBuffer):
             self.observations[key] = self.swap_and_flatten(obs)
         for name in _FLAT_FIELDS:
             self.__dict__[name] = self.swap_and_flatten(self.__dict__[name])
+        if self.sequence_starts is not None:
+            self.sequence_starts = self.swap_and_flatten(self.sequence_starts)
         self.generator_ready = True
 
         def with_zero_row(array: np.ndarray) -> th.Tensor:
@@ -145,6 +152,8 @@ class FastRecurrentDictRolloutBuffer(RecurrentDictRolloutBuffer):
         # env-major flattening: a new environment starts every buffer_size rows
         env_change = (np.arange(total) % self.buffer_size) == 0
         episode_starts = self.episode_starts.reshape(-1).astype(bool) | env_change
+        if self.sequence_starts is not None:
+            episode_starts |= self.sequence_starts.reshape(-1).astype(bool)
         start_idx = 0
         while start_idx < total:
             batch_inds = indices[start_idx : start_idx + batch_size]
@@ -162,6 +171,8 @@ class FastRecurrentDictRolloutBuffer(RecurrentDictRolloutBuffer):
         if not self.generator_ready:
             self._prepare()
         flags = self.episode_starts.reshape(-1)[batch_inds].astype(bool) | env_change.reshape(-1)[batch_inds].astype(bool)
+        if self.sequence_starts is not None:
+            flags |= self.sequence_starts.reshape(-1)[batch_inds].astype(bool)
         return self._get_samples_from_flags(batch_inds, flags)
 
     def _get_samples_from_flags(self, batch_inds: np.ndarray, seq_start: np.ndarray) -> ForagingRolloutSamples:
@@ -206,6 +217,43 @@ class FastRecurrentDictRolloutBuffer(RecurrentDictRolloutBuffer):
         )
 
 
+def fragment_gae(
+    rewards: np.ndarray,
+    values: np.ndarray,
+    lengths: np.ndarray,
+    done: np.ndarray,
+    cut_values: np.ndarray,
+    gamma: float,
+    gae_lambda: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """GAE over consecutive fragments (SB3's recursion, restarted at every fragment end).
+
+    :param lengths: rows of each fragment, in row order; ``done``: per fragment, True where it
+        ends its episode (nothing to bootstrap: a T_max timeout is a terminal failure here too),
+        False where it was cut (bootstrapped with the next entry of ``cut_values``).
+    :return: advantages and returns (``advantages + values``), float32 ``(rows,)``.
+    """
+    rows = int(np.sum(lengths))
+    values = np.asarray(values, dtype=np.float64).reshape(-1)
+    ends = np.cumsum(lengths) - 1
+    next_values = np.append(values[1:], 0.0)
+    cut = ends[~np.asarray(done, dtype=bool)]
+    if len(cut) != len(cut_values):
+        raise ValueError(f"{len(cut)} truncated fragments but {len(cut_values)} cut values")
+    next_values[ends] = 0.0
+    next_values[cut] = np.asarray(cut_values, dtype=np.float64).reshape(-1)
+    deltas = np.asarray(rewards, dtype=np.float64).reshape(-1) + gamma * next_values - values
+    # rows grouped by their distance to their fragment's end: one vectorised step per distance
+    to_end = np.repeat(ends, lengths) - np.arange(rows)
+    advantages = deltas.copy()
+    order = np.argsort(to_end, kind="stable")
+    bounds = np.searchsorted(to_end[order], np.arange(1, int(to_end.max(initial=0)) + 2))
+    for k in range(1, len(bounds)):
+        rows_k = order[bounds[k - 1]:bounds[k]]
+        advantages[rows_k] += gamma * gae_lambda * advantages[rows_k + 1]
+    return advantages.astype(np.float32), (advantages + values).astype(np.float32)
+
+
 def experience_buffer(
     data: dict,
     observation_space,
@@ -215,13 +263,17 @@ def experience_buffer(
     device: th.device | str,
     gamma: float,
     gae_lambda: float,
+    cut_values: np.ndarray | None = None,
 ) -> FastRecurrentDictRolloutBuffer:
-    """A filled one-column buffer of complete episodes (partner experience) with GAE computed.
+    """A filled one-column buffer of partner-experience fragments with GAE computed.
 
     :param data: flat rows in time order as :func:`sb3_foraging.population.experience.gather_partner_experience`
         returns them (``obs`` dict, ``actions``, ``log_probs``, ``values``, ``rewards``,
-        ``episode_starts``, ``hidden`` / ``cell`` ``(rows, n_layers, hidden)``). Every episode is
-        complete, so the last row ends one and nothing is bootstrapped.
+        ``episode_starts``, ``sequence_starts``, ``hidden`` / ``cell`` ``(rows, n_layers, hidden)``,
+        ``fragment_lengths``, ``fragment_done``). Without the fragment entries the rows are
+        complete episodes, cut at their episode starts.
+    :param cut_values: the owner's values at the cuts of the truncated fragments, in order
+        (needed when any fragment is truncated).
     """
     rows = int(len(data["rewards"]))
     shape = (rows, n_layers, 1, hidden_size)
@@ -238,6 +290,18 @@ def experience_buffer(
         states = np.asarray(data[kind], dtype=np.float32).reshape(rows, n_layers, hidden_size)
         buffer.__dict__[f"{kind}_states_pi"][:, :, 0] = states
         buffer.__dict__[f"{kind}_states_vf"][:, :, 0] = states
+    if "fragment_lengths" in data:
+        lengths, done = np.asarray(data["fragment_lengths"]), np.asarray(data["fragment_done"], dtype=bool)
+        buffer.sequence_starts = np.asarray(data["sequence_starts"], dtype=np.float32).reshape(rows, 1)
+    else:
+        heads = np.flatnonzero(np.asarray(data["episode_starts"]).reshape(-1))
+        lengths, done = np.diff(np.append(heads, rows)), np.ones(len(heads), dtype=bool)
+    if lengths.sum() != rows:
+        raise ValueError(f"the fragments cover {lengths.sum()} rows, the data has {rows} (does row 0 start one?)")
+    if cut_values is None:
+        cut_values = np.zeros(0, dtype=np.float32)
+    advantages, returns = fragment_gae(buffer.rewards[:, 0], buffer.values[:, 0], lengths, done, cut_values,
+                                       gamma, gae_lambda)
+    buffer.advantages[:, 0], buffer.returns[:, 0] = advantages, returns
     buffer.pos, buffer.full = rows, True
-    buffer.compute_returns_and_advantage(th.zeros(1), np.ones(1, dtype=np.float32))
     return buffer

@@ -13,7 +13,8 @@ episode start). Per step:
    rollout buffer only ever holds its own seat's transitions;
 4. with :meth:`record_partner_experience` on, the partner seat's transitions go to a
    :class:`~sb3_foraging.population.experience.PartnerExperienceRecorder` (see there: they are
-   on-policy data for the partner's owner);
+   on-policy data for the partner's owner), with the partner's next observations and LSTM state
+   (a fragment cut when its owner gathers it bootstraps from them);
 5. finished copies get ``terminal_observation`` (learner seat), ``TimeLimit.truncated=False`` (T_max
    is a rule of the game: a terminal failure, nothing to bootstrap), ``is_success`` (SB3's success
    rate), ``success``, ``outcome``, ``bumps`` (episode total, both seats), ``episode_steps``,
@@ -153,6 +154,8 @@ class PartnerVecEnv(VecEnv):
         self._partner_starts = np.ones(n, dtype=bool)
         self._episode_bumps = np.zeros(n, dtype=np.int64)
         self._obs: Optional[dict] = None
+        #: the partner seat's observations of ``_obs`` when recording (computed once per step)
+        self._partner_obs: Optional[dict] = None
         self._actions: Optional[np.ndarray] = None
         self._seat_rng = np.random.default_rng(self._seat_seed(seed))
         self._views = [CopyView(self, i) for i in range(n)]
@@ -225,6 +228,7 @@ class PartnerVecEnv(VecEnv):
         """Reset every copy, draw every seat; ``reset_infos`` hold each copy's seat and partner."""
         start = time.perf_counter()
         self._obs = self.game.reset()
+        self._partner_obs = None
         self.game_time += time.perf_counter() - start
         self.seats[:] = self._seat_rng.integers(2, size=self.num_envs)
         self._partner_starts[:] = True
@@ -253,8 +257,10 @@ class PartnerVecEnv(VecEnv):
         learner_actions = np.asarray(self._actions).reshape(self.num_envs, 2).astype(np.int64, copy=False)
 
         start = time.perf_counter()
-        partner_obs = {key: value[ar, partner_seats] for key, value in self._obs.items()}
         recorder = self.partner_recorder
+        partner_obs = self._partner_obs
+        if partner_obs is None or recorder is None:
+            partner_obs = {key: value[ar, partner_seats] for key, value in self._obs.items()}
         if recorder is not None:
             state_in, starts_in, ids_in = self._partner_state, self._partner_starts.copy(), self.partner_ids.copy()
             versions = self.bank.versions.copy()
@@ -279,9 +285,7 @@ class PartnerVecEnv(VecEnv):
         learner_obs = self._learner_obs(obs)
         learner_rewards = np.asarray(rewards)[ar, seats].astype(np.float32)
         dones = np.asarray(terminated, dtype=bool).copy()
-        if recorder is not None:
-            recorder.record(partner_obs, partner_actions, log_probs, values, state_in, starts_in, ids_in, versions,
-                            np.asarray(rewards)[ar, partner_seats], dones)
+        partner_rewards = np.asarray(rewards)[ar, partner_seats]
         infos: list[dict] = [{} for _ in range(self.num_envs)]
         if dones.any():
             done_idx = np.flatnonzero(dones)
@@ -306,6 +310,11 @@ class PartnerVecEnv(VecEnv):
             self._episode_bumps[done_idx] = 0
             learner_obs = self._learner_obs(obs)
         self._obs = obs
+        if recorder is not None:
+            # the next step's partner observations (after resets and new seats), also the cut's
+            self._partner_obs = {key: value[ar, 1 - self.seats] for key, value in obs.items()}
+            recorder.record(partner_obs, partner_actions, log_probs, values, state_in, starts_in, ids_in, versions,
+                            partner_rewards, dones, next_obs=self._partner_obs, next_state=self._partner_state)
         self.game_time += time.perf_counter() - mid
         return learner_obs, learner_rewards, dones, infos
 
@@ -320,6 +329,7 @@ class PartnerVecEnv(VecEnv):
     def close(self) -> None:
         """Nothing to release (idempotent)."""
         self._obs = None
+        self._partner_obs = None
 
     def get_images(self) -> Sequence[Optional[np.ndarray]]:
         return [self.game.render("rgb_array", i) for i in range(self.num_envs)]
