@@ -377,7 +377,8 @@ def plot_curves(runs: Sequence[RunCurves], path: str, x: str = "agent", per_agen
                 handles.setdefault(ln.label, Line2D([], [], color="0.55", linestyle=":", label=ln.label))
                 continue
             thin = ln.role == "agent"
-            ax.plot(ln.x, ln.y, color=colour, linestyle=style, lw=0.6 if thin else 1.8, alpha=0.35 if thin else 1.0)
+            ax.plot(ln.x, ln.y, color=colour, linestyle=style, lw=0.6 if thin else 1.8, alpha=0.35 if thin else 1.0,
+                    marker="o" if ln.x.size == 1 else None, markersize=2 if thin else 4)  # one point: a dot
             handles.setdefault(ln.label, Line2D([], [], color="0.3" if overlay else colour, linestyle=style,
                                                 label=ln.label))
         if any(ln.role == "agent" for ln in panel.lines):
