@@ -14,7 +14,12 @@ ALLOWED = {
     "analysis": {"games", "envs", "agents", "utils"},
     "population": {"games", "envs", "agents", "analysis", "utils"},
     "tuning": {"utils"},
+    # the floor that brings Ray (parallel rounds, the suite's tasks) above one-process training
+    "distributed": {"games", "envs", "agents", "analysis", "population", "utils"},
 }
+
+#: the only subpackage that may import Ray: everything else runs without it
+RAY_FLOOR = "distributed"
 
 
 def _imports(path):
@@ -38,3 +43,27 @@ def test_no_import_runs_up_the_floors():
                     if target != package and target in ALLOWED and target not in allowed:
                         wrong.append(f"{package}/{name} imports {target}")
     assert not wrong, wrong
+
+
+def _imports_ray(path):
+    tree = ast.parse(open(path, encoding="utf-8").read())
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            names = [node.module]
+        elif isinstance(node, ast.Import):
+            names = [alias.name for alias in node.names]
+        else:
+            continue
+        if any(name == "ray" or name.startswith("ray.") for name in names):
+            return True
+    return False
+
+
+def test_only_the_distributed_floor_imports_ray():
+    wrong = []
+    for folder, _, files in os.walk(ROOT):
+        package = os.path.relpath(folder, ROOT).split(os.sep)[0]
+        for name in sorted(files):
+            if name.endswith(".py") and package != RAY_FLOOR and _imports_ray(os.path.join(folder, name)):
+                wrong.append(os.path.relpath(os.path.join(folder, name), ROOT))
+    assert not wrong, f"only sb3_foraging/{RAY_FLOOR}/ may import ray: {wrong}"

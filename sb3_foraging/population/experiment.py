@@ -87,10 +87,17 @@ __all__ = [
     "load_entry",
     "make_plan",
     "make_population_env",
+    "DRIVERS",
+    "driver_class",
+    "make_env",
     "make_envs",
+    "new_model",
     "new_models",
+    "resumed_model",
     "resumed_models",
     "make_partners",
+    "make_agent_logger",
+    "make_population_logger",
     "make_loggers",
     "make_callbacks",
     "make_manifest",
@@ -102,6 +109,24 @@ __all__ = [
 
 #: ``--algo`` names; ``ppo_lstm`` is the zoo's name for RecurrentPPO.
 ALGOS = {"rppo": "ForagingRPPO", "ppo_lstm": "ForagingRPPO"}
+
+#: ``rounds`` -> the driver's entry point (``module:attribute``, as gymnasium's env entry points):
+#: the parallel driver lives on the floor above (it brings Ray) and is imported only when asked for,
+#: so sequential training never imports Ray
+DRIVERS = {
+    "sequential": "sb3_foraging.population.driver:TurnDriver",
+    "parallel": "sb3_foraging.distributed.rounds:ParallelRoundsDriver",
+}
+
+
+def driver_class(rounds: str) -> type:
+    """The driver class of a ``rounds`` name (see :data:`DRIVERS`)."""
+    if rounds not in DRIVERS:
+        raise ValueError(f"unknown rounds={rounds!r}; valid: {list(DRIVERS)}")
+    import importlib
+
+    module, attribute = DRIVERS[rounds].split(":")
+    return getattr(importlib.import_module(module), attribute)
 
 
 def get_algo_class(algo: str) -> type:
@@ -182,6 +207,9 @@ class ExperimentConfig:
     #: per-turn language diagnostics (:mod:`.diagnostics`) and the rollout steps they re-evaluate
     diagnostics: bool = True
     diagnostics_samples: int = 256
+    #: ``"sequential"``: agents take turns in one process (:class:`TurnDriver`); ``"parallel"``: synchronous
+    #: rounds, one Ray actor per agent (:mod:`sb3_foraging.distributed.rounds`, needs ``ray``)
+    rounds: str = "sequential"
 
 
 @dataclass(frozen=True)
@@ -319,6 +347,8 @@ def _check_fields(cfg: ExperimentConfig) -> None:
         raise ValueError(f"diagnostics_samples={cfg.diagnostics_samples!r} must be an integer >= 0")
     if cfg.save_freq and cfg.save_freq > 0 and not cfg.log_path:
         raise ValueError("save_freq needs a log_path to write checkpoints under")
+    if cfg.rounds not in DRIVERS:
+        raise ValueError(f"unknown rounds={cfg.rounds!r}; valid: {list(DRIVERS)}")
 
 
 def _split_schedule(cfg: ExperimentConfig) -> tuple[dict, Optional[MaxStepsSchedule]]:
@@ -392,43 +422,49 @@ def _as_plan(run: Union[ExperimentConfig, ExperimentPlan]) -> ExperimentPlan:
 
 
 # --------------------------------------------------------------------------- the build steps
+def make_env(plan: ExperimentPlan, i: int):
+    """Agent ``i``'s monitored :class:`PartnerVecEnv`, seeded from the ``env`` stream."""
+    monitor = os.path.join(plan.log_path, f"agent_{i}") if plan.log_path else None
+    return make_population_env(plan.env_id, plan.hyperparams.n_envs, derived_seed(plan.seed, "env", i),
+                               plan.env_kwargs, monitor_file=monitor, learner_id=i)
+
+
 def make_envs(plan: ExperimentPlan) -> list:
-    """One monitored :class:`PartnerVecEnv` per agent, seeded from the ``env`` stream."""
-    envs = []
-    for i in range(plan.n_agents):
-        monitor = os.path.join(plan.log_path, f"agent_{i}") if plan.log_path else None
-        envs.append(make_population_env(plan.env_id, plan.hyperparams.n_envs, derived_seed(plan.seed, "env", i),
-                                        plan.env_kwargs, monitor_file=monitor, learner_id=i))
-    return envs
+    """One monitored :class:`PartnerVecEnv` per agent (:func:`make_env`)."""
+    return [make_env(plan, i) for i in range(plan.n_agents)]
 
 
 def _model_verbose(plan: ExperimentPlan) -> int:
     return max(0, int(plan.config.verbose) - 1)
 
 
+def new_model(plan: ExperimentPlan, env: Any, i: int) -> Any:
+    """Fresh agent ``i`` with the plan's hyperparameters, seeded ``seed + i``."""
+    return plan.algo_class(plan.hyperparams.policy, env, seed=plan.seed + i, device=plan.config.device,
+                           verbose=_model_verbose(plan), **copy.deepcopy(plan.hyperparams.algo_kwargs))
+
+
 def new_models(plan: ExperimentPlan, envs: list) -> list:
-    """Fresh agents with the plan's hyperparameters, agent ``i`` seeded ``seed + i``."""
-    return [
-        plan.algo_class(plan.hyperparams.policy, env, seed=plan.seed + i, device=plan.config.device,
-                        verbose=_model_verbose(plan), **copy.deepcopy(plan.hyperparams.algo_kwargs))
-        for i, env in enumerate(envs)
-    ]
+    """Fresh agents (:func:`new_model`), agent ``i`` on ``envs[i]``."""
+    return [new_model(plan, env, i) for i, env in enumerate(envs)]
 
 
-def resumed_models(plan: ExperimentPlan, envs: list) -> list:
-    """The resumed population's agents on ``envs``, their random streams re-keyed from ``resume``.
+def resumed_model(plan: ExperimentPlan, env: Any, i: int) -> Any:
+    """The resumed population's agent ``i`` on ``env``, its random streams re-keyed from ``resume``.
 
     SB3's ``load`` re-seeds torch and the env with the run's original seed, which would replay
     the random streams of the run's start; they are re-keyed from (seed, agent, turns) instead.
     """
-    folder = plan.config.trained_agent
-    models = []
-    for i, (name, env) in enumerate(zip(plan.resume.agent_files, envs)):
-        model = plan.algo_class.load(os.path.join(folder, name), env=env, device=plan.config.device)
-        model.verbose = _model_verbose(plan)
-        model.set_random_seed(derived_seed(plan.seed, "resume", i, plan.turns_done))
-        models.append(model)
-    return models
+    path = os.path.join(plan.config.trained_agent, plan.resume.agent_files[i])
+    model = plan.algo_class.load(path, env=env, device=plan.config.device)
+    model.verbose = _model_verbose(plan)
+    model.set_random_seed(derived_seed(plan.seed, "resume", i, plan.turns_done))
+    return model
+
+
+def resumed_models(plan: ExperimentPlan, envs: list) -> list:
+    """The resumed population's agents (:func:`resumed_model`), agent ``i`` on ``envs[i]``."""
+    return [resumed_model(plan, env, i) for i, env in enumerate(envs)]
 
 
 def make_partners(plan: ExperimentPlan, models: list) -> tuple[Any, list]:
@@ -442,24 +478,30 @@ def make_partners(plan: ExperimentPlan, models: list) -> tuple[Any, list]:
     return bank, samplers
 
 
+def make_agent_logger(plan: ExperimentPlan, i: int) -> Any:
+    """Agent ``i``'s SB3 logger (``agent_<i>.progress.csv``, TensorBoard ``agent_<i>``)."""
+    log_path, tb_root = plan.log_path, plan.tensorboard_root
+    return make_logger(
+        csv_path=os.path.join(log_path, f"agent_{i}.progress.csv") if log_path else None,
+        tensorboard_dir=os.path.join(tb_root, f"agent_{i}") if tb_root else None,
+        stdout=plan.config.verbose >= 2,
+    )
+
+
+def make_population_logger(plan: ExperimentPlan) -> Any:
+    """The population's logger (``population.progress.csv``, TensorBoard ``population``), or ``None``."""
+    log_path, tb_root = plan.log_path, plan.tensorboard_root
+    if not (log_path or tb_root):
+        return None
+    return make_logger(
+        csv_path=os.path.join(log_path, "population.progress.csv") if log_path else None,
+        tensorboard_dir=os.path.join(tb_root, "population") if tb_root else None,
+    )
+
+
 def make_loggers(plan: ExperimentPlan) -> tuple[list, Any]:
-    """One SB3 logger per agent (``agent_<i>.progress.csv``, TensorBoard) and the population's (or ``None``)."""
-    log_path, tb_root, cfg = plan.log_path, plan.tensorboard_root, plan.config
-    loggers = [
-        make_logger(
-            csv_path=os.path.join(log_path, f"agent_{i}.progress.csv") if log_path else None,
-            tensorboard_dir=os.path.join(tb_root, f"agent_{i}") if tb_root else None,
-            stdout=cfg.verbose >= 2,
-        )
-        for i in range(plan.n_agents)
-    ]
-    population_logger = None
-    if log_path or tb_root:
-        population_logger = make_logger(
-            csv_path=os.path.join(log_path, "population.progress.csv") if log_path else None,
-            tensorboard_dir=os.path.join(tb_root, "population") if tb_root else None,
-        )
-    return loggers, population_logger
+    """One SB3 logger per agent (:func:`make_agent_logger`) and the population's (or ``None``)."""
+    return [make_agent_logger(plan, i) for i in range(plan.n_agents)], make_population_logger(plan)
 
 
 def make_callbacks(plan: ExperimentPlan, extra_turn_callbacks: Iterable[TurnCallback] = ()) -> tuple[Optional[list], list]:
@@ -507,10 +549,16 @@ def make_manifest(plan: ExperimentPlan, models: list) -> PopulationManifest:
 
 def build_driver(run: Union[ExperimentConfig, ExperimentPlan],
                  extra_turn_callbacks: Iterable[TurnCallback] = ()) -> tuple[TurnDriver, ExperimentPlan]:
-    """Build (or resume) the population of a plan (a config is planned first): ``(driver, plan)``."""
+    """Build (or resume) the population of a plan (a config is planned first): ``(driver, plan)``.
+
+    ``rounds="parallel"`` hands the plan to the parallel driver, whose actors run these same
+    steps for their own agent (:meth:`~sb3_foraging.distributed.rounds.ParallelRoundsDriver.from_plan`).
+    """
     plan = _as_plan(run)
     if plan.log_path:
         os.makedirs(plan.log_path, exist_ok=True)
+    if plan.config.rounds != "sequential":
+        return driver_class(plan.config.rounds).from_plan(plan, extra_turn_callbacks), plan
     envs = make_envs(plan)
     models = resumed_models(plan, envs) if plan.resume is not None else new_models(plan, envs)
     bank, samplers = make_partners(plan, models)

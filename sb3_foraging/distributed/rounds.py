@@ -1,0 +1,509 @@
+"""Parallel rounds: the agents of one population collect and update at once, one Ray actor each.
+
+The paper updates both agents of a pair at the same time. A **round** here does that for the
+whole population:
+
+1. every agent's weights at the round start are its **snapshot**; each actor loads all N
+   snapshots into its own :class:`~sb3_foraging.agents.PolicyBank` (its partners, and itself
+   for XP+SP);
+2. every actor collects one rollout on its own :class:`~sb3_foraging.population.vec_env.PartnerVecEnv`
+   against those frozen snapshots (``model.learn`` of one rollout with its ``train()`` held
+   back, so SB3's own loop, callbacks and logging run unchanged);
+3. every actor pops, per partner id, the partner-seat rows its env recorded
+   (:func:`~sb3_foraging.population.experience.gather_partner_experience`); Ray hands each
+   owner the rows of every env, in agent order;
+4. every actor updates at once on its own rollout and its partner-seat rows. Both are on-policy:
+   every snapshot equals its owner's weights until this update;
+5. the driver loads the new weights into its own copies of the models (so evaluation, turn
+   callbacks and ``driver.models`` see current weights) and they are the next round's snapshots.
+
+One actor per agent asks Ray for one CPU and runs torch on one thread, so N=3 uses both cores of
+a two-core machine and N=15 spreads over 15 CPUs of a cluster. Each actor builds its agent with
+the same steps as a one-process run (:func:`~sb3_foraging.population.experiment.make_env`,
+:func:`~sb3_foraging.population.experiment.new_model`, ...), from the plan's seeds; every actor
+has its own process and so its own torch / NumPy generators, and the rows are merged in a fixed
+order, so a seeded run gives the same zips every time (not the zips of sequential turns: the
+order of updates differs).
+
+:class:`ParallelRoundsDriver` has the interface of
+:class:`~sb3_foraging.population.driver.TurnDriver` (``learn``, ``save``, ``close``, the
+counters, ``models``, ``manifest``, ``logger``, ``turn_callbacks``): a round is a turn for every
+turn callback. The zips are written by the actors (``save`` asks them for the bytes: their
+optimizer and step counters are the real ones); the per-agent CSVs (monitor, progress) are
+written by the actors too. A round is exactly one rollout per agent.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import math
+import os
+import time
+from typing import Any, Iterable, Optional, Sequence
+
+import numpy as np
+import ray
+from stable_baselines3.common.callbacks import CallbackList
+
+from sb3_foraging.population.callbacks import PopulationSamplingCallback, RolloutTimingCallback
+from sb3_foraging.population.experience import discard_partner_experience, gather_partner_experience
+from sb3_foraging.population.experiment import (
+    ExperimentPlan,
+    make_agent_logger,
+    make_callbacks,
+    make_env,
+    make_manifest,
+    make_partners,
+    make_population_logger,
+    new_model,
+    resumed_model,
+)
+from sb3_foraging.population.turn_callbacks import TurnCallback, emit
+from sb3_foraging.utils.io import atomic_write_bytes
+from sb3_foraging.utils.run_folder import PopulationManifest, agent_filename
+from sb3_foraging.utils.seeding import derived_seed
+
+__all__ = ["AgentWorker", "ParallelRoundsDriver", "merge_partner_rows", "start_ray"]
+
+#: attributes of an agent's SB3 callbacks that turn callbacks read (the language diagnostics:
+#: ``PopulationDiagnosticsCallback`` averages ``last_turn``); copied back to the driver's copies
+MIRRORED_CALLBACK_FIELDS = ("last_rollout", "last_turn", "time_s", "turn_time_s", "attribute_name", "game_name")
+
+
+def start_ray(n_agents: int, cpus_per_agent: float = 1.0) -> bool:
+    """Start Ray unless it runs (or join the cluster ``RAY_ADDRESS`` names); True when started here.
+
+    A local Ray gets at least one logical CPU per agent: with more agents than cores the actors
+    share the cores (every actor does its part of each round, so none waits unscheduled).
+    """
+    if ray.is_initialized():
+        return False
+    kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": True}
+    if not os.environ.get("RAY_ADDRESS"):
+        kwargs["num_cpus"] = max(os.cpu_count() or 1, math.ceil(n_agents * cpus_per_agent))
+    ray.init(**kwargs)
+    return True
+
+
+def _concat(values: list) -> Any:
+    first = values[0]
+    if isinstance(first, dict):
+        keys = list(first) + [k for v in values[1:] for k in v if k not in first]
+        return {k: _concat([v[k] for v in values if k in v]) for k in keys}
+    return np.concatenate(values)
+
+
+def merge_partner_rows(parts: Sequence[Optional[dict]]) -> Optional[dict]:
+    """One owner's partner rows from several envs (``parts[i]``: agent ``i``'s env, or ``None``).
+
+    Concatenated in env order as :func:`gather_partner_experience` concatenates recorders; an
+    entry only some parts hold (the cut fragments' bootstrap state) is concatenated over those
+    parts, in the same order, so it stays aligned with the per-fragment flags. ``origin[:, 0]``
+    names the env (agent) the rows came from.
+    """
+    present = [part for part in parts if part is not None]
+    if not present:
+        return None
+    merged = _concat(present)  # new, writable arrays (what Ray hands over is read-only)
+    if "origin" in merged:
+        merged["origin"][:, 0] = np.repeat([i for i, p in enumerate(parts) if p is not None],
+                                           [len(p["origin"]) for p in present])
+    return merged
+
+
+def _hold_update() -> None:
+    """Stands in for ``train()`` while a round collects (the update runs after the exchange)."""
+
+
+@contextlib.contextmanager
+def _update_held_back(model: Any):
+    """``model.learn`` of one rollout returns before its ``train()``: SB3's loop calls
+    ``self.train()``, which the instance attribute shadows for the duration."""
+    model.train = _hold_update
+    try:
+        yield model
+    finally:
+        del model.train
+
+
+class AgentWorker:
+    """One agent, its env and the round's snapshots of everyone, in a process of its own (a Ray actor).
+
+    :param plan: the run's plan (the actor builds agent ``agent_id`` from it as a one-process run does).
+    :param agent_id: the agent.
+    :param callbacks: the agent's extra SB3 callbacks (the language diagnostics), as built by
+        :func:`~sb3_foraging.population.experiment.make_callbacks` (pickled: fresh copies here).
+    :param threads: torch threads (one per actor: the actor holds one CPU).
+    """
+
+    def __init__(self, plan: ExperimentPlan, agent_id: int, callbacks: Sequence[Any] = (), threads: int = 1) -> None:
+        import torch as th
+
+        th.set_num_threads(int(threads))
+        i, n = int(agent_id), plan.n_agents
+        self.agent_id, self.n_agents = i, n
+        env = make_env(plan, i)
+        self.model = resumed_model(plan, env, i) if plan.resume is not None else new_model(plan, env, i)
+        self.model.set_logger(make_agent_logger(plan, i))
+        # a bank of N copies of this architecture; every round loads the N snapshots into it
+        self.bank, samplers = make_partners(plan, [self.model] * n)
+        self.bank.seed(derived_seed(plan.seed, "bank", plan.turns_done, i))  # not the stream of the other actors
+        self.vec_env = env.unwrapped
+        self.vec_env.set_bank(self.bank)
+        self.timing = RolloutTimingCallback()
+        self.callbacks = list(callbacks)
+        self.callback = CallbackList([PopulationSamplingCallback(samplers[i], i), self.timing, *self.callbacks])
+        self.recorder = None
+        self.owners = [False] * n
+        self.learn_time = 0.0
+
+    # ------------------------------------------------------------------ the round
+    def begin(self, total_timesteps_per_agent: int, owners: Sequence[bool]) -> None:
+        """Before a ``learn``: the budget the schedules follow, and which agents train on partner rows."""
+        if hasattr(self.model, "progress_total_timesteps"):
+            self.model.progress_total_timesteps = int(total_timesteps_per_agent)
+        self.owners = [bool(o) for o in owners]
+        if any(self.owners) and self.recorder is None:
+            self.recorder = self.vec_env.record_partner_experience()
+
+    def collect(self, snapshots: Sequence[tuple[dict, int]]) -> tuple:
+        """Load the round's snapshots, collect one rollout against them; return each owner's partner rows.
+
+        :param snapshots: per agent ``(policy state_dict, update counter)`` at the round start.
+        :return: N entries, entry ``j`` the rows agent ``j``'s snapshot played here (or ``None``).
+        """
+        start = time.perf_counter()
+        for slot, (state, version) in enumerate(snapshots):
+            self.bank.policies[slot].load_state_dict(state)  # what PolicyBank.refresh does, from the wire
+            self.bank.versions[slot] = int(version)
+        rollout = int(self.model.n_steps * self.model.n_envs)
+        with _update_held_back(self.model):
+            self.model.learn(rollout, callback=self.callback, reset_num_timesteps=False, log_interval=1)
+        parts = tuple(self._partner_rows(j) for j in range(self.n_agents))
+        self.learn_time += time.perf_counter() - start
+        return parts
+
+    def _partner_rows(self, owner: int) -> Optional[dict]:
+        if self.recorder is None:
+            return None
+        if not self.owners[owner]:
+            discard_partner_experience([self.recorder], owner)
+            return None
+        return gather_partner_experience([self.recorder], owner, int(self.bank.versions[owner]))
+
+    def update(self, *parts: Optional[dict]) -> dict:
+        """The update on the own rollout and the partner rows of every env (``parts`` in agent order)."""
+        start = time.perf_counter()
+        if getattr(self.model, "partner_experience", False):
+            self.model.set_partner_experience(merge_partner_rows(list(parts)))
+        self.model.train()
+        self.learn_time += time.perf_counter() - start
+        return self.report()
+
+    # ------------------------------------------------------------------ what the driver reads
+    def report(self) -> dict:
+        """Weights, counters, timers and the mirrored callback fields, for the driver's copy."""
+        model = self.model
+        return {
+            "policy": model.policy.state_dict(),
+            "num_timesteps": int(model.num_timesteps),
+            "n_updates": int(model._n_updates),
+            "partner_experience": bool(getattr(model, "partner_experience", False)),
+            "partner_experience_rows": int(getattr(model, "partner_experience_rows", 0)),
+            "callbacks": [{k: getattr(cb, k) for k in MIRRORED_CALLBACK_FIELDS if k in vars(cb)} for cb in self.callbacks],
+            "learn_time": self.learn_time,
+            "rollout_time": self.timing.rollout_time,
+            "partner_time": float(getattr(self.vec_env, "partner_time", 0.0)),
+            "game_time": float(getattr(self.vec_env, "game_time", 0.0)),
+        }
+
+    def save_bytes(self) -> bytes:
+        """The agent's zip, in memory (the driver writes it where it saves the population)."""
+        buffer = io.BytesIO()
+        self.model.save(buffer)
+        return buffer.getvalue()
+
+    def snapshots(self) -> tuple[list, list]:
+        """``(versions, state_dicts)`` the bank holds now: the last round's snapshots (tests)."""
+        return self.bank.versions.tolist(), [p.state_dict() for p in self.bank.policies]
+
+    def configure_game(self, **kwargs: Any) -> None:
+        """``game.configure`` of this agent's env (the T_max curriculum)."""
+        self.vec_env.game.configure(**kwargs)
+
+    def close(self) -> None:
+        """Flush and close the agent's logger and env."""
+        self.model.logger.close()
+        self.model.get_env().close()
+
+
+class _RemoteGame:
+    """``vec_env.game`` as turn callbacks use it: ``configure`` runs in the actor."""
+
+    def __init__(self, actor: Any) -> None:
+        self._actor = actor
+
+    def configure(self, **kwargs: Any) -> None:
+        ray.get(self._actor.configure_game.remote(**kwargs))
+
+
+class _RemoteVecEnv:
+    """What :class:`MaxStepsCurriculumCallback` touches of ``driver.vec_envs[i]``: ``game.configure``."""
+
+    def __init__(self, actor: Any) -> None:
+        self.game = _RemoteGame(actor)
+
+
+class ParallelRoundsDriver:
+    """Synchronous rounds on Ray actors with the :class:`TurnDriver` interface (see module docstring).
+
+    Build it with :meth:`from_plan` (``build_driver`` does for ``rounds="parallel"``).
+
+    :param actors: one :class:`AgentWorker` actor per agent.
+    :param models: the driver's copies of the agents (loaded from the actors' zips); their weights
+        and counters follow the actors after every round.
+    :param agent_callbacks: per agent, the driver's copies of its SB3 callbacks (the fields in
+        :data:`MIRRORED_CALLBACK_FIELDS` follow the actors' after every round).
+    :param owns_ray: shut Ray down on :meth:`close` (it was started for this driver).
+    """
+
+    def __init__(
+        self,
+        actors: Sequence[Any],
+        models: Sequence[Any],
+        agent_callbacks: Optional[Sequence[Sequence[Any]]] = None,
+        turn_callbacks: Iterable[TurnCallback] = (),
+        total_timesteps_per_agent: Optional[int] = None,
+        save_path: Optional[str] = None,
+        manifest: Optional[PopulationManifest] = None,
+        logger: Any = None,
+        verbose: int = 0,
+        owns_ray: bool = False,
+    ) -> None:
+        self.actors = list(actors)
+        self.models = list(models)
+        n = len(self.models)
+        if len(self.actors) != n or n < 2:
+            raise ValueError(f"got {len(self.actors)} actors for {n} models (a population has at least 2)")
+        self.agent_callbacks = [list(c) for c in agent_callbacks] if agent_callbacks else [[] for _ in range(n)]
+        self.turn_callbacks = list(turn_callbacks)
+        self.total_timesteps_per_agent = total_timesteps_per_agent
+        self.save_path = save_path
+        self.manifest = manifest
+        self.logger = logger
+        self.verbose = verbose
+        self.owns_ray = owns_ray
+        self.vec_envs = [_RemoteVecEnv(a) for a in self.actors]
+        self.turn = int(manifest.turns) if manifest is not None else 0
+        self._reports: list[dict] = ray.get([a.report.remote() for a in self.actors])
+        self.owners = [r["partner_experience"] for r in self._reports]
+        self._wall_time_before = float(manifest.wall_time_s) if manifest is not None else 0.0
+        self._wall_start: Optional[float] = None
+        self._wall_accum = 0.0
+        self._pending: Optional[list] = None
+        self._closed = False
+
+    @classmethod
+    def from_plan(cls, plan: ExperimentPlan, extra_turn_callbacks: Iterable[TurnCallback] = (),
+                  cpus_per_agent: float = 1.0) -> "ParallelRoundsDriver":
+        """Start one actor per agent (each builds its agent from the plan) and the driver's copies."""
+        rollout = plan.hyperparams.n_envs * int(plan.hyperparams.algo_kwargs.get("n_steps", 0) or 0)
+        if plan.turn_timesteps is not None and rollout and int(plan.turn_timesteps) != rollout:
+            raise ValueError(f"turn_timesteps={plan.turn_timesteps!r}: a parallel round is one rollout per agent "
+                             f"(n_steps * n_envs = {rollout}); leave turn_timesteps unset")
+        owns_ray = start_ray(plan.n_agents, cpus_per_agent)
+        try:
+            agent_callbacks, turn_callbacks = make_callbacks(plan, extra_turn_callbacks)
+            agent_callbacks = agent_callbacks or [[] for _ in range(plan.n_agents)]
+            worker = ray.remote(AgentWorker).options(num_cpus=cpus_per_agent)
+            actors = [worker.remote(plan, i, agent_callbacks[i]) for i in range(plan.n_agents)]
+            zips = ray.get([a.save_bytes.remote() for a in actors])
+            models = [plan.algo_class.load(io.BytesIO(z), device=plan.config.device) for z in zips]
+        except BaseException:
+            if owns_ray:
+                ray.shutdown()
+            raise
+        return cls(actors, models, agent_callbacks, turn_callbacks,
+                   total_timesteps_per_agent=plan.total_timesteps_per_agent, save_path=plan.log_path,
+                   manifest=make_manifest(plan, models), logger=make_population_logger(plan),
+                   verbose=plan.config.verbose, owns_ray=owns_ray)
+
+    # ------------------------------------------------------------------ counters (as TurnDriver)
+    @property
+    def n_agents(self) -> int:
+        return len(self.models)
+
+    @property
+    def steps_per_agent(self) -> list[int]:
+        return [int(m.num_timesteps) for m in self.models]
+
+    @property
+    def min_steps(self) -> int:
+        return min(self.steps_per_agent)
+
+    @property
+    def total_steps(self) -> int:
+        """Learner env steps summed over the population."""
+        return int(sum(self.steps_per_agent))
+
+    @property
+    def turn_timesteps(self) -> int:
+        """Env steps per agent per round: one rollout."""
+        return int(self.models[0].n_steps * self.models[0].n_envs)
+
+    @property
+    def wall_time(self) -> float:
+        """Seconds spent in :meth:`learn` over this population's life (resumes included)."""
+        running = time.perf_counter() - self._wall_start if self._wall_start is not None else 0.0
+        return self._wall_time_before + self._wall_accum + running
+
+    @property
+    def bank_device(self) -> Any:
+        return self.models[0].device
+
+    def _per_agent(self, key: str) -> np.ndarray:
+        return np.array([r[key] for r in self._reports], dtype=np.float64)
+
+    @property
+    def learn_time(self) -> np.ndarray:
+        return self._per_agent("learn_time")
+
+    @property
+    def rollout_time(self) -> np.ndarray:
+        return self._per_agent("rollout_time")
+
+    @property
+    def partner_time(self) -> np.ndarray:
+        return self._per_agent("partner_time")
+
+    def timing(self) -> dict[str, float]:
+        """Actor seconds summed over agents (as :meth:`TurnDriver.timing`; in parallel they exceed the wall time)."""
+        learn, rollout = float(self.learn_time.sum()), float(self.rollout_time.sum())
+        return {"learn": learn, "rollout": rollout, "train": learn - rollout,
+                "partner": float(self.partner_time.sum()), "game": float(self._per_agent("game_time").sum())}
+
+    # ------------------------------------------------------------------ training
+    def learn(self, total_timesteps_per_agent: Optional[int] = None,
+              max_turns: Optional[int] = None) -> "ParallelRoundsDriver":
+        """Train in rounds until every agent has ``total_timesteps_per_agent`` steps.
+
+        :param max_turns: stop after this many rounds of this call (tests, benchmarks).
+        """
+        total = total_timesteps_per_agent or self.total_timesteps_per_agent
+        if total is None or int(total) < 1:
+            raise ValueError(f"total_timesteps_per_agent={total!r} must be an integer >= 1")
+        self.total_timesteps_per_agent = int(total)
+        ray.get([a.begin.remote(self.total_timesteps_per_agent, self.owners) for a in self.actors])
+        for cb in self.turn_callbacks:
+            cb.init_callback(self)
+        self._wall_start = time.perf_counter()
+        rounds_here = 0
+        try:
+            while any(s < self.total_timesteps_per_agent for s in self.steps_per_agent):
+                if max_turns is not None and rounds_here >= max_turns:
+                    break
+                self._start_round()
+                self._finish_round()
+                rounds_here += 1
+                if self.verbose >= 2:
+                    emit(f"round {self.turn}: steps per agent {self.steps_per_agent}")
+                for i in range(self.n_agents):
+                    for cb in self.turn_callbacks:
+                        cb.on_agent_end(self, i)
+                keep_going = True
+                for cb in self.turn_callbacks:
+                    keep_going = (cb.on_turn_end(self) is not False) and keep_going
+                if not keep_going:
+                    break
+        except KeyboardInterrupt:
+            self._stop_clock()
+            self._save_on_interrupt()
+            raise
+        finally:
+            self._stop_clock()
+            for cb in self.turn_callbacks:
+                cb.on_training_end(self)
+        return self
+
+    def _start_round(self) -> None:
+        """Submit the round: every active agent collects, then updates on the rows of every env.
+
+        Nothing passes through the driver but references: Ray hands actor ``j`` entry ``j`` of
+        every collector's result as soon as all have collected.
+        """
+        n, total = self.n_agents, self.total_timesteps_per_agent
+        active = [i for i, steps in enumerate(self.steps_per_agent) if steps < total]
+        snapshots = ray.put([(r["policy"], r["n_updates"]) for r in self._reports])  # the round start
+        collected = {i: self.actors[i].collect.options(num_returns=n).remote(snapshots) for i in active}
+        self._pending = [(j, self.actors[j].update.remote(*[collected[i][j] for i in active])) for j in active]
+
+    def _finish_round(self) -> None:
+        """Wait for the round's updates; the driver's models take the new weights and counters."""
+        pending, self._pending = self._pending, None
+        if not pending:
+            return
+        reports = ray.get([ref for _, ref in pending])
+        for (j, _), report in zip(pending, reports):
+            model = self.models[j]
+            model.policy.load_state_dict(report["policy"])
+            model.num_timesteps = report["num_timesteps"]
+            model._n_updates = report["n_updates"]
+            if hasattr(model, "partner_experience_rows"):
+                model.partner_experience_rows = report["partner_experience_rows"]
+            for cb, fields in zip(self.agent_callbacks[j], report["callbacks"]):
+                cb.__dict__.update(fields)
+            self._reports[j] = report
+        self.turn += 1
+
+    def _save_on_interrupt(self) -> None:
+        """Ctrl-C / SIGTERM: let the round in flight finish (the actors hold it), then save."""
+        try:
+            self._finish_round()
+        except ray.exceptions.RayError as error:  # the actors died with the signal: nothing consistent to save
+            emit(f"Interrupted: the actors stopped ({type(error).__name__}); the population is not saved")
+            return
+        if self.save_path:
+            if self.verbose:
+                emit(f"Interrupted: saving the population to {self.save_path}")
+            self.save(self.save_path)
+
+    def _stop_clock(self) -> None:
+        if self._wall_start is not None:
+            self._wall_accum += time.perf_counter() - self._wall_start
+            self._wall_start = None
+
+    # ------------------------------------------------------------------ persistence
+    def save(self, folder: Optional[str] = None) -> str:
+        """Write the actors' ``agent_<i>.zip`` and then ``population.yml`` (all atomically)."""
+        folder = folder or self.save_path
+        if not folder:
+            raise ValueError("save() needs a folder (none given and no save_path)")
+        os.makedirs(folder, exist_ok=True)
+        for i, data in enumerate(ray.get([a.save_bytes.remote() for a in self.actors])):
+            atomic_write_bytes(os.path.join(folder, agent_filename(i)), data)
+        if self.manifest is not None:
+            m = self.manifest
+            m.steps_per_agent = self.steps_per_agent
+            m.turns = self.turn
+            m.total_timesteps_per_agent = self.total_timesteps_per_agent
+            m.turn_timesteps = self.turn_timesteps
+            m.wall_time_s = round(self.wall_time, 3)
+            m.save(folder)
+        return folder
+
+    def close(self) -> None:
+        """Close the actors' loggers and envs, stop the actors (and Ray, when started here)."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            ray.get([a.close.remote() for a in self.actors])
+        except ray.exceptions.RayError:  # pragma: no cover - best effort
+            pass
+        for actor in self.actors:
+            ray.kill(actor)
+        if self.logger is not None:
+            self.logger.close()
+        if self.owns_ray:
+            ray.shutdown()

@@ -1,0 +1,113 @@
+"""Parallel rounds on Ray actors: round-start snapshots, partner rows, the driver interface, seeds."""
+
+import json
+import os
+import zipfile
+
+import numpy as np
+import pytest
+import torch as th
+
+ray = pytest.importorskip("ray")
+
+from sb3_contrib import RecurrentPPO  # noqa: E402
+
+from sb3_foraging.population.driver import TurnDriver  # noqa: E402
+from sb3_foraging.population.experiment import ExperimentConfig, build_driver, load_entry, make_plan, run_experiment  # noqa: E402
+from sb3_foraging.utils.run_folder import PopulationManifest  # noqa: E402
+
+ROLLOUT = 4 * 8  # n_envs x n_steps: one round per agent
+
+
+@pytest.fixture(scope="module", autouse=True)
+def local_ray():
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    yield
+    ray.shutdown()
+
+
+def tiny_config(tmp_path=None, **kwargs):
+    entry, where = load_entry("ScoreG-v0")  # partner_experience: True
+    entry.update(n_envs=4, n_steps=8, batch_size=16, n_epochs=2)
+    defaults = dict(env_id="ScoreG-v0", hyperparams=entry, hyperparams_source=where, population_size=2, seed=5,
+                    n_timesteps=2 * ROLLOUT, device="cpu", verbose=0, eval_episodes=4, rounds="parallel",
+                    log_path=str(tmp_path) if tmp_path is not None else None)
+    defaults.update(kwargs)
+    return ExperimentConfig(**defaults)
+
+
+def _weights(model):
+    return {k: v.clone() for k, v in model.policy.state_dict().items()}
+
+
+def _equal(a, b):
+    return a.keys() == b.keys() and all(th.equal(a[k], b[k]) for k in a)
+
+
+def _zip_parts(path):
+    """The weights and optimizer bytes and the data of a zip, less what records the wall clock
+    (``start_time``, the episode times of ``ep_info_buffer``) or memory addresses (``policy_class``)."""
+    with zipfile.ZipFile(path) as archive:
+        data = json.loads(archive.read("data"))
+        for key in ("start_time", "ep_info_buffer", "policy_class"):
+            data.pop(key)
+        return {name: archive.read(name) for name in ("policy.pth", "policy.optimizer.pth")}, data
+
+
+def test_every_agent_collects_against_the_round_start_snapshots_then_all_update(tmp_path):
+    driver, _ = build_driver(tiny_config(tmp_path / "a", eval_freq=ROLLOUT, save_freq=2 * ROLLOUT))
+    try:
+        assert driver.turn_timesteps == ROLLOUT
+        for round_ in range(2):
+            start = [_weights(m) for m in driver.models]
+            versions = [int(m._n_updates) for m in driver.models]
+            driver.learn(max_turns=1)
+            assert driver.turn == round_ + 1 and driver.steps_per_agent == [(round_ + 1) * ROLLOUT] * 2
+            for actor in driver.actors:  # each actor's partners were everyone's weights at the round start
+                held_versions, held = ray.get(actor.snapshots.remote())
+                assert held_versions == versions
+                assert all(_equal(h, s) for h, s in zip(held, start))
+            for model, before in zip(driver.models, start):  # all updated at once; the driver sees it
+                assert model._n_updates == versions[0] + 2  # n_epochs
+                assert not _equal(_weights(model), before)
+        # each owner trained on the rows its snapshot played in the other agent's env
+        assert all(m.partner_experience_rows > 0 for m in driver.models)
+        # the diagnostics ran in the actors; their turn summaries reach the population callback
+        diag = next(cb for cb in driver.turn_callbacks if type(cb).__name__ == "PopulationDiagnosticsCallback")
+        assert len(diag.history) == 2 and np.isfinite(diag.history[-1]["mi_bin"])
+        driver.save()
+    finally:
+        driver.close()
+    folder = tmp_path / "a"
+    rows = (folder / "evaluations.csv").read_text().strip().splitlines()
+    assert len(rows) == 1 + 2  # header + one evaluation per round
+    checkpoint = folder / "checkpoints" / f"population_{2 * ROLLOUT}_steps"
+    assert {"agent_0.zip", "agent_1.zip", "population.yml"} <= set(os.listdir(checkpoint))
+    assert (folder / "agent_1.progress.csv").read_text().count("\n") >= 2  # written by the actor
+
+    # the same seed gives the same zips (one learn() of two rounds, through run_experiment)
+    result = run_experiment(tiny_config(tmp_path / "b"))
+    assert not result.interrupted and 0.0 <= result.final_evaluation["cross_sr"] <= 1.0
+    for i in range(2):
+        assert _zip_parts(folder / f"agent_{i}.zip") == _zip_parts(tmp_path / "b" / f"agent_{i}.zip")
+    manifest = PopulationManifest.load(str(tmp_path / "b"))
+    assert manifest.steps_per_agent == [2 * ROLLOUT] * 2 and manifest.turns == 2
+    model = RecurrentPPO.load(str(tmp_path / "b" / "agent_1.zip"), device="cpu")
+    assert model.num_timesteps == 2 * ROLLOUT
+
+    # resuming a parallel run continues its counters
+    more = run_experiment(tiny_config(tmp_path / "c", trained_agent=str(tmp_path / "b"), n_timesteps=ROLLOUT,
+                                      final_eval=False))
+    assert more.driver.steps_per_agent == [3 * ROLLOUT] * 2
+    assert PopulationManifest.load(str(tmp_path / "c")).turns == 3
+
+
+def test_rounds_option_is_checked_and_sequential_stays_the_default():
+    assert ExperimentConfig().rounds == "sequential"
+    with pytest.raises(ValueError, match="rounds='async'"):
+        make_plan(tiny_config(rounds="async"))
+    with pytest.raises(ValueError, match="turn_timesteps=64"):
+        build_driver(tiny_config(turn_timesteps=2 * ROLLOUT))
+    driver, _ = build_driver(tiny_config(rounds="sequential"))
+    assert isinstance(driver, TurnDriver)
+    driver.close()
