@@ -14,6 +14,7 @@ from sb3_contrib import RecurrentPPO  # noqa: E402
 
 from sb3_foraging.population.driver import TurnDriver  # noqa: E402
 from sb3_foraging.population.experiment import ExperimentConfig, build_driver, load_entry, make_plan, run_experiment  # noqa: E402
+from sb3_foraging.population.turn_callbacks import TurnCallback  # noqa: E402
 from sb3_foraging.utils.run_folder import PopulationManifest  # noqa: E402
 
 ROLLOUT = 4 * 8  # n_envs x n_steps: one round per agent
@@ -54,8 +55,15 @@ def _zip_parts(path):
         return {name: archive.read(name) for name in ("policy.pth", "policy.optimizer.pth")}, data
 
 
+class _Interrupt(TurnCallback):
+    def on_turn_end(self, driver):
+        raise KeyboardInterrupt
+
+
 def test_every_agent_collects_against_the_round_start_snapshots_then_all_update(tmp_path):
-    driver, _ = build_driver(tiny_config(tmp_path / "a", eval_freq=ROLLOUT, save_freq=2 * ROLLOUT))
+    schedule = "30->10@0.5"  # the T_max curriculum reaches the actors' games through driver.vec_envs
+    driver, _ = build_driver(tiny_config(tmp_path / "a", eval_freq=ROLLOUT, save_freq=2 * ROLLOUT,
+                                         max_steps_schedule=schedule))
     try:
         assert driver.turn_timesteps == ROLLOUT
         for round_ in range(2):
@@ -75,21 +83,30 @@ def test_every_agent_collects_against_the_round_start_snapshots_then_all_update(
         # the diagnostics ran in the actors; their turn summaries reach the population callback
         diag = next(cb for cb in driver.turn_callbacks if type(cb).__name__ == "PopulationDiagnosticsCallback")
         assert len(diag.history) == 2 and np.isfinite(diag.history[-1]["mi_bin"])
-        driver.save()
+        curriculum = next(cb for cb in driver.turn_callbacks if type(cb).__name__ == "MaxStepsCurriculumCallback")
+        assert curriculum.current == 10
+        driver.save(str(tmp_path / "two_rounds"))
+        # Ctrl-C (here from a turn callback) saves the population, counters and zips in step
+        driver.turn_callbacks.append(_Interrupt())
+        with pytest.raises(KeyboardInterrupt):
+            driver.learn(3 * ROLLOUT)  # one more round
     finally:
         driver.close()
     folder = tmp_path / "a"
+    manifest = PopulationManifest.load(str(folder))
+    assert manifest.turns == 3 and manifest.steps_per_agent == [3 * ROLLOUT] * 2
+    assert RecurrentPPO.load(str(folder / "agent_0.zip"), device="cpu").num_timesteps == 3 * ROLLOUT
     rows = (folder / "evaluations.csv").read_text().strip().splitlines()
-    assert len(rows) == 1 + 2  # header + one evaluation per round
+    assert len(rows) == 1 + 3  # header + one evaluation per round
     checkpoint = folder / "checkpoints" / f"population_{2 * ROLLOUT}_steps"
     assert {"agent_0.zip", "agent_1.zip", "population.yml"} <= set(os.listdir(checkpoint))
     assert (folder / "agent_1.progress.csv").read_text().count("\n") >= 2  # written by the actor
 
     # the same seed gives the same zips (one learn() of two rounds, through run_experiment)
-    result = run_experiment(tiny_config(tmp_path / "b"))
+    result = run_experiment(tiny_config(tmp_path / "b", max_steps_schedule=schedule))
     assert not result.interrupted and 0.0 <= result.final_evaluation["cross_sr"] <= 1.0
     for i in range(2):
-        assert _zip_parts(folder / f"agent_{i}.zip") == _zip_parts(tmp_path / "b" / f"agent_{i}.zip")
+        assert _zip_parts(tmp_path / "two_rounds" / f"agent_{i}.zip") == _zip_parts(tmp_path / "b" / f"agent_{i}.zip")
     manifest = PopulationManifest.load(str(tmp_path / "b"))
     assert manifest.steps_per_agent == [2 * ROLLOUT] * 2 and manifest.turns == 2
     model = RecurrentPPO.load(str(tmp_path / "b" / "agent_1.zip"), device="cpu")
@@ -97,7 +114,7 @@ def test_every_agent_collects_against_the_round_start_snapshots_then_all_update(
 
     # resuming a parallel run continues its counters
     more = run_experiment(tiny_config(tmp_path / "c", trained_agent=str(tmp_path / "b"), n_timesteps=ROLLOUT,
-                                      final_eval=False))
+                                      final_eval=False, max_steps_schedule=schedule))
     assert more.driver.steps_per_agent == [3 * ROLLOUT] * 2
     assert PopulationManifest.load(str(tmp_path / "c")).turns == 3
 
