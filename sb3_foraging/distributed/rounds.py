@@ -440,10 +440,11 @@ class ParallelRoundsDriver:
 
     def _finish_round(self) -> None:
         """Wait for the round's updates; the driver's models take the new weights and counters."""
-        pending, self._pending = self._pending, None
+        pending = self._pending
         if not pending:
             return
-        reports = ray.get([ref for _, ref in pending])
+        reports = ray.get([ref for _, ref in pending])  # an interrupt here leaves the round pending
+        self._pending = None
         for (j, _), report in zip(pending, reports):
             model = self.models[j]
             model.policy.load_state_dict(report["policy"])

@@ -90,12 +90,17 @@ def test_every_agent_collects_against_the_round_start_snapshots_then_all_update(
         driver.turn_callbacks.append(_Interrupt())
         with pytest.raises(KeyboardInterrupt):
             driver.learn(3 * ROLLOUT)  # one more round
+        folder = tmp_path / "a"
+        assert PopulationManifest.load(str(folder)).turns == 3
+        # an interrupt while a round is in flight: the actors finish it, the driver takes it, then saves
+        driver.total_timesteps_per_agent = 4 * ROLLOUT
+        driver._start_round()
+        driver._save_on_interrupt()
     finally:
         driver.close()
-    folder = tmp_path / "a"
     manifest = PopulationManifest.load(str(folder))
-    assert manifest.turns == 3 and manifest.steps_per_agent == [3 * ROLLOUT] * 2
-    assert RecurrentPPO.load(str(folder / "agent_0.zip"), device="cpu").num_timesteps == 3 * ROLLOUT
+    assert manifest.turns == 4 and manifest.steps_per_agent == [4 * ROLLOUT] * 2
+    assert RecurrentPPO.load(str(folder / "agent_0.zip"), device="cpu").num_timesteps == 4 * ROLLOUT
     rows = (folder / "evaluations.csv").read_text().strip().splitlines()
     assert len(rows) == 1 + 3  # header + one evaluation per round
     checkpoint = folder / "checkpoints" / f"population_{2 * ROLLOUT}_steps"
