@@ -21,9 +21,6 @@ FILES = sorted(
     | {os.path.relpath(p, ROOT) for p in glob.glob(os.path.join(ROOT, "benchmarks", "*.py"))}
 )
 
-#: not yet rewritten (still say "issue 6" / "the issue's 45-minute limit"); drop an entry once fixed
-PENDING = {os.path.join("benchmarks", "time_to_solve.py"), os.path.join("benchmarks", "plateau_experiments.py")}
-
 WORK_ORDER = [
     (re.compile(r"\bissues?[\s#-]*\d+", re.I), "an issue number"),
     (re.compile(r"\b(the|this|that)\s+issue('s)?\b", re.I), "'the issue'"),
@@ -44,7 +41,7 @@ def test_the_files_are_there():
             os.path.join("hyperparams", "rppo.yml")} <= set(FILES)
 
 
-@pytest.mark.parametrize("path", [f for f in FILES if f not in PENDING])
+@pytest.mark.parametrize("path", sorted(FILES))
 def test_no_issue_or_session_wording(path):
     found = [f"{path}:{number}: {why}: {line.strip()[:100]}"
              for number, line in enumerate(_lines(path), 1)

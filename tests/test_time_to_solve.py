@@ -1,62 +1,96 @@
-"""benchmarks/time_to_solve.py: a saved population continues with -i and its curve goes on."""
+"""benchmarks/time_to_solve.py: checkpoints as it goes, SIGTERM saves, the same command goes on."""
 
 import csv
 import importlib.util
+import json
 import os
+import signal
+import subprocess
+import sys
+import time
 
 import pytest
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+SCRIPT = os.path.join(ROOT, "benchmarks", "time_to_solve.py")
 SMALL = ["--threads", "1", "--eval-every", "1024", "--eval-episodes", "4",
          "-params", "n_envs:8", "n_steps:16", "batch_size:64", "--env-kwargs", "max_steps:6"]
 TINY = ["--population-size", "2", *SMALL]
 
 
 def time_to_solve_main():
-    spec = importlib.util.spec_from_file_location("_time_to_solve", os.path.join(ROOT, "benchmarks", "time_to_solve.py"))
+    spec = importlib.util.spec_from_file_location("_time_to_solve", SCRIPT)
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module.main
 
 
-def test_continue_appends_to_the_curve_and_counts_from_the_start(tmp_path):
-    main, out = time_to_solve_main(), str(tmp_path / "curve.csv")
-    first = main(["--budget", "4096", "--log-path", str(tmp_path / "a"), "--out", out, *TINY])
+def _steps(path):
+    with open(path, newline="") as f:
+        return [int(r["total_env_steps"]) for r in csv.DictReader(f)]
+
+
+def test_the_same_command_goes_on_and_the_curve_counts_from_the_start(tmp_path):
+    main, out, run = time_to_solve_main(), str(tmp_path / "curve.csv"), str(tmp_path / "run")
+    first = main(["--budget", "4096", "--log-path", run, "--out", out, *TINY])
     assert [r["total_env_steps"] for r in first] == [0, 2048, 4096]
-    second = main(["-i", str(tmp_path / "a"), "--budget", "8192", "--log-path", str(tmp_path / "b"), "--out", out, *TINY])
-    assert [r["total_env_steps"] for r in second] == [6144, 8192]  # no second evaluation at the start
+    assert os.path.isfile(os.path.join(run, "population", "agent_1.zip"))
+    second = main(["--budget", "8192", "--log-path", run, "--out", out, *TINY])
+    assert [r["total_env_steps"] for r in second] == [0, 2048, 4096, 6144, 8192]  # no second evaluation at 4096
     with open(out, newline="") as f:
         rows = list(csv.DictReader(f))
-    assert [int(r["total_env_steps"]) for r in rows] == [0, 2048, 4096, 6144, 8192]
     walls = [float(r["wall_s"]) for r in rows]
     assert walls == sorted(walls) and walls[3] > walls[2]  # training seconds go on from the saved run's
     assert [int(r["turn"]) for r in rows] == sorted(int(r["turn"]) for r in rows)
+    assert "cores" in rows[-1]["machine"] and "bf16" in rows[-1]["machine"]  # what the wall times ran on
+    status = json.load(open(os.path.join(run, "status.json")))
+    assert status["legs"] == 2 and status["resumed_from_steps_per_agent"] == 2048
 
 
-def test_continue_takes_the_saved_run_and_drops_rows_it_did_not_save(tmp_path):
+def test_clashing_flags_are_errors_and_unsaved_rows_are_dropped(tmp_path, capsys):
     from sb3_foraging.utils.run_folder import PopulationManifest
 
-    main, out, saved = time_to_solve_main(), str(tmp_path / "curve.csv"), str(tmp_path / "a")
-    main(["--budget", "4096", "--seed", "3", "--log-path", saved, "--out", out, *TINY])
-    with pytest.raises(SystemExit, match=r"--population-size 3 does not match the saved run .* \(2\)"):
-        main(["-i", saved, "--population-size", "3", "--out", out, *SMALL])
-    with pytest.raises(SystemExit, match=r"--seed 0 does not match the saved run .* \(3\)"):
-        main(["-i", saved, "--seed", "0", "--out", out, *SMALL])
-    with open(out, newline="") as f:  # a row written by a continuation killed before it saved
+    main, out, run = time_to_solve_main(), str(tmp_path / "curve.csv"), str(tmp_path / "run")
+    main(["--budget", "4096", "--seed", "3", "--log-path", run, "--out", out, *TINY])
+    for flags, words in ((["--population-size", "3", "--seed", "3"], "name='ScoreG-P2-FC-XP', not name='ScoreG-P3-FC-XP'"),
+                         (["--population-size", "2", "--seed", "0"], "seed=3, not seed=0"),
+                         (["--population-size", "2", "--seed", "3", "--regime", "xpsp"], "name='ScoreG-P2-FC-XP', not name='ScoreG-P2-FC-XP+SP'")):
+        with pytest.raises(SystemExit) as info:
+            main(["--budget", "8192", "--log-path", run, "--out", out, *flags, *SMALL])
+        assert info.value.code == 2 and words in capsys.readouterr().err
+    with open(out, newline="") as f:  # a row written after the last checkpoint (a kill in between)
         rows = list(csv.DictReader(f))
     with open(out, "a", newline="") as f:
         csv.DictWriter(f, fieldnames=list(rows[0])).writerow({**rows[-1], "total_env_steps": 6144})
-    # the budget is spent: nothing trains, and the unsaved row is gone from what is kept
-    kept = main(["-i", saved, "--budget", "4096", "--out", out, *SMALL])
-    assert [int(r["total_env_steps"]) for r in kept] == [0, 2048, 4096]
-    with pytest.raises(ValueError, match="is the trained_agent folder"):  # its logs would be overwritten
-        main(["-i", saved, "--budget", "8192", "--log-path", saved, "--out", out, *SMALL])
-    # neither size, seed nor --log-path given: the saved pair goes on and is saved to a new folder
-    more = main(["-i", saved, "--budget", "8192", "--out", out, *SMALL])
-    assert [r["total_env_steps"] for r in more] == [6144, 8192]
-    with open(out, newline="") as f:
-        assert [int(r["total_env_steps"]) for r in csv.DictReader(f)] == [0, 2048, 4096, 6144, 8192]
-    assert PopulationManifest.load(saved).steps_per_agent == [2048, 2048]  # the saved run is left as it was
-    manifest = PopulationManifest.load(saved + "_1")
-    assert manifest.n_agents == 2 and manifest.seed == 3 and manifest.steps_per_agent == [4096, 4096]
-    assert "cores" in manifest.versions["machine"] and "bf16" in manifest.versions["machine"]  # what the wall times ran on
+    # the budget is spent: nothing trains, and the unsaved row is gone
+    kept = main(["--budget", "4096", "--seed", "3", "--log-path", run, "--out", out, *TINY])
+    assert [r["total_env_steps"] for r in kept] == [0, 2048, 4096] and _steps(out) == [0, 2048, 4096]
+    assert PopulationManifest.load(os.path.join(run, "population")).steps_per_agent == [2048, 2048]
+    # -i: another folder goes on from a saved population (of train.py or an older run)
+    more = main(["-i", os.path.join(run, "population"), "--budget", "8192", "--seed", "3",
+                 "--log-path", str(tmp_path / "b"), "--out", str(tmp_path / "b.csv"), *TINY])
+    assert [r["total_env_steps"] for r in more] == [4096, 6144, 8192]  # a new curve starts where it took over
+    assert PopulationManifest.load(str(tmp_path / "b" / "population")).steps_per_agent == [4096, 4096]
+
+
+def test_sigterm_saves_the_population_and_exits_143(tmp_path, start_process):
+    run, out = str(tmp_path / "run"), str(tmp_path / "curve.csv")
+    cmd = [sys.executable, SCRIPT, "--budget", "1e7", "--log-path", run, "--out", out, *TINY]
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    proc = start_process(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    manifest = os.path.join(run, "population", "population.yml")
+    start = time.time()
+    while not os.path.isfile(manifest) and proc.poll() is None and time.time() - start < 120:
+        time.sleep(0.2)  # the first checkpoint (at 1024 steps per agent)
+    assert proc.poll() is None, proc.communicate()[0]
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGTERM)
+    output = proc.communicate(timeout=120)[0]
+    assert proc.returncode == 143, output
+    assert "the same command goes on" in output
+    status = json.load(open(os.path.join(run, "status.json")))
+    assert status["status"] == "stopped"
+    from sb3_foraging.utils.run_folder import PopulationManifest
+
+    saved = PopulationManifest.load(os.path.join(run, "population"))
+    assert min(saved.steps_per_agent) >= 1024  # at least the checkpoint; the stop saved what came after

@@ -191,6 +191,7 @@ def _train(spec: RunSpec, folder: str, curve_path: str, hyperparams_file: Option
            max_wall_s: Optional[float], log: Callable[[str], None]) -> dict:
     """Train (or go on training) the run's population; returns what happened."""
     from sb3_foraging.population.experiment import build_driver
+    from sb3_foraging.utils.machine import machine_description
     from sb3_foraging.utils.run_folder import PopulationManifest
 
     setting = spec.setting
@@ -201,6 +202,7 @@ def _train(spec: RunSpec, folder: str, curve_path: str, hyperparams_file: Option
         done_steps = int(max(saved.steps_per_agent))
         total = sum(saved.steps_per_agent)
         earlier = [r for r in read_curve(curve_path) if int(r["total_env_steps"]) <= total]
+        _write_curve(curve_path, earlier)  # rows past the checkpoint were written by a leg that was killed
         if max_wall_s is not None and saved.wall_time_s >= max_wall_s:
             return {"trained": False, "why": "past the wall limit", "population": resume, "curve": earlier}
     solved_before = setting.stop_cross_sr is not None and any(
@@ -218,9 +220,11 @@ def _train(spec: RunSpec, folder: str, curve_path: str, hyperparams_file: Option
                                    setting.eval_episodes, seed=10_000 + spec.seed,
                                    stop_cross_sr=setting.stop_cross_sr, verbose=0, eval_at_start=not earlier)
 
+    machine = machine_description()
+
     def save() -> None:
         _save_population(driver, folder)
-        _write_curve(curve_path, earlier + curve.history)
+        _write_curve(curve_path, earlier + [{**row, "machine": machine} for row in curve.history])
 
     wall = _WallLimit(max_wall_s)
 
@@ -256,6 +260,27 @@ def _train(spec: RunSpec, folder: str, curve_path: str, hyperparams_file: Option
     driver.close()
     return {"trained": True, "why": "wall limit" if wall.hit else "done",
             "population": os.path.join(folder, POPULATION), "curve": earlier + curve.history}
+
+
+#: what makes two runs the same run (the budget, evaluation and checkpoint cadence may change)
+SAME_RUN_KEYS = ("name", "seed", "env_id", "n_agents", "network", "regime", "hyperparams", "env_kwargs",
+                 "conf_entry")
+
+
+def _check_same_run(spec: RunSpec, folder: str) -> None:
+    """A folder holds one run: going on with other settings is an error naming both values."""
+    path = os.path.join(folder, "setting.yml")
+    if not os.path.isfile(path):
+        return
+    import yaml
+
+    with open(path, encoding="utf-8") as handle:
+        saved = yaml.safe_load(handle) or {}
+    asked = {"seed": spec.seed, **spec.setting.as_dict()}
+    for key in SAME_RUN_KEYS:
+        if key in saved and saved[key] != asked[key]:
+            raise ValueError(f"{folder} holds a run with {key}={saved[key]!r}, not {key}={asked[key]!r}: "
+                             f"use another folder, or the same {key} to go on with it")
 
 
 def _condition_args(condition: dict) -> dict:
@@ -325,6 +350,7 @@ def run_setting(spec: RunSpec, folder: str, *, hyperparams_file: Optional[str] =
     curve_path = curve_path or os.path.join(folder, CURVE_FILE)
     setting = spec.setting
     node = node or socket.gethostname()
+    _check_same_run(spec, folder)
     atomic_write_yaml(os.path.join(folder, "setting.yml"), {"seed": spec.seed, **setting.as_dict()})
     write_status(folder, "running", pid=os.getpid(), node=node, host=socket.gethostname(), error=None)
     try:
