@@ -21,12 +21,13 @@ Run folder layout (``log_path``, zoo style ``logs/rppo/ScoreG-v0_<n>/``)::
     population.yml           manifest (N, regime, network edges, seeds, steps per agent, ...)
     config.yml               resolved hyperparameters, usable again as ``-conf`` (entry = env id)
     args.yml                 the command-line arguments (written by train.py)
-    agent_<i>.monitor.csv    VecMonitor episodes (r, l, t, is_success, outcome, bumps, partner, seat)
+    agent_<i>.monitor.csv    VecMonitor episodes (r, l, t, is_success, outcome, bumps, partner, seat; --monitor)
     agent_<i>.progress.csv   SB3 logger rows of each update
     population.progress.csv  population-level logger rows (eval/*, per-turn diag/*, curriculum/*)
     evaluations.csv          Cross-SR / Self-SR curve (with --eval-freq)
     final_evaluation.yml     the final evaluation on held-out test scores
     checkpoints/             population checkpoints (with --save-freq)
+    best/                    the best population by Cross-SR so far (with --eval-freq), swapped in whole
 
 TensorBoard (``tensorboard_log``): ``<tensorboard_log>/<run name>/agent_<i>`` and ``/population``.
 
@@ -55,7 +56,11 @@ from sb3_foraging.population.curriculum import (
     MaxStepsSchedule,
     parse_max_steps_schedule,
 )
-from sb3_foraging.population.diagnostics import LanguageDiagnosticsCallback, PopulationDiagnosticsCallback
+from sb3_foraging.population.diagnostics import (
+    LanguageDiagnosticsCallback,
+    PopulationDiagnosticsCallback,
+    format_compact,
+)
 from sb3_foraging.population.driver import TurnDriver, make_logger
 from sb3_foraging.population.networks import NETWORKS, make_network
 from sb3_foraging.population.sampling import REGIMES, PartnerSampler
@@ -65,6 +70,7 @@ from sb3_foraging.population.turn_callbacks import (
     PopulationProgressBarCallback,
     TurnCallback,
     emit,
+    format_number,
 )
 from sb3_foraging.population.vec_env import MONITOR_KEYWORDS, PartnerVecEnv
 from sb3_foraging.utils.hyperparams import (
@@ -74,8 +80,9 @@ from sb3_foraging.utils.hyperparams import (
     select_entry,
 )
 from sb3_foraging.utils.io import atomic_write_yaml
-from sb3_foraging.utils.run_folder import PopulationManifest
+from sb3_foraging.utils.run_folder import BEST_FOLDER, PopulationManifest, check_agent_zip
 from sb3_foraging.utils.seeding import derived_seed, draw_seed, seed_sequence
+from sb3_foraging.utils.signals import raise_if_stop_requested
 
 __all__ = [
     "ALGOS",
@@ -173,7 +180,8 @@ class ExperimentConfig:
 
     ``hyperparams`` is a YAML-level entry (``lin_`` strings, ``policy_kwargs`` string allowed),
     already merged with ``--hyperparams`` overrides. ``n_timesteps`` is per agent; ``None`` takes
-    the entry's ``n_timesteps`` (or, when resuming, the saved budget). When resuming
+    the entry's ``n_timesteps`` (or, when resuming, the saved budget); the plan rounds it up to
+    whole rollouts (``n_steps * n_envs``), the steps ``learn`` actually runs. When resuming
     (``trained_agent``) an explicit ``n_timesteps`` means *additional* steps per agent, as in the zoo.
     ``seed=None``: a resumed run keeps its seed, a new one draws one (:attr:`ExperimentPlan.seed`).
     """
@@ -207,6 +215,9 @@ class ExperimentConfig:
     #: per-turn language diagnostics (:mod:`.diagnostics`) and the rollout steps they re-evaluate
     diagnostics: bool = True
     diagnostics_samples: int = 256
+    #: per-episode monitor CSVs (``agent_<i>.monitor.csv``, ~100 MB per agent in a full run); off by
+    #: default: the per-rollout progress CSVs hold what the curves and reports need
+    monitor: bool = False
     #: ``"sequential"``: agents take turns in one process (:class:`TurnDriver`); ``"parallel"``: synchronous
     #: rounds, one Ray actor per agent (:mod:`sb3_foraging.distributed.rounds`, needs ``ray``)
     rounds: str = "sequential"
@@ -360,8 +371,9 @@ def _split_schedule(cfg: ExperimentConfig) -> tuple[dict, Optional[MaxStepsSched
 
 
 def _check_games(cfg: ExperimentConfig, env_kwargs: dict, schedule: Optional[MaxStepsSchedule],
-                 resume: Optional[PopulationManifest]) -> None:
-    """Build a game for every T_max the run will use; check the resumed zips against its spaces."""
+                 resume: Optional[PopulationManifest], algo_class: type, resolved: ResolvedHyperparams) -> None:
+    """Build a game for every T_max the run will use; check the resumed zips (or, for a new
+    population, the policy) against its spaces."""
     from sb3_foraging.games import make_game
 
     for value in (schedule.values if schedule is not None else (None,)):
@@ -374,7 +386,41 @@ def _check_games(cfg: ExperimentConfig, env_kwargs: dict, schedule: Optional[Max
             path = os.path.join(cfg.trained_agent, name)
             if not os.path.isfile(path):
                 raise ValueError(f"trained_agent={cfg.trained_agent!r} lacks {name}")
-            check_agent_spaces(path, game.observation_space, game.action_space)
+            check_agent_spaces(check_agent_zip(cfg.trained_agent, name), game.observation_space, game.action_space)
+    else:
+        _check_policy(algo_class, resolved, game)
+
+
+def _check_policy(algo_class: type, resolved: ResolvedHyperparams, game: Any) -> None:
+    """Build the policy once on the game's spaces, so that bad ``policy_kwargs`` (an unknown
+    keyword, a wrong value) are a ``ValueError`` before a run folder or an env exists."""
+    policy = resolved.policy
+    policy_class = algo_class.policy_aliases.get(policy, policy) if isinstance(policy, str) else policy
+    if isinstance(policy_class, str):
+        raise ValueError(f"unknown policy={policy!r}; valid policies: {sorted(algo_class.policy_aliases)}")
+    kwargs = dict(resolved.algo_kwargs.get("policy_kwargs") or {})
+    try:
+        policy_class(game.observation_space, game.action_space, lambda _: 1e-3, **kwargs)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"policy_kwargs={kwargs!r} do not build a {policy_class.__name__}: {exc}") from None
+
+
+def _rollout_size(algo_class: type, resolved: ResolvedHyperparams) -> int:
+    """Env steps of one rollout of one agent (``n_steps * n_envs``): what ``learn`` collects at once."""
+    import inspect
+
+    n_steps = resolved.algo_kwargs.get("n_steps")
+    if n_steps is None:
+        n_steps = inspect.signature(algo_class.__init__).parameters["n_steps"].default
+    return int(n_steps) * int(resolved.n_envs)
+
+
+def _whole_rollouts(total: int, done: int, rollout: int) -> int:
+    """``total`` rounded up so that ``total - done`` is whole rollouts: the budget that will run
+    (``learn`` always finishes the rollout it started), so that what is recorded is what ran."""
+    if total <= done:
+        return int(total)
+    return int(done + -(-(int(total) - done) // rollout) * rollout)
 
 
 def make_plan(cfg: ExperimentConfig) -> ExperimentPlan:
@@ -390,7 +436,7 @@ def make_plan(cfg: ExperimentConfig) -> ExperimentPlan:
         raise ValueError(f"trained population {cfg.trained_agent!r} was trained on {resume.env_id}, not {cfg.env_id}")
     base_kwargs = resume.env_kwargs if resume is not None else resolved.env_kwargs
     env_kwargs = _with_schedule({**base_kwargs, **cfg.env_kwargs}, schedule)
-    _check_games(cfg, env_kwargs, schedule, resume)
+    _check_games(cfg, env_kwargs, schedule, resume, algo_class, resolved)
 
     if cfg.seed is not None:
         seed = int(cfg.seed)
@@ -409,6 +455,8 @@ def make_plan(cfg: ExperimentConfig) -> ExperimentPlan:
         total = cfg.n_timesteps if cfg.n_timesteps is not None else resolved.n_timesteps
     if total is None:
         raise ValueError(f"no training budget: pass n_timesteps or set n_timesteps in {cfg.hyperparams_source}")
+    total = _whole_rollouts(int(total), max(resume.steps_per_agent) if resume is not None else 0,
+                            _rollout_size(algo_class, resolved))
     return ExperimentPlan(
         config=cfg, algo_class=algo_class, hyperparams=resolved, schedule=schedule, env_kwargs=env_kwargs,
         seed=seed, eval_seed=derived_seed(seed, "eval") if cfg.eval_seed is None else int(cfg.eval_seed),
@@ -424,7 +472,7 @@ def _as_plan(run: Union[ExperimentConfig, ExperimentPlan]) -> ExperimentPlan:
 # --------------------------------------------------------------------------- the build steps
 def make_env(plan: ExperimentPlan, i: int):
     """Agent ``i``'s monitored :class:`PartnerVecEnv`, seeded from the ``env`` stream."""
-    monitor = os.path.join(plan.log_path, f"agent_{i}") if plan.log_path else None
+    monitor = os.path.join(plan.log_path, f"agent_{i}") if plan.log_path and plan.config.monitor else None
     return make_population_env(plan.env_id, plan.hyperparams.n_envs, derived_seed(plan.seed, "env", i),
                                plan.env_kwargs, monitor_file=monitor, learner_id=i)
 
@@ -508,22 +556,27 @@ def make_callbacks(plan: ExperimentPlan, extra_turn_callbacks: Iterable[TurnCall
     """(per-agent SB3 callback lists or ``None``, turn callbacks), in the order they run."""
     cfg = plan.config
     turn_callbacks: list[TurnCallback] = []
-    if cfg.eval_freq and cfg.eval_freq > 0:
-        turn_callbacks.append(PopulationEvalCallback(
-            cfg.eval_freq, cfg.env_id, plan.env_kwargs, cfg.eval_episodes, plan.eval_seed, log_path=cfg.log_path,
-            verbose=cfg.verbose,
-        ))
-    if cfg.save_freq and cfg.save_freq > 0:
-        turn_callbacks.append(PopulationCheckpointCallback(cfg.save_freq, os.path.join(cfg.log_path, "checkpoints"),
-                                                           verbose=cfg.verbose))
-    agent_callbacks = None
-    if cfg.diagnostics:
+    agent_callbacks, population_diag = None, None
+    if cfg.diagnostics:  # before the evaluation: its line carries the turn's language summary
         diag = [LanguageDiagnosticsCallback(n_samples=cfg.diagnostics_samples,
                                             seed=derived_seed(plan.seed, "diagnostics", i))
                 for i in range(plan.n_agents)]
         agent_callbacks = [[cb] for cb in diag]
-        print_freq = cfg.eval_freq if cfg.eval_freq and cfg.eval_freq > 0 and cfg.verbose else None
-        turn_callbacks.append(PopulationDiagnosticsCallback(diag, print_freq=print_freq, verbose=cfg.verbose))
+        population_diag = PopulationDiagnosticsCallback(diag, print_freq=None, verbose=cfg.verbose)
+        turn_callbacks.append(population_diag)
+    if cfg.eval_freq and cfg.eval_freq > 0:
+        summary = None
+        if population_diag is not None:
+            def summary(d=population_diag):
+                return format_compact(d.last, d.attribute_name) if d.last else None
+        turn_callbacks.append(PopulationEvalCallback(
+            cfg.eval_freq, cfg.env_id, plan.env_kwargs, cfg.eval_episodes, plan.eval_seed, log_path=cfg.log_path,
+            verbose=cfg.verbose, summary=summary,
+            best_model_save_path=os.path.join(cfg.log_path, BEST_FOLDER) if cfg.log_path else None,
+        ))
+    if cfg.save_freq and cfg.save_freq > 0:
+        turn_callbacks.append(PopulationCheckpointCallback(cfg.save_freq, os.path.join(cfg.log_path, "checkpoints"),
+                                                           verbose=cfg.verbose))
     if plan.schedule is not None:  # after the diagnostics: its record is the T_max of the next turn's row
         turn_callbacks.append(MaxStepsCurriculumCallback(plan.schedule, verbose=cfg.verbose))
     turn_callbacks.extend(extra_turn_callbacks)
@@ -640,7 +693,7 @@ def final_evaluation(plan: ExperimentPlan, driver: TurnDriver) -> dict:
         emit(
             f"Final evaluation ({cfg.eval_episodes} episodes per ordered pair"
             f"{', test scores' if 'score_split' in _game_defaults(cfg.env_id) else ''}): "
-            f"Cross-SR {final['cross_sr']:.3f}, Self-SR {final['self_sr']:.3f}, IC {final['ic']:.3f}"
+            f"Cross-SR {final['cross_sr']:.3f}, Self-SR {final['self_sr']:.3f}, IC {format_number(final['ic'])}"
         )
     return final
 
@@ -654,6 +707,8 @@ class _ReporterCallback(TurnCallback):
         self.n_episodes, self.seed = n_episodes, seed
 
     def on_turn_end(self, driver: TurnDriver) -> bool:
+        # a trial in another thread (--n-jobs > 1) stops here on Ctrl-C / SIGTERM, saving like the main one
+        raise_if_stop_requested()
         step, total = driver.min_steps, driver.total_timesteps_per_agent
         if self.reporter.due(step, total):
             result = evaluate_population(driver.models, self.env_id, driver.manifest.env_kwargs, self.n_episodes,
