@@ -40,6 +40,7 @@ if TYPE_CHECKING:  # pragma: no cover
 
 __all__ = [
     "outcome_row",
+    "format_compact",
     "format_summary",
     "LanguageDiagnosticsCallback",
     "PopulationDiagnosticsCallback",
@@ -57,7 +58,17 @@ def outcome_row(counts: np.ndarray) -> dict:
 
 
 def _fmt(value: Any, digits: int = 3) -> str:
-    return "nan" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{value:.{digits}f}"
+    """A number, or ``n/a`` when it is missing (the one spelling of every console line)."""
+    return "n/a" if value is None or (isinstance(value, float) and math.isnan(value)) else f"{value:.{digits}f}"
+
+
+def format_compact(row: dict, attribute: str = "score bin") -> str:
+    """The part of the evaluation line that says whether a language forms: speaker MI against
+    chance, listener sensitivity (msg->none / msg->other) and outcome shares."""
+    shares = "/".join(_fmt(row.get(f"share_{k}"), 2) for k in ("success", "wrong_item", "timeout"))
+    return (f"MI(token; {attribute}) {_fmt(row.get('mi_bin'))} bits (chance {_fmt(row.get('mi_bin_chance'))}), "
+            f"listener TV {_fmt(row.get('sens_action_tv_nothing'))}/{_fmt(row.get('sens_action_tv_token'))}, "
+            f"success/wrong/timeout {shares}")
 
 
 def format_summary(row: dict, attribute: str = "score bin") -> str:

@@ -20,7 +20,7 @@ import csv
 import os
 import sys
 import time
-from typing import TYPE_CHECKING, Any, Optional
+from typing import TYPE_CHECKING, Any, Callable, Optional
 
 import numpy as np
 
@@ -37,6 +37,8 @@ __all__ = [
     "PopulationProgressBarCallback",
     "emit",
     "format_duration",
+    "format_number",
+    "save_folder_atomically",
 ]
 
 
@@ -47,6 +49,31 @@ def emit(line: str) -> None:
     out = sys.stdout
     tqdm.write(line, file=out)
     out.flush()
+
+
+def format_number(value: Any, digits: int = 3) -> str:
+    """``value`` with ``digits`` decimals, ``n/a`` when missing (IC without cross-play successes)."""
+    if value is None or not np.isfinite(value):
+        return "n/a"
+    return f"{value:.{digits}f}"
+
+
+def save_folder_atomically(driver: "TurnDriver", folder: str) -> str:
+    """``driver.save`` into a fresh sibling folder, then swap it in for ``folder`` by renames, so
+    that ``folder`` never holds the zips of one save beside the manifest of another."""
+    import shutil
+
+    parent, name = os.path.split(os.path.abspath(folder))
+    fresh = os.path.join(parent, f".{name}.new")
+    old = os.path.join(parent, f".{name}.old")
+    for stale in (fresh, old):
+        shutil.rmtree(stale, ignore_errors=True)
+    driver.save(fresh)
+    if os.path.isdir(folder):
+        os.rename(folder, old)
+    os.rename(fresh, folder)
+    shutil.rmtree(old, ignore_errors=True)
+    return folder
 
 
 def format_duration(seconds: float) -> str:
@@ -111,8 +138,11 @@ class PopulationEvalCallback(EveryNSteps):
     and kept in ``history``. Training stops early once Cross-SR reaches ``stop_cross_sr``.
 
     With ``verbose`` it prints one line per evaluation: steps per agent (of the budget),
-    Cross-SR, Self-SR, the population's env steps per second since this ``learn`` started
-    (evaluations included) and the ETA of the remaining budget at that rate.
+    Cross-SR, Self-SR, IC, what ``summary()`` adds (``train.py``: the turn's language summary),
+    the population's env steps per second since this ``learn`` started (evaluations included)
+    and the ETA of the remaining budget at that rate. With ``best_model_save_path`` the
+    population of the best Cross-SR so far is kept there (``agent_<i>.zip`` + ``population.yml``,
+    swapped in whole), as SB3's ``EvalCallback`` keeps ``best_model.zip``.
     """
 
     def __init__(
@@ -127,6 +157,8 @@ class PopulationEvalCallback(EveryNSteps):
         deterministic: bool = True,
         verbose: int = 1,
         eval_at_start: bool = False,
+        summary: Optional[Callable[[], Optional[str]]] = None,
+        best_model_save_path: Optional[str] = None,
     ) -> None:
         super().__init__(eval_freq)
         self.env_id = env_id
@@ -138,6 +170,11 @@ class PopulationEvalCallback(EveryNSteps):
         self.deterministic = deterministic
         self.verbose = verbose
         self.eval_at_start = eval_at_start
+        #: more for the evaluation's line (the language summary of the turn), ``None``: nothing
+        self.summary = summary
+        #: where the best population by Cross-SR so far is kept, as SB3's ``best_model_save_path``
+        self.best_model_save_path = best_model_save_path
+        self.best_cross_sr = -np.inf
         self.history: list[dict] = []
         self.last_result: Optional[dict] = None
         self._bank = None
@@ -195,14 +232,19 @@ class PopulationEvalCallback(EveryNSteps):
                 logger.record(f"eval/share_{key}", value)
             logger.record("eval/steps_per_agent", row["steps_per_agent"])
             logger.dump(step=row["total_env_steps"])
+        if self.best_model_save_path and np.isfinite(row["cross_sr"]) and row["cross_sr"] > self.best_cross_sr:
+            self.best_cross_sr = float(row["cross_sr"])
+            save_folder_atomically(driver, self.best_model_save_path)
         if self.verbose:
             rate, eta = self.speed(driver)
             total = driver.total_timesteps_per_agent
+            extra = self.summary() if self.summary is not None else None
             emit(
                 f"Eval turn {row['turn']}: {row['steps_per_agent']}"
                 + (f"/{total}" if total else "")
                 + f" steps/agent ({row['total_env_steps']} env steps, {row['wall_s']:.0f} s): "
-                f"Cross-SR {row['cross_sr']:.3f}, Self-SR {row['self_sr']:.3f} | "
+                f"Cross-SR {row['cross_sr']:.3f}, Self-SR {row['self_sr']:.3f}, IC {format_number(row['ic'])} | "
+                + (f"{extra} | " if extra else "")
                 + (f"{rate:,.0f} env steps/s" if np.isfinite(rate) else "? env steps/s")
                 + f", ETA {format_duration(eta)}"
             )
