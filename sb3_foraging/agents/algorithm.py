@@ -460,6 +460,8 @@ def check_agent_spaces(path: str | Path, observation_space: Any, action_space: A
     The message names both vocabulary sizes (the usual cause: an agent trained with
     ``vocab_size=4`` loaded for a ``vocab_size=8`` game) and both spaces.
     """
+    from sb3_foraging.envs.compat import space_mismatch
+
     data, _, _ = load_from_zip_file(path, device="cpu", load_data=True, print_system_info=False)
     if data is None or "observation_space" not in data or "action_space" not in data:
         raise ValueError(f"{path} is not an SB3 agent zip (no saved spaces)")
@@ -469,7 +471,7 @@ def check_agent_spaces(path: str | Path, observation_space: Any, action_space: A
         reason = (
             f"vocabulary mismatch: agent vocab_size={saved_vocab}, env vocab_size={env_vocab}"
             if saved_vocab != env_vocab
-            else f"space mismatch (agent vocab_size={saved_vocab}, env vocab_size={env_vocab})"
+            else space_mismatch(saved_obs, saved_act, observation_space, action_space)
         )
         raise ValueError(
             f"cannot load {path} for this env: {reason}; agent observation_space={saved_obs}, "

@@ -5,7 +5,8 @@ the pair matrix's episode ``k``) and prints the ``ansi`` render with the tokens 
 and received at every step, or collects ``rgb_array`` frames; :func:`watch_run` does it for a run
 folder found rl-zoo style (``<folder>/<algo>/<env>_<exp_id>/``, ``exp_id = 0``: the latest run)
 on the game and kwargs of its ``population.yml`` and a test-time condition, and writes GIF / MP4
-recordings with imageio.
+recordings with imageio. Defaults follow rl-zoo's ``enjoy``: argmax actions, ``-n`` counted in
+timesteps, ``--load-best`` / ``--load-checkpoint`` / ``--load-last-checkpoint``.
 """
 
 from __future__ import annotations
@@ -20,14 +21,17 @@ from sb3_foraging.analysis.rollouts import start_episodes
 __all__ = ["play", "watch_run"]
 
 
-def play(bank, game_name: str, game_kwargs: dict, agents: Sequence[int], n_episodes: int = 1,
+def play(bank, game_name: str, game_kwargs: dict, agents: Sequence[int], n_episodes: Optional[int] = 1,
          seed: int = 0, deterministic: bool = False, render: str | None = "ansi",
-         out: Optional[TextIO] = None, episode_offset: int = 0) -> tuple[list, list]:
-    """Play ``n_episodes`` of ``agents = (a, b)`` (a in seat A); return (summaries, rgb frames).
+         out: Optional[TextIO] = None, episode_offset: int = 0,
+         n_timesteps: Optional[int] = None) -> tuple[list, list]:
+    """Play ``agents = (a, b)`` (a in seat A); return (summaries of finished episodes, rgb frames).
 
-    With ``render="ansi"`` the board and the messages are printed to ``out`` every step; with
-    ``"rgb_array"`` frames are collected instead. Episode ``k`` uses the evaluation initial
-    state keyed ``episode_offset + k``.
+    ``n_timesteps`` (rl-zoo's ``enjoy -n``): play episodes until that many steps were played,
+    the last episode cut there; otherwise ``n_episodes`` whole episodes. With ``render="ansi"``
+    the board and the messages are printed to ``out`` every step; with ``"rgb_array"`` frames
+    are collected instead. Episode ``k`` uses the evaluation initial state keyed
+    ``episode_offset + k``.
     """
     from sb3_foraging.games import ACTION_NAMES, OUTCOMES, REF_ACTION_NAMES, make_game
 
@@ -36,13 +40,19 @@ def play(bank, game_name: str, game_kwargs: dict, agents: Sequence[int], n_episo
     ids = np.asarray(agents, dtype=np.int64)
     names = ("A", "B")
     summaries, frames = [], []
-    for k in range(int(n_episodes)):
+    steps_left = None if n_timesteps is None else int(n_timesteps)
+    k = -1
+    while True:
+        k += 1
+        if (steps_left is not None and steps_left <= 0) or (steps_left is None and k >= int(n_episodes)):
+            break
         obs = start_episodes(game, seed, np.array([episode_offset + k]))
         state = bank.initial_state(2)
         starts = np.ones(2, dtype=bool)
         ret, bumps = 0.0, np.zeros(2, dtype=np.int64)
         if render == "ansi":
-            print(f"=== episode {k + 1}/{n_episodes}: agent {ids[0]} (A) with agent {ids[1]} (B) ===", file=out)
+            of = f"/{n_episodes}" if steps_left is None else ""
+            print(f"=== episode {k + 1}{of}: agent {ids[0]} (A) with agent {ids[1]} (B) ===", file=out)
             print(game.render("ansi", 0), file=out)
         elif render == "rgb_array":
             frames.append(game.render("rgb_array", 0))
@@ -65,6 +75,13 @@ def play(bank, game_name: str, game_kwargs: dict, agents: Sequence[int], n_episo
                 print(game.render("ansi", 0), file=out)
             elif render == "rgb_array":
                 frames.append(game.render("rgb_array", 0))
+            if steps_left is not None:
+                steps_left -= 1
+            if not terminated[0] and steps_left is not None and steps_left <= 0:
+                if render == "ansi":
+                    print(f"--> stopped at the step limit ({n_timesteps} steps) after {int(info['t'][0])} steps of "
+                          "this episode\n", file=out)
+                break
             if terminated[0]:
                 outcome = OUTCOMES[int(info["outcome"][0])]
                 summaries.append({"episode": k, "success": bool(info["success"][0]), "outcome": outcome,
@@ -82,9 +99,9 @@ def watch_run(
     env_id: str = "ScoreG-v0",
     exp_id: int = 0,
     agents: Sequence[int] = (0, 1),
-    n_episodes: int = 1,
+    n_episodes: Optional[int] = None,
     seed: int = 0,
-    deterministic: bool = False,
+    deterministic: bool = True,
     score_split: Optional[str] = "test",
     ablation: Optional[str] = None,
     partner_visible: Optional[bool] = None,
@@ -94,23 +111,40 @@ def watch_run(
     fps: float = 2.0,
     device: str = "cpu",
     out: Optional[TextIO] = None,
+    n_timesteps: Optional[int] = None,
+    load_best: bool = False,
+    load_checkpoint: Optional[int] = None,
+    load_last_checkpoint: bool = False,
 ) -> list:
-    """Play ``n_episodes`` of the pair ``agents`` (agent ``agents[0]`` in seat A) of a run; return the summaries.
+    """Play the pair ``agents`` (agent ``agents[0]`` in seat A) of a run; return the summaries.
 
+    As rl-zoo's ``enjoy``: deterministic (argmax) actions unless ``deterministic=False``,
+    ``n_timesteps`` steps (the last episode cut there; or ``n_episodes`` whole episodes; one
+    episode when neither is given), the run's final population, its ``best/`` one
+    (``load_best``) or a checkpoint (``load_checkpoint`` steps per agent, ``load_last_checkpoint``).
     The episodes print to ``out`` (default stdout), or with ``gif`` / ``mp4`` are recorded there
     (MP4 needs the ``imageio-ffmpeg`` plugin). ``env_kwargs`` overrides the run's game kwargs;
     ``score_split``, ``ablation`` and ``partner_visible`` set the test-time condition. Raises
-    ``ValueError`` on a bad run, pair or option before anything is played.
+    ``ValueError`` on a bad run, pair, option or agents that do not fit the game, before
+    anything is played.
     """
     from sb3_foraging.analysis.evaluation import condition_kwargs
-    from sb3_foraging.analysis.report import load_population
+    from sb3_foraging.analysis.report import check_population_fits, load_population
     from sb3_foraging.envs.registration import game_name
-    from sb3_foraging.utils.run_folder import find_run_folder
+    from sb3_foraging.utils.run_folder import find_run_folder, population_folder
 
     out = sys.stdout if out is None else out
     game = game_name(env_id)
-    folder = find_run_folder(log_folder, algo, env_id, exp_id)
-    manifest, _, bank = load_population(folder, device=device)
+    for name, value in (("-n", n_timesteps), ("--n-episodes", n_episodes)):
+        if value is not None and int(value) < 1:
+            raise ValueError(f"{name} must be >= 1, got {value}")
+    if n_timesteps is not None and n_episodes is not None:
+        raise ValueError("give -n (timesteps) or --n-episodes, not both")
+    if n_timesteps is None and n_episodes is None:
+        n_episodes = 1
+    run = find_run_folder(log_folder, algo, env_id, exp_id)
+    folder = population_folder(run, best=load_best, checkpoint=load_checkpoint, last_checkpoint=load_last_checkpoint)
+    manifest, models, bank = load_population(folder, device=device)
     if manifest.env_id != env_id:
         raise ValueError(f"{folder} holds {manifest.env_id}, not {env_id}")
     for a in agents:
@@ -118,17 +152,18 @@ def watch_run(
             raise ValueError(f"--agents: {a} is not an agent of this population (N={manifest.n_agents})")
     kwargs = condition_kwargs(game, {**manifest.env_kwargs, **(env_kwargs or {})}, score_split, ablation,
                               partner_visible)
-    if n_episodes < 1:
-        raise ValueError(f"-n must be >= 1, got {n_episodes}")
+    check_population_fits(models, manifest, game, kwargs, folder, agents=agents)
     if mp4:
         try:
             import imageio_ffmpeg  # noqa: F401
         except ImportError:
             raise ValueError("--mp4 needs the imageio-ffmpeg plugin (pip install imageio-ffmpeg); use --gif") from None
     record = bool(gif or mp4)
-    print(f"{folder}: agents {agents[0]} (A) and {agents[1]} (B), {game} {kwargs}", file=out)
+    steps = f"{manifest.steps_per_agent} steps per agent"
+    print(f"{folder} ({steps}): agents {agents[0]} (A) and {agents[1]} (B), "
+          f"{'deterministic' if deterministic else 'stochastic'} actions, {game} {kwargs}", file=out)
     summaries, frames = play(bank, game, kwargs, agents, n_episodes, seed, deterministic,
-                             render="rgb_array" if record else "ansi", out=out)
+                             render="rgb_array" if record else "ansi", out=out, n_timesteps=n_timesteps)
     if record:
         import imageio.v2 as imageio
 

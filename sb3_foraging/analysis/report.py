@@ -25,9 +25,11 @@ from typing import Any, Optional, Sequence
 import numpy as np
 
 from sb3_foraging.analysis import evaluation as ev
+from sb3_foraging.analysis.progress import Phases, estimate_seconds, format_seconds
 from sb3_foraging.envs.registration import game_name
 
-__all__ = ["load_population", "evaluate_run", "summary_lines", "condition_tag", "to_jsonable"]
+__all__ = ["load_population", "check_population_fits", "evaluate_run", "summary_lines", "condition_tag",
+           "to_jsonable"]
 
 
 def to_jsonable(obj: Any) -> Any:
@@ -67,7 +69,7 @@ def load_population(folder: str, device: str = "cpu"):
 
     import sb3_foraging  # noqa: F401  (registers ids, makes the policy class importable)
     from sb3_foraging.agents import PolicyBank
-    from sb3_foraging.utils.run_folder import PopulationManifest
+    from sb3_foraging.utils.run_folder import PopulationManifest, check_agent_zip
 
     folder = os.fspath(folder)
     if not os.path.isdir(folder):
@@ -78,9 +80,24 @@ def load_population(folder: str, device: str = "cpu"):
         path = os.path.join(folder, name)
         if not os.path.isfile(path):
             raise ValueError(f"folder: {folder!r} lacks the agent file {name!r} listed in population.yml")
-        models.append(RecurrentPPO.load(path, device=device))
+        models.append(RecurrentPPO.load(check_agent_zip(folder, name), device=device))
     bank = PolicyBank(models, device=device, seed=manifest.seed)
     return manifest, models, bank
+
+
+def check_population_fits(models: Sequence, manifest: Any, game: str, kwargs: dict, folder: str,
+                          agents: Optional[Sequence[int]] = None) -> None:
+    """``ValueError`` (one line: what differs, what to pass) unless every agent (of ``agents``)
+    was trained on the spaces of ``game`` built with ``kwargs``."""
+    from sb3_foraging.envs.compat import space_mismatch
+    from sb3_foraging.games import make_game
+
+    probe = make_game(game, num_envs=1, seed=0, **kwargs)
+    for i in (range(len(models)) if agents is None else sorted(set(int(a) for a in agents))):
+        reason = space_mismatch(models[i].observation_space, models[i].action_space,
+                                probe.observation_space, probe.action_space)
+        if reason is not None:
+            raise ValueError(f"{manifest.agent_files[i]} in {folder}: {reason}")
 
 
 def evaluate_run(
@@ -121,13 +138,12 @@ def evaluate_run(
         seeds on 2 cores).
     :param output: folder for the files (default: ``folder``).
     """
-    from tqdm.auto import tqdm
-
     t_start = time.perf_counter()
-    manifest, _, bank = load_population(folder, device=device)
+    manifest, models, bank = load_population(folder, device=device)
     game = game_name(manifest.env_id)
     n = manifest.n_agents
     kwargs = ev.condition_kwargs(game, manifest.env_kwargs, score_split, ablation, partner_visible)
+    check_population_fits(models, manifest, game, kwargs, folder)
     has_attrs = game in ev.ATTRIBUTES
     do_decode = decoding and has_attrs
     speakers = None
@@ -136,15 +152,24 @@ def evaluate_run(
             raise ValueError(f"decode_agents must be >= 1 or None, got {decode_agents}")
         speakers = np.arange(min(int(decode_agents), n))
     n_speakers = n if speakers is None else speakers.size
-    total = n * n * int(n_episodes) + (n_speakers * (n_train + n_test) if do_decode else 0)
-    bar = tqdm(total=total, unit="ep", desc="evaluate", disable=not progress)
+    phases = Phases(enabled=progress)
+    tsne_points = n_speakers * int(tsne_per_agent) if (do_decode and tsne and plots) else 0
+    expected = estimate_seconds(n, int(n_episodes), language, do_decode, n_speakers, n_train, n_test,
+                                len(decoding_seeds), n_jobs, tsne_points, plots)
+    phases.say(f"{n} agents, {n * n} ordered pairs x {n_episodes} episodes"
+               + (f", decoding {n_speakers} speakers x {n_train + n_test} episodes x {len(decoding_seeds)} splits"
+                  if do_decode else "")
+               + f": about {format_seconds(sum(expected.values()))} in all ("
+               + ", ".join(f"{k} {format_seconds(v)}" for k, v in expected.items()) + ")")
     timing = {}
 
     t0 = time.perf_counter()
+    phases.start("pair matrix", f"({n * n * int(n_episodes)} episodes)", expected["pair matrix"])
     pm = ev.pair_matrix(bank, n, game, kwargs, n_episodes=n_episodes, seed=seed, score_split=None,
                         deterministic=deterministic, record=("messages",),
-                        max_batch=max_batch, progress=bar.update)
-    timing["pair_matrix_s"] = time.perf_counter() - t0
+                        max_batch=max_batch, progress=phases.bar(n * n * int(n_episodes), "ep"))
+    timing["pair_matrix_s"] = phases.end()
+    rate = n * n * int(n_episodes) / max(timing["pair_matrix_s"], 1e-9)  # refines the estimate of what follows
     report: dict = {
         "run": os.path.abspath(os.fspath(folder)),
         "env_id": manifest.env_id, "game": game, "n_agents": n, "regime": manifest.regime,
@@ -163,14 +188,12 @@ def evaluate_run(
     lang = None
     if language or do_decode:
         t0 = time.perf_counter()
-        lang = ev.language_report(bank, n, game, kwargs, pair_result=pm,
-                                  n_episodes=n_episodes, seed=seed, references=references, n_topsim=n_topsim,
-                                  decoding=do_decode, n_train=n_train, n_test=n_test,
-                                  decoding_seeds=decoding_seeds, decode_speakers=speakers, n_jobs=n_jobs,
-                                  tsne_per_agent=tsne_per_agent,
-                                  deterministic=deterministic, max_batch=max_batch, progress=bar.update)
-        timing["language_s"] = time.perf_counter() - t0
+        lang = {}
         if language:
+            phases.start("language (LS, topsim)", "", expected.get("language (LS, topsim)"))
+            lang["ls"] = ev.ls_report(pm, references=references)
+            lang["topsim"] = ev.topsim_report(pm, n_topsim=n_topsim, references=references)
+            phases.end()
             ls = lang["ls"]
             report["language"] = {"ls_matrix": ls["ls"], "population_ls": ls["population_ls"],
                                   "references": ls["references"],
@@ -179,8 +202,19 @@ def evaluate_run(
             if n > 1:
                 report["social"]["ls_by_distance"] = social.by_distance_stats(ls["ls"], dist)
         if do_decode:
+            n_decode = n_speakers * (n_train + n_test)
+            phases.start("decoding episodes", f"({n_speakers} speakers x {n_train + n_test})", n_decode / rate)
+            datasets = ev.decoding_datasets(bank, n, game, kwargs, n_episodes=n_train + n_test, seed=seed,
+                                            speakers=speakers, deterministic=deterministic, episode_offset=10 ** 7,
+                                            max_batch=max_batch, progress=phases.bar(n_decode, "ep"))
+            phases.start("decoding fits", f"({n_speakers} speakers x {len(decoding_seeds)} splits, "
+                         f"{max(1, min(int(n_jobs), n_speakers))} at a time)", expected["decoding fits"])
+            lang["decoding"] = ev.decoding_report(datasets, n_train=n_train, n_test=n_test, seeds=decoding_seeds,
+                                                  n_jobs=n_jobs, progress=phases.bar(n_speakers, "speaker"))
+            phases.end()
+            lang["tsne"] = ev.tsne_inputs(datasets, per_agent=tsne_per_agent, seed=seed)
             report["decoding"] = lang["decoding"]
-    bar.close()
+        timing["language_s"] = time.perf_counter() - t0
 
     if game == "TemporalG":
         cross = np.flatnonzero(pm.agent_i != pm.agent_j) if n > 1 else None
@@ -200,11 +234,13 @@ def evaluate_run(
     if plots:
         t0 = time.perf_counter()
         plot_files = _plots(out_dir, tag, pm, lang if language else None, dist, report,
-                            lang.get("tsne") if (lang and tsne) else None, seed)
+                            lang.get("tsne") if (lang and tsne) else None, seed, phases=phases,
+                            expected=expected)
         from sb3_foraging.analysis.curves import write_run_curves
 
         curves_png = write_run_curves(folder, out_dir)  # the run's training curves; None without CSVs
         plot_files += [curves_png] if curves_png else []
+        phases.end()
         timing["plots_s"] = time.perf_counter() - t0
     timing["total_s"] = time.perf_counter() - t_start
     report["plots"] = [os.path.basename(p) for p in plot_files]
@@ -218,8 +254,12 @@ def evaluate_run(
     return report
 
 
-def _plots(out_dir, tag, pm, lang, dist, report, tsne_data, seed) -> list:
+def _plots(out_dir, tag, pm, lang, dist, report, tsne_data, seed, phases=None, expected=None) -> list:
     from sb3_foraging.analysis import plots
+
+    phases = phases if phases is not None else Phases(enabled=False)
+    expected = expected or {}
+    phases.start("plots", "", expected.get("plots"))
 
     def name(base):
         return os.path.join(out_dir, f"{base}{tag}.png")
@@ -245,8 +285,10 @@ def _plots(out_dir, tag, pm, lang, dist, report, tsne_data, seed) -> list:
 
         chains, lengths, ids = tsne_data
         if chains.shape[0] >= 2:
+            phases.start("t-SNE", f"({chains.shape[0]} message chains)", expected.get("t-SNE"))
             points = tsne_embed(chains, seed=seed, lengths=lengths)
             files.append(plots.plot_tsne(points, ids, name("tsne")))
+            phases.start("plots", "(the rest)")
     if "rendezvous" in report:
         files.append(plots.plot_rendezvous(np.asarray(report["rendezvous"]["counts"]), name("rendezvous")))
     return files

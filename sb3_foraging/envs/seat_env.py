@@ -139,6 +139,13 @@ class ForagingSeatEnv(gym.Env):
             raise ValueError(
                 f"partner={partner!r} is neither callable nor has a predict() method nor is None"
             )
+        saved = getattr(partner, "observation_space", None), getattr(partner, "action_space", None)
+        if saved[0] is not None and saved[1] is not None:  # an SB3 model: trained on this game's spaces?
+            from sb3_foraging.envs.compat import space_mismatch
+
+            reason = space_mismatch(saved[0], saved[1], self.observation_space, self.action_space)
+            if reason is not None:
+                raise ValueError(f"partner: {reason}")
         self.partner = partner
         if deterministic is not None:
             self.partner_deterministic = bool(deterministic)

@@ -17,6 +17,7 @@ import os
 import platform
 import re
 import time
+import zipfile
 from dataclasses import asdict, dataclass, field
 from typing import Any, Optional
 
@@ -26,10 +27,15 @@ from sb3_foraging.utils.io import atomic_write_yaml
 from sb3_foraging.utils.machine import machine_description
 
 __all__ = [
+    "BEST_FOLDER",
+    "CHECKPOINTS_FOLDER",
     "MANIFEST_NAME",
     "PopulationManifest",
     "agent_filename",
+    "check_agent_zip",
     "find_run_folder",
+    "list_checkpoints",
+    "population_folder",
     "get_latest_run_id",
     "library_versions",
     "next_run_folder",
@@ -37,11 +43,39 @@ __all__ = [
 
 MANIFEST_NAME = "population.yml"
 FORMAT_VERSION = 1
+#: a run's sub-folder holding the best population by Cross-SR so far (train.py with --eval-freq)
+BEST_FOLDER = "best"
+#: a run's sub-folder of population checkpoints (--save-freq): ``population_<steps>_steps/``
+CHECKPOINTS_FOLDER = "checkpoints"
+CHECKPOINT_PREFIX = "population"
 
 
 def agent_filename(index: int) -> str:
     """``agent_<i>.zip``."""
     return f"agent_{int(index)}.zip"
+
+
+def check_agent_zip(folder: str, name: str) -> str:
+    """The path of ``<folder>/<name>`` if it is a whole SB3 zip, else a one-line ``ValueError``.
+
+    A zip cut short (a full disk, a copy that stopped, a kill during a non-atomic copy) would
+    otherwise end deep inside SB3's loader (``AssertionError: No data found``). The check reads
+    the archive's directory and CRCs only, no pickles.
+    """
+    path = os.path.join(folder, name)
+    if not os.path.isfile(path):
+        raise ValueError(f"{name} in {folder} does not exist (listed in {MANIFEST_NAME})")
+    try:
+        with zipfile.ZipFile(path) as archive:
+            corrupt, names = archive.testzip(), archive.namelist()
+        reason = (f"entry {corrupt!r} is corrupt" if corrupt is not None
+                  else None if "data" in names else "it has no 'data' entry")
+    except (zipfile.BadZipFile, OSError, EOFError, ValueError) as exc:
+        reason = f"{type(exc).__name__}: {exc}"
+    if reason is not None:
+        raise ValueError(f"{name} in {folder} is not a readable SB3 zip (truncated?): {reason}; "
+                         "use a checkpoint (checkpoints/, best/) or retrain")
+    return path
 
 
 def library_versions() -> dict[str, str]:
@@ -172,3 +206,43 @@ def find_run_folder(log_folder: str, algo: str, env_id: str, exp_id: int = 0) ->
     if not os.path.isdir(folder):
         raise ValueError(f"run folder {folder!r} does not exist")
     return folder
+
+
+def list_checkpoints(run_folder: str) -> dict[int, str]:
+    """``{steps per agent: folder}`` of the run's population checkpoints (``checkpoints/``)."""
+    base = os.path.join(run_folder, CHECKPOINTS_FOLDER)
+    if not os.path.isdir(base):
+        return {}
+    pattern = re.compile(rf"^{re.escape(CHECKPOINT_PREFIX)}_(\d+)_steps$")
+    found = {}
+    for name in os.listdir(base):
+        match = pattern.match(name)
+        if match and os.path.isfile(os.path.join(base, name, MANIFEST_NAME)):
+            found[int(match.group(1))] = os.path.join(base, name)
+    return dict(sorted(found.items()))
+
+
+def population_folder(run_folder: str, best: bool = False, checkpoint: Optional[int] = None,
+                      last_checkpoint: bool = False) -> str:
+    """The folder of the population to load from a run, as rl-zoo's ``--load-best``,
+    ``--load-checkpoint K`` and ``--load-last-checkpoint`` pick a model: the run's final
+    population by default, ``best/``, or the checkpoint at ``K`` steps per agent (or the last)."""
+    if sum((bool(best), checkpoint is not None, bool(last_checkpoint))) > 1:
+        raise ValueError("--load-best, --load-checkpoint and --load-last-checkpoint exclude each other")
+    if best:
+        folder = os.path.join(run_folder, BEST_FOLDER)
+        if not os.path.isfile(os.path.join(folder, MANIFEST_NAME)):
+            raise ValueError(f"{run_folder} has no best population ({BEST_FOLDER}/ is written by train.py "
+                             "evaluations, --eval-freq)")
+        return folder
+    if checkpoint is not None or last_checkpoint:
+        saved = list_checkpoints(run_folder)
+        if not saved:
+            raise ValueError(f"{run_folder} has no checkpoints ({CHECKPOINTS_FOLDER}/ is written with --save-freq)")
+        if last_checkpoint:
+            return saved[max(saved)]
+        if int(checkpoint) not in saved:
+            raise ValueError(f"{run_folder} has no checkpoint at {checkpoint} steps per agent; "
+                             f"its checkpoints: {list(saved)}")
+        return saved[int(checkpoint)]
+    return run_folder
