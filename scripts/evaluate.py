@@ -2,84 +2,14 @@
 """Evaluate a population run folder: pair matrix, language metrics, decoding, plots.
 
     python scripts/evaluate.py logs/rppo/ScoreG-v0_1
-    python scripts/evaluate.py logs/rppo/ScoreG-v0_1 --n-episodes 1000 --score-split hard
-    python scripts/evaluate.py logs/rppo/ScoreG-v0_1 --ablation zero --no-plots --no-decoding
-    python scripts/evaluate.py logs/rppo/TemporalG-v0_2 --partner-visible
 
-Writes ``report.json`` (``report_<condition>.json`` for a non-default condition) and PNG plots
-into the run folder (layout: :mod:`sb3_foraging.analysis.report`) and prints the headline
-numbers. Every ordered pair plays the same seeded initial states, both seats, to completion.
-This file only parses flags; the evaluation is :func:`sb3_foraging.analysis.report.evaluate_run`.
+The program is :mod:`sb3_foraging.cli.evaluate` (also installed as ``sb3f-evaluate``); see its
+``--help``. This file only calls it, so that a checkout runs without installing.
 """
 
-from __future__ import annotations
-
-import argparse
 import sys
-from typing import Optional, Sequence
 
-
-def _bool(value: str) -> bool:
-    if value.lower() in ("1", "true", "yes", "on"):
-        return True
-    if value.lower() in ("0", "false", "no", "off"):
-        return False
-    raise argparse.ArgumentTypeError(f"expected a boolean, got {value!r}")
-
-
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("folder", help="run folder, e.g. logs/rppo/ScoreG-v0_1")
-    parser.add_argument("--n-episodes", type=int, default=1000, help="episodes per ordered pair")
-    parser.add_argument("--score-split", default="test", choices=["train", "test", "hard"],
-                        help="score set (games with scores)")
-    parser.add_argument("--ablation", default=None, choices=["zero", "noise"], help="test-time message ablation")
-    parser.add_argument("--partner-visible", nargs="?", const=True, default=None, type=_bool,
-                        help="show the partner in the observation (default: as trained)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the evaluation initial states")
-    parser.add_argument("--no-plots", action="store_true", help="write report.json only")
-    parser.add_argument("--no-language", action="store_true", help="skip LS / topsim")
-    parser.add_argument("--no-decoding", action="store_true", help="skip decoding and t-SNE")
-    parser.add_argument("--decode-episodes", type=int, nargs=2, default=(3500, 1500), metavar=("TRAIN", "TEST"),
-                        help="decoding train / test episodes per speaker")
-    parser.add_argument("--decode-seeds", type=int, default=3, help="random train/test splits for decoding")
-    parser.add_argument("--decode-agents", type=int, default=None,
-                        help="decode only the first k speakers (default: all; ~2 min per speaker)")
-    parser.add_argument("--jobs", type=int, default=1, help="parallel decoding processes")
-    parser.add_argument("--stochastic", action="store_true", help="sample actions instead of argmax")
-    parser.add_argument("--device", default="cpu")
-    parser.add_argument("--threads", type=int, default=None, help="torch.set_num_threads")
-    parser.add_argument("--output", default=None, help="folder for report and plots (default: the run folder)")
-    parser.add_argument("--no-progress", action="store_true")
-    return parser
-
-
-def main(argv: Optional[Sequence[str]] = None) -> int:
-    args = build_parser().parse_args(argv)
-    if args.n_episodes < 1:
-        raise SystemExit(f"--n-episodes must be >= 1, got {args.n_episodes}")
-    if args.threads is not None:
-        import torch
-
-        torch.set_num_threads(args.threads)
-    from sb3_foraging.analysis.report import evaluate_run, summary_lines
-
-    try:
-        report = evaluate_run(
-            args.folder, n_episodes=args.n_episodes, score_split=args.score_split,
-            ablation=args.ablation, partner_visible=args.partner_visible, seed=args.seed,
-            plots=not args.no_plots, language=not args.no_language, decoding=not args.no_decoding,
-            n_train=args.decode_episodes[0], n_test=args.decode_episodes[1],
-            decoding_seeds=tuple(range(args.decode_seeds)), decode_agents=args.decode_agents,
-            n_jobs=args.jobs, deterministic=not args.stochastic,
-            device=args.device, progress=not args.no_progress, output=args.output,
-        )
-    except ValueError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    print("\n".join(summary_lines(report)))
-    return 0
-
+from sb3_foraging.cli.evaluate import build_parser, main  # noqa: F401
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -42,7 +42,10 @@ def _source_copy(dest):
                     ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
 
 
-def test_a_wheel_ships_the_defaults_and_train_finds_them_without_the_source_tree(tmp_path):
+@pytest.fixture(scope="module")
+def wheel(tmp_path_factory):
+    """(the built wheel, the folder it is unpacked in, a folder outside both)."""
+    tmp_path = tmp_path_factory.mktemp("wheel")
     src, out, site, elsewhere = (tmp_path / d for d in ("src", "dist", "site", "elsewhere"))
     for d in (src, out, elsewhere):
         d.mkdir()
@@ -50,10 +53,16 @@ def test_a_wheel_ships_the_defaults_and_train_finds_them_without_the_source_tree
     proc = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q",
                            str(src), "-w", str(out)], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    (wheel,) = out.glob("sb3_foraging-*.whl")
-    with zipfile.ZipFile(wheel) as zf:
-        assert zf.read("sb3_foraging/hyperparams/rppo.yml") == open(YAML, "rb").read()
+    (built,) = out.glob("sb3_foraging-*.whl")
+    with zipfile.ZipFile(built) as zf:
         zf.extractall(site)
+    return built, site, elsewhere
+
+
+def test_a_wheel_ships_the_defaults_and_train_finds_them_without_the_source_tree(wheel):
+    built, site, elsewhere = wheel
+    with zipfile.ZipFile(built) as zf:
+        assert zf.read("sb3_foraging/hyperparams/rppo.yml") == open(YAML, "rb").read()
     # the unpacked wheel alone, imported from another folder (as after `pip install .`)
     code = (
         "import os, sb3_foraging\n"
@@ -70,6 +79,40 @@ def test_a_wheel_ships_the_defaults_and_train_finds_them_without_the_source_tree
                           timeout=300)
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "[ScoreG-v0]" in proc.stdout
+
+
+COMMANDS = {"sb3f-train": "sb3_foraging.cli.train:main", "sb3f-evaluate": "sb3_foraging.cli.evaluate:main",
+            "sb3f-enjoy": "sb3_foraging.cli.enjoy:main"}
+
+
+def test_the_wheel_installs_the_commands_and_they_run_without_the_source_tree(wheel):
+    """`pip install .` gives sb3f-train / sb3f-evaluate / sb3f-enjoy (console scripts of the wheel's
+    entry points) and `python -m sb3_foraging.cli.<name>`; both run from the installed package."""
+    built, site, elsewhere = wheel
+    with zipfile.ZipFile(built) as zf:
+        (name,) = [n for n in zf.namelist() if n.endswith(".dist-info/entry_points.txt")]
+        points = configparser.ConfigParser()
+        points.read_string(zf.read(name).decode("utf-8"))
+    assert dict(points["console_scripts"]) == COMMANDS
+    env = dict(os.environ, PYTHONPATH=str(site))
+    for command, target in COMMANDS.items():
+        module = target.split(":")[0]
+        proc = subprocess.run([sys.executable, "-m", module, "--help"], cwd=elsewhere, env=env, capture_output=True,
+                              text=True, timeout=120)
+        assert proc.returncode == 0 and "usage:" in proc.stdout, (command, proc.stderr[-2000:])
+        code = f"import {module} as m, os; assert m.__file__.startswith({str(site)!r}), m.__file__"
+        assert subprocess.run([sys.executable, "-c", code], cwd=elsewhere, env=env, timeout=120).returncode == 0
+    # an argument error is one line and a pointer to --help, not the usage block
+    proc = subprocess.run([sys.executable, "-m", "sb3_foraging.cli.train", "-n", "0"], cwd=elsewhere, env=env,
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 2 and "usage:" not in proc.stderr, proc.stderr
+    assert "-n/--n-timesteps must be >= 1" in proc.stderr and "--help" in proc.stderr
+
+
+def test_the_scripts_are_thin_entry_points_of_the_package():
+    for name in ("train", "evaluate", "enjoy"):
+        text = open(os.path.join(ROOT, "scripts", f"{name}.py"), encoding="utf-8").read()
+        assert f"from sb3_foraging.cli.{name} import" in text and len(text.splitlines()) < 25, name
 
 
 # --------------------------------------------------------------------------- the README's test command

@@ -24,7 +24,7 @@ def train(args, cwd, **kwargs):
 def trained(tmp_path_factory):
     folder = tmp_path_factory.mktemp("train")
     proc = train(["--algo", "ppo_lstm", "--env", "ScoreG-v0", "--population-size", "2", "-n", "128", "--seed", "5",
-                  "-f", "logs", "--eval-freq", "64", "--eval-episodes", "4", "--env-kwargs", "max_steps:8", *TINY],
+                  "-f", "logs", "--eval-freq", "64", "--eval-episodes", "4", "--env-kwargs", "max_steps:8", "--monitor", *TINY],
                  cwd=folder)
     assert proc.returncode == 0, proc.stderr
     return folder, proc
@@ -37,7 +37,7 @@ def test_layout_of_a_run(trained):
     expected = {"agent_0.zip", "agent_1.zip", "population.yml", "args.yml", "config.yml", "agent_0.monitor.csv",
                 "agent_1.monitor.csv", "agent_0.progress.csv", "agent_1.progress.csv", "evaluations.csv",
                 "population.progress.csv",
-                "final_evaluation.yml"}
+                "final_evaluation.yml", "best"}
     assert expected <= names, names
     manifest = yaml.safe_load(open(run / "population.yml"))
     assert manifest["n_agents"] == 2 and manifest["regime"] == "xp" and manifest["network"] == "fc"
@@ -79,7 +79,7 @@ def test_ctrl_c_saves_the_population(tmp_path, start_process):
         time.sleep(0.2)
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=60)  # saving two agents takes seconds
-    assert proc.returncode == 0, err
+    assert proc.returncode == 130, err  # the shell's status of a process stopped by SIGINT
     assert "interrupted" in out.lower()
     manifest = yaml.safe_load(open(run / "population.yml"))
     steps = manifest["steps_per_agent"]

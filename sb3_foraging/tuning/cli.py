@@ -21,6 +21,7 @@ from sb3_foraging.tuning.objective import OBJECTIVES, TrainFn, make_objective
 from sb3_foraging.tuning.report import replay_trial, write_report
 from sb3_foraging.tuning.space import DEFAULT_RPPO_SPACE, RppoSearchSpace
 from sb3_foraging.utils.seeding import draw_seed
+from sb3_foraging.utils.signals import stop_exit_status
 from sb3_foraging.tuning.study import (
     PRUNERS,
     SAMPLERS,
@@ -109,6 +110,8 @@ class OptimizeResult:
     report: dict
     best_hyperparams: Optional[dict]
     interrupted: bool = False
+    #: the process's exit status: 0, or 130 / 143 when Ctrl-C / SIGTERM stopped the sweep
+    exit_status: int = 0
 
 
 def _validate(args: argparse.Namespace) -> None:
@@ -128,7 +131,9 @@ def optimize_from_args(args: argparse.Namespace, train_fn: TrainFn,
                        log_dir: Optional[str] = None,
                        space: RppoSearchSpace = DEFAULT_RPPO_SPACE,
                        verbose: int = 1) -> OptimizeResult:
-    """Run the sweep the flags describe and write the report (also after Ctrl-C).
+    """Run the sweep the flags describe and write the report (also after Ctrl-C or SIGTERM, which
+    stop the running trials at their next turn: each saves its population, if it has a folder,
+    and is marked FAIL with the stop as its reason; ``exit_status`` is then 130 / 143).
 
     ``base_hyperparams`` is the env's entry of ``hyperparams/rppo.yml`` as loaded (before
     ``lin_`` / ``policy_kwargs`` preprocessing); ``train_fn(hyperparams, reporter)`` trains one
@@ -154,14 +159,15 @@ def optimize_from_args(args: argparse.Namespace, train_fn: TrainFn,
               f"sampler {getattr(args, 'sampler', 'tpe')}, pruner {getattr(args, 'pruner', 'median')}, "
               f"{n_evaluations} evaluations per trial, "
               f"report in {log_dir}")
-    interrupted = False
+    interrupted, exit_status = False, 0
     try:
         run_study(objective, n_trials=getattr(args, "n_trials", None),
                   n_jobs=getattr(args, "n_jobs", 1) or 1, n_evaluations=n_evaluations,
                   max_total_trials=getattr(args, "max_total_trials", None), study=study)
-    except KeyboardInterrupt:
-        interrupted = True
-        print("Interrupted: writing the report of the trials so far")
+    except KeyboardInterrupt as exc:  # Ctrl-C or SIGTERM: the running trials saved and failed
+        interrupted, exit_status = True, stop_exit_status(exc)
+        print(f"Interrupted ({'SIGTERM' if exit_status == 143 else 'Ctrl-C / SIGINT'}): writing the report "
+              "of the trials so far", flush=True)
     report = write_report(study, log_dir, env_id, base_hyperparams, space,
                           plots=not getattr(args, "no_optim_plots", False))
     best = None
@@ -176,7 +182,7 @@ def optimize_from_args(args: argparse.Namespace, train_fn: TrainFn,
                   f"params {best_trial.params}\nBest hyperparameters: {report['best_hyperparams']}")
     elif verbose:
         print("No trial completed")
-    return OptimizeResult(study, log_dir, report, best, interrupted)
+    return OptimizeResult(study, log_dir, report, best, interrupted, exit_status)
 
 
 def replay_from_args(args: argparse.Namespace, base_hyperparams: Mapping[str, Any] | None,

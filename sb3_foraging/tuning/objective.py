@@ -19,8 +19,10 @@ or turn lengths (their exact env-step counts differ).
 
 from __future__ import annotations
 
+import logging
 import math
 import os
+import signal
 from typing import Any, Callable, Mapping, Optional
 
 import optuna
@@ -114,6 +116,32 @@ class TrialReporter:
 TrainFn = Callable[[dict, TrialReporter], Optional[float]]
 
 
+def _stop_name(exc: BaseException) -> str:
+    return "SIGTERM" if getattr(exc, "signum", None) == signal.SIGTERM else "Ctrl-C / SIGINT"
+
+
+class _StopWithoutTraceback(logging.Filter):
+    """Optuna logs a trial stopped by Ctrl-C or SIGTERM as failed, with the traceback of the
+    interrupted training: keep its one line, drop the traceback and the "failed with value None"."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._stopped: set[str] = set()
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        text = str(record.msg)
+        if record.exc_info and isinstance(record.exc_info[1], KeyboardInterrupt):
+            record.exc_info, record.exc_text = None, None
+            self._stopped.add(text.split(" failed", 1)[0])
+            return True
+        if text.endswith("failed with value None.") and text.split(" failed", 1)[0] in self._stopped:
+            return False
+        return True
+
+
+logging.getLogger("optuna.study._optimize").addFilter(_StopWithoutTraceback())
+
+
 def make_objective(
     base_hyperparams: Mapping[str, Any] | None,
     train_fn: TrainFn,
@@ -150,6 +178,9 @@ def make_objective(
         try:
             value = train_fn(hyperparams, reporter)
         except optuna.TrialPruned:
+            raise
+        except KeyboardInterrupt as exc:  # Ctrl-C / SIGTERM: Optuna fails the trial and stops the sweep
+            trial.set_user_attr("fail_reason", f"stopped by {_stop_name(exc)}")
             raise
         except Exception as exc:  # record why, for trials.csv and run_study's all-failed check
             trial.set_user_attr("fail_reason", f"{type(exc).__name__}: {exc}"[:500])

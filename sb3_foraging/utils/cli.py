@@ -14,7 +14,7 @@ import argparse
 import sys
 from typing import NoReturn, Optional
 
-__all__ = ["ArgumentParser", "DEFAULT_NUM_THREADS", "add_num_threads_arg", "set_num_threads"]
+__all__ = ["ArgumentParser", "DEFAULT_NUM_THREADS", "add_num_threads_arg", "print_error", "set_num_threads"]
 
 #: torch threads per population unless ``--num-threads`` asks for more
 DEFAULT_NUM_THREADS = 1

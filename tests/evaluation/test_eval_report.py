@@ -88,7 +88,7 @@ def test_enjoy_prints_render_and_writes_gif(score_run, tmp_path, capsys):
     logs = os.path.dirname(os.path.dirname(score_run))
     assert find_run_folder(logs, "rppo", "ScoreG-v0", 0) == score_run  # 0 = latest
     rc = enjoy.main(["--algo", "rppo", "--env", "ScoreG-v0", "-f", logs, "--exp-id", "1", "--agents", "0", "2",
-                     "-n", "2", "--deterministic", "--env-kwargs", "max_steps:3"])
+                     "--n-episodes", "2", "--deterministic", "--env-kwargs", "max_steps:3"])
     assert rc == 0
     out = capsys.readouterr().out
     assert out.count("=== episode") == 2 and "step 1: A:" in out and "received -" in out
