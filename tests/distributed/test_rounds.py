@@ -12,7 +12,9 @@ ray = pytest.importorskip("ray")
 
 from sb3_contrib import RecurrentPPO  # noqa: E402
 
+from sb3_foraging.distributed.rounds import merge_partner_rows  # noqa: E402
 from sb3_foraging.population.driver import TurnDriver  # noqa: E402
+from sb3_foraging.population.experience import PartnerExperienceRecorder, gather_partner_experience  # noqa: E402
 from sb3_foraging.population.experiment import ExperimentConfig, build_driver, load_entry, make_plan, run_experiment  # noqa: E402
 from sb3_foraging.population.turn_callbacks import TurnCallback  # noqa: E402
 from sb3_foraging.utils.run_folder import PopulationManifest  # noqa: E402
@@ -35,6 +37,35 @@ def tiny_config(tmp_path=None, **kwargs):
                     log_path=str(tmp_path) if tmp_path is not None else None)
     defaults.update(kwargs)
     return ExperimentConfig(**defaults)
+
+
+def _recorders():
+    """Two envs' recorders of 2 copies: partner 1 ends an episode in both, and is mid-episode in env 0
+    when its owner gathers (a cut fragment, with its bootstrap state)."""
+    recorders = [PartnerExperienceRecorder(2), PartnerExperienceRecorder(2)]
+    for env, rec in enumerate(recorders):
+        for t, (starts, dones) in enumerate([([1, 1], [0, 0]), ([0, 0], [1, env]), ([1, 0], [0, 0])][: 2 + (env == 0)]):
+            marks = np.array([100.0 * env + 10 * t + b for b in range(2)], dtype=np.float32)
+            state = th.as_tensor(np.repeat(marks[None, :, None], 3, axis=2))
+            rec.record({"grid": marks[:, None]}, np.stack([marks, marks], 1).astype(int), marks, marks + 0.5,
+                       (state, state), np.array(starts, bool), np.array([1, 1]), np.array([0, 7]), marks - 0.5,
+                       np.array(dones, bool), next_obs={"grid": marks[:, None] + 1}, next_state=(state + 1, state + 1))
+    return recorders
+
+
+def test_merging_each_envs_rows_equals_gathering_over_all_envs():
+    whole = gather_partner_experience(_recorders(), 1, 7)  # what one process gathers over all envs
+    merged = merge_partner_rows([gather_partner_experience([rec], 1, 7) for rec in _recorders()] + [None])
+    assert "cut_obs" in whole and whole["fragment_done"].tolist().count(False) >= 1
+
+    def flat(data, prefix=""):
+        for key, value in data.items():
+            yield from flat(value, f"{prefix}{key}/") if isinstance(value, dict) else [(prefix + key, value)]
+
+    assert dict(flat(whole)).keys() == dict(flat(merged)).keys()
+    for key, value in flat(whole):
+        np.testing.assert_array_equal(dict(flat(merged))[key], value, err_msg=key)
+    assert merge_partner_rows([None, None]) is None
 
 
 def _weights(model):
