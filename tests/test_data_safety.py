@@ -1,0 +1,100 @@
+"""Nothing is lost, and what is written can be read by others: SIGTERM saves like Ctrl-C (train.py
+and Optuna sweeps, tested with real signals to child processes) and atomic writes follow the umask."""
+
+import csv
+import io
+import os
+import signal
+import stat
+import subprocess
+import sys
+import time
+
+import pytest
+import yaml
+from sb3_contrib import RecurrentPPO
+
+from sb3_foraging.utils.io import atomic_save_model, atomic_write_text, atomic_write_yaml, file_mode
+from sb3_foraging.utils.run_folder import PopulationManifest
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+SCRIPT = os.path.join(ROOT, "scripts", "train.py")
+TINY = ["-params", "n_envs:4", "n_steps:8", "batch_size:32", "n_epochs:1", "--env-kwargs", "max_steps:8"]
+
+
+def _mode(path):
+    return stat.S_IMODE(os.stat(path).st_mode)
+
+
+class _Model:
+    def save(self, handle):
+        handle.write(b"zip bytes")
+
+
+@pytest.mark.parametrize("umask", [0o027, 0o002, 0o077])
+def test_atomic_writes_get_the_mode_open_would_give(tmp_path, umask):
+    previous = os.umask(umask)
+    try:
+        with open(tmp_path / "plain.csv", "w") as handle:  # what open() gives, as the CSV loggers
+            handle.write("a,b\n")
+        atomic_write_text(tmp_path / "a.txt", "x")
+        atomic_write_yaml(tmp_path / "args.yml", {"seed": 1})
+        atomic_save_model(_Model(), tmp_path / "agent_0.zip")
+        PopulationManifest(n_agents=2, regime="xp", network="fc", network_edges=[[0, 1]],
+                           env_id="ScoreG-v0").save(str(tmp_path))
+        assert file_mode() == 0o666 & ~umask
+        for name in ("a.txt", "args.yml", "agent_0.zip", "population.yml"):
+            assert _mode(tmp_path / name) == _mode(tmp_path / "plain.csv") == 0o666 & ~umask, name
+    finally:
+        os.umask(previous)
+    assert not [p for p in os.listdir(tmp_path) if p.endswith(".tmp")]  # no temporary file left
+
+
+def _wait_for(path, lines=2, timeout=120):
+    deadline = time.time() + timeout
+    while time.time() < deadline and not (path.exists() and len(path.read_text().splitlines()) > lines):
+        time.sleep(0.2)
+    assert path.exists(), f"{path} never appeared"
+
+
+def test_sigterm_saves_the_population_and_exits_143(tmp_path, start_process):
+    """`timeout`, SLURM and docker stop send SIGTERM: the default --save-freq -1 run must still
+    leave the agent zips and population.yml (readable by the group under umask 027)."""
+    proc = start_process([sys.executable, SCRIPT, "--population-size", "2", "-n", "10000000", "-f", "logs",
+                          "--seed", "4", "--eval-freq", "-1", *TINY], cwd=tmp_path, stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True, preexec_fn=lambda: os.umask(0o027))
+    run = tmp_path / "logs" / "rppo" / "ScoreG-v0_1"
+    _wait_for(run / "agent_1.progress.csv")
+    proc.send_signal(signal.SIGTERM)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143, err[-3000:]
+    assert "SIGTERM" in out and "saved the population" in out
+    manifest = yaml.safe_load((run / "population.yml").read_text())
+    assert manifest["steps_per_agent"][0] >= 32 and manifest["total_timesteps_per_agent"] == 10000000
+    for i in range(2):
+        path = run / f"agent_{i}.zip"
+        assert _mode(path) == 0o640
+        assert RecurrentPPO.load(str(path), device="cpu").num_timesteps == manifest["steps_per_agent"][i]
+    assert "Traceback" not in err
+
+
+def test_sigterm_stops_an_optuna_sweep_saving_the_running_trial(tmp_path, start_process):
+    """A sweep stopped by SIGTERM: the running trial saves its population into its trial folder
+    and is marked FAIL with the stop as its reason, the report is written, the exit status is 143,
+    and no traceback is printed."""
+    trials = tmp_path / "trials"
+    proc = start_process([sys.executable, SCRIPT, "--population-size", "2", "-n", "10000000", "-f", "logs",
+                          "--seed", "2", "--eval-episodes", "2", "-optimize", "--n-trials", "3",
+                          "--n-evaluations", "2", "--sampler", "random", "--pruner", "none", "--study-name", "stop",
+                          "--optimization-log-path", str(trials), "--no-optim-plots", *TINY],
+                         cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    _wait_for(trials / "trial_0" / "agent_1.progress.csv")
+    proc.send_signal(signal.SIGTERM)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143, err[-3000:]
+    assert "Traceback" not in err, err[-3000:]
+    assert (trials / "trial_0" / "agent_0.zip").exists() and (trials / "trial_0" / "population.yml").exists()
+    report = tmp_path / "logs" / "rppo" / "ScoreG-v0_optuna_stop" / "trials.csv"
+    rows = list(csv.DictReader(io.StringIO(report.read_text())))
+    assert [row["state"] for row in rows] == ["FAIL"]
+    assert "stopped by SIGTERM" in ",".join(rows[0].values())
