@@ -16,6 +16,8 @@ ALLOWED = {
     "tuning": {"utils"},
     # the floor that brings Ray (parallel rounds, the suite's tasks) above one-process training
     "distributed": {"games", "envs", "agents", "analysis", "population", "utils"},
+    # the paper's experiments as a suite: settings, recorded runs, runs.csv, report; hands its runs to distributed
+    "suite": {"games", "envs", "agents", "analysis", "population", "distributed", "utils"},
 }
 
 #: the only subpackage that may import Ray: everything else runs without it
@@ -67,3 +69,14 @@ def test_only_the_distributed_floor_imports_ray():
             if name.endswith(".py") and package != RAY_FLOOR and _imports_ray(os.path.join(folder, name)):
                 wrong.append(os.path.relpath(os.path.join(folder, name), ROOT))
     assert not wrong, f"only sb3_foraging/{RAY_FLOOR}/ may import ray: {wrong}"
+
+
+def test_training_and_analysis_run_without_importing_ray():
+    import subprocess
+    import sys
+
+    code = ("import sys; import sb3_foraging, sb3_foraging.population.experiment, sb3_foraging.analysis.report, "
+            "sb3_foraging.tuning.study, sb3_foraging.suite.runner, sb3_foraging.suite.report; "
+            "assert 'ray' not in sys.modules, 'ray was imported'")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
