@@ -1,0 +1,98 @@
+"""runs.csv and the report from hand-made run folders (known numbers), and the dry run's plan."""
+
+import csv
+import json
+import os
+
+import yaml
+
+from sb3_foraging.suite.cli import main, plan_lines
+from sb3_foraging.suite.report import build_report, format_cell, mean_std
+from sb3_foraging.suite.settings import load_suite
+
+TINY = {"n_envs": 8, "n_steps": 8, "batch_size": 32, "n_epochs": 1}
+
+
+def _suite(tmp_path):
+    data = {
+        "defaults": {"seeds": [0, 1, 2], "budget": 1000},
+        "settings": {
+            "ScoreG-P2-FC-XP": {"paper": {"source": "Table 1", "ls": [0.215, 0.002], "cross_sr": [0.987, 0.002]}},
+            "ScoreG-P2-FC-XP+SP": {},
+            "ScoreG-P3-FC-XP": {"budget": 500, "paper": {"source": "Table 1", "cross_sr": [0.977, 0.007]}},
+            "ScoreG-P3-FC-XP-InvNoCom": {"paper": {"source": "Fig. ablation_all", "cross_sr@split-hard": 0.40}},
+        },
+        "groups": {"table1": ["ScoreG-P2-FC-XP", "ScoreG-P2-FC-XP+SP", "ScoreG-P3-FC-XP"],
+                   "popsize": ["ScoreG-P2-FC-XP", "ScoreG-P3-FC-XP"]},
+    }
+    path = tmp_path / "suite.yml"
+    path.write_text(yaml.safe_dump(data), encoding="utf-8")
+    return load_suite(str(path)), str(path)
+
+
+def _finished(out, setting, seed, **metrics):
+    folder = os.path.join(out, "runs", setting, f"seed{seed}")
+    os.makedirs(folder, exist_ok=True)
+    row = {"setting": setting, "seed": seed, "status": "done", "env_steps": 3000, "wall_s": 10.0, **metrics}
+    with open(os.path.join(folder, "result.json"), "w") as handle:
+        json.dump(row, handle)
+    with open(os.path.join(folder, "curve.csv"), "w") as handle:
+        handle.write("turn,steps_per_agent,total_env_steps,wall_s,cross_sr\n0,0,0,0,0.1\n5,500,1000,5,0.6\n")
+
+
+def test_mean_std_and_cells():
+    assert mean_std([0.9, None, 0.8, float("nan")]) == (0.8500000000000001, 0.04999999999999999, 2)
+    assert format_cell(mean_std([0.9, 0.8]), 3) == "0.850 +- 0.050 (2/3)"
+    assert format_cell(None, 3) == "missing" and format_cell(mean_std([0.5]), 3) == "0.500 (1/3)"
+
+
+def test_report_puts_our_numbers_beside_the_papers_and_missing_runs_as_missing(tmp_path):
+    suite, _ = _suite(tmp_path)
+    out = str(tmp_path / "out")
+    _finished(out, "ScoreG-P2-FC-XP", 0, cross_sr=0.9, self_sr=0.1, ls=0.2, ic=0.11, topsim=0.3)
+    _finished(out, "ScoreG-P2-FC-XP", 1, cross_sr=0.8, self_sr=0.3, ls=0.4, ic=0.37, topsim=0.1)
+    _finished(out, "ScoreG-P3-FC-XP", 2, cross_sr=0.95, self_sr=0.9, ls=0.5, ic=0.95, topsim=0.2)
+    stopped = os.path.join(out, "runs", "ScoreG-P2-FC-XP+SP", "seed0")
+    os.makedirs(stopped)
+    with open(os.path.join(stopped, "status.json"), "w") as handle:
+        json.dump({"status": "stopped", "legs": 1, "node": "h:1"}, handle)
+    readme = open(build_report(suite, out), encoding="utf-8").read()
+    table1 = readme.split("## Table 1")[1].split("##")[0]
+    assert "| `ScoreG-P2-FC-XP` | 0.300 +- 0.100 (2/3) | 0.215 +- 0.002 | 0.850 +- 0.050 (2/3) | 0.987 +- 0.002 |" in table1
+    assert "| `ScoreG-P2-FC-XP+SP` | missing | — | missing | — | missing | — | — |" in table1
+    assert "| `ScoreG-P3-FC-XP` | 0.500 (1/3) |" in table1
+    assert "| `ScoreG-P3-FC-XP-InvNoCom` | cross_sr@split-hard | missing | 0.400 | Fig. ablation_all |" in readme
+    assert "![popsize](figures/popsize.png)" in readme and "![curves](figures/curves.png)" in readme
+    assert "No finished run yet: missing." in readme.split("## Social networks")[1].split("##")[0]
+    for figure in ("popsize.png", "curves.png"):
+        assert os.path.getsize(os.path.join(out, "figures", figure)) > 1000
+    with open(os.path.join(out, "runs.csv"), newline="") as handle:
+        rows = {(r["setting"], r["seed"]): r for r in csv.DictReader(handle)}
+    assert len(rows) == 12  # every planned run: 4 settings x 3 seeds
+    assert rows[("ScoreG-P2-FC-XP", "1")]["cross_sr"] == "0.8"
+    assert rows[("ScoreG-P2-FC-XP+SP", "0")]["status"] == "stopped"
+    missing = rows[("ScoreG-P3-FC-XP", "0")]
+    assert missing["status"] == "missing" and missing["cross_sr"] == "" and missing["env_steps"] == ""
+    assert list(rows[("ScoreG-P2-FC-XP", "0")])[:11] == ["setting", "seed", "status", "env_steps", "wall_s",
+                                                         "cross_sr", "self_sr", "ic", "ls", "topsim", "node"]
+
+
+def test_dry_run_plans_core_hours_from_the_measured_rate(tmp_path, capsys):
+    suite, path = _suite(tmp_path)
+    out = str(tmp_path / "out")
+    _finished(out, "ScoreG-P2-FC-XP", 0, cross_sr=0.9)
+    lines = plan_lines(suite.select(["table1"]), out, {"ScoreG-v0": 1000.0})
+    assert lines[1].split() == ["ScoreG-P2-FC-XP", "0", "done", "0", "0.00"]
+    p3 = [line for line in lines if line.startswith("ScoreG-P3-FC-XP ")][0]
+    assert p3.split()[2:] == ["new", "500", f"{3 * 500 / 1000 / 3600:.2f}"]
+    assert lines[-1].startswith("9 runs, ~")
+    # end to end: the rate is measured on this machine with a short run
+    data = yaml.safe_load(open(path))
+    data["defaults"]["hyperparams"] = TINY
+    with open(path, "w") as handle:
+        yaml.safe_dump(data, handle)
+    assert main(["--suite", path, "--out", out, "--only", "ScoreG-P3-FC-XP", "--seeds", "0", "--budget", "2e6",
+                 "--dry-run"]) == 0
+    printed = capsys.readouterr().out
+    assert "ScoreG-P3-FC-XP" in printed and "2e+06" in printed and "env steps/s per core (measured now" in printed
+    assert not os.path.exists(os.path.join(out, "runs", "ScoreG-P3-FC-XP"))  # a dry run runs nothing
