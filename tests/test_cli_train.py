@@ -148,3 +148,20 @@ def test_the_best_population_by_cross_sr_is_kept_in_best(saved_run):
     manifest = yaml.safe_load((best / "population.yml").read_text())
     assert manifest["steps_per_agent"] == [int(top["steps_per_agent"])] * 2
     assert not [name for name in os.listdir(run) if name.startswith(".best")]  # the swap left nothing behind
+
+
+def test_the_sweep_worker_runs_one_torch_thread_and_one_line_errors(tmp_path, capsys):
+    from sb3_foraging.tuning import worker
+
+    fake = os.path.join(ROOT, "tests", "tuning", "tuning_fake_train.py")
+    torch.set_num_threads(2)
+    assert worker.main(["--train-fn", f"{fake}:train", "--n-trials", "1", "--sampler", "random", "--pruner", "none",
+                        "--n-evaluations", "1", "--log-dir", str(tmp_path / "report"), "--no-optim-plots"]) == 0
+    assert torch.get_num_threads() == 1
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exc:
+        worker.main(["--train-fn", "nowhere.py:train", "--log-dir", str(tmp_path / "r2")])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert_one_line(err)
+    assert "--train-fn file 'nowhere.py' does not exist" in err
