@@ -46,6 +46,7 @@ import numpy as np
 import ray
 from stable_baselines3.common.callbacks import CallbackList
 
+from sb3_foraging.distributed.cluster import init_ray
 from sb3_foraging.population.callbacks import PopulationSamplingCallback, RolloutTimingCallback
 from sb3_foraging.population.experience import discard_partner_experience, gather_partner_experience
 from sb3_foraging.population.experiment import (
@@ -79,10 +80,8 @@ def start_ray(n_agents: int, cpus_per_agent: float = 1.0) -> bool:
     """
     if ray.is_initialized():
         return False
-    kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": True}
-    if not os.environ.get("RAY_ADDRESS"):
-        kwargs["num_cpus"] = max(os.cpu_count() or 1, math.ceil(n_agents * cpus_per_agent))
-    ray.init(**kwargs)
+    address = os.environ.get("RAY_ADDRESS") or None
+    init_ray(address, None if address else max(os.cpu_count() or 1, math.ceil(n_agents * cpus_per_agent)))
     return True
 
 

@@ -14,34 +14,9 @@ from __future__ import annotations
 import os
 from typing import Any, Callable, Optional, Sequence
 
+from sb3_foraging.distributed.cluster import init_ray, node_label
+
 __all__ = ["init_ray", "node_label", "run_tasks"]
-
-
-def init_ray(address: Optional[str] = None, num_cpus: Optional[int] = None) -> dict:
-    """Start Ray here (``address=None``) or join a cluster; returns the cluster's resources."""
-    import ray
-
-    if not ray.is_initialized():
-        kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": True,
-                                  "ignore_reinit_error": True}
-        if address is None:
-            kwargs["num_cpus"] = num_cpus
-        else:
-            if num_cpus is not None:
-                raise ValueError(f"num_cpus={num_cpus} applies only to a local Ray (no --address); "
-                                 f"a cluster's CPUs are set by its `ray start --num-cpus`")
-            kwargs["address"] = address
-        ray.init(**kwargs)
-    return dict(ray.cluster_resources())
-
-
-def node_label() -> str:
-    """``host:node-id`` (first 8 hex digits) of the Ray node this process runs on."""
-    import socket
-
-    import ray
-
-    return f"{socket.gethostname()}:{ray.get_runtime_context().get_node_id()[:8]}"
 
 
 def _call(fn: Callable, args: tuple, kwargs: dict, threads: int) -> Any:

@@ -1,0 +1,35 @@
+"""Starting or joining Ray, once for every use of it in the package (the suite's tasks and the
+parallel rounds), and where a process runs."""
+
+from __future__ import annotations
+
+from typing import Any, Optional
+
+__all__ = ["init_ray", "node_label"]
+
+
+def init_ray(address: Optional[str] = None, num_cpus: Optional[int] = None) -> dict:
+    """Start Ray here (``address=None``) or join a cluster; returns the cluster's resources."""
+    import ray
+
+    if not ray.is_initialized():
+        kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": True,
+                                  "ignore_reinit_error": True}
+        if address is None:
+            kwargs["num_cpus"] = num_cpus
+        else:
+            if num_cpus is not None:
+                raise ValueError(f"num_cpus={num_cpus} applies only to a local Ray (no --address); "
+                                 f"a cluster's CPUs are set by its `ray start --num-cpus`")
+            kwargs["address"] = address
+        ray.init(**kwargs)
+    return dict(ray.cluster_resources())
+
+
+def node_label() -> str:
+    """``host:node-id`` (first 8 hex digits) of the Ray node this process runs on."""
+    import socket
+
+    import ray
+
+    return f"{socket.gethostname()}:{ray.get_runtime_context().get_node_id()[:8]}"
