@@ -24,7 +24,7 @@ from sb3_foraging.suite.runner import load_result, read_status, run_setting, wri
 from sb3_foraging.suite.settings import RunSpec, Suite, load_suite
 from sb3_foraging.utils.signals import install_stop_handlers, stop_exit_status
 
-__all__ = ["build_parser", "main", "measure_rate", "plan_lines"]
+__all__ = ["build_parser", "export_pretrained", "main", "measure_rate", "plan_lines"]
 
 
 def build_parser():
@@ -45,7 +45,32 @@ def build_parser():
     p.add_argument("-conf", "--conf-file", default=None, help="hyperparameter YAML (default hyperparams/rppo.yml)")
     p.add_argument("--dry-run", action="store_true", help="list the runs and estimate the core-hours; run nothing")
     p.add_argument("--report", action="store_true", help="rebuild runs.csv and the report only")
+    p.add_argument("--export-pretrained", nargs="?", const="pretrained", default=None, metavar="DIR",
+                   help="copy the best finished seed of each selected setting to DIR/<setting>/ as policy "
+                        "weights only (default DIR: pretrained)")
     return p
+
+
+def export_pretrained(specs: list[RunSpec], out: str, target: str) -> list[str]:
+    """The best finished seed of every selected setting, weights only, to ``target/<setting>``."""
+    from sb3_foraging.suite.pretrained import best_finished_run, export_population
+    from sb3_foraging.suite.table import collect_rows
+
+    by_setting: dict = {}
+    for spec, row in zip(specs, collect_rows(specs, out)):
+        by_setting.setdefault(spec.setting.name, []).append((spec, row))
+    lines = []
+    for name, pairs in by_setting.items():
+        best = best_finished_run([row for _, row in pairs])
+        if best is None:
+            lines.append(f"{name}: no finished run, nothing exported")
+            continue
+        spec = next(sp for sp, row in pairs if row is best)
+        folder = spec.folder(out)
+        export_population(os.path.join(folder, "population"), os.path.join(target, name),
+                          report=os.path.join(folder, "report.json"))
+        lines.append(f"{name}: seed {spec.seed} (Cross-SR {float(best['cross_sr']):.3f}) -> {os.path.join(target, name)}")
+    return lines
 
 
 def measure_rate(spec: RunSpec, hyperparams_file: Optional[str] = None, seconds_floor: float = 2.0) -> float:
@@ -132,6 +157,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     report_specs = _report_specs(suite, specs)
     if args.report:
         print(f"Wrote {build_report(suite, out, report_specs)}")
+        return 0
+    if args.export_pretrained:
+        print("\n".join(export_pretrained(specs, out, args.export_pretrained)))
         return 0
     if args.dry_run:
         rates = {}

@@ -1,0 +1,44 @@
+"""A finished run shipped as policy weights only: smaller zips with the same weights, loadable
+with plain RecurrentPPO.load and evaluable as any run folder."""
+
+import os
+
+import torch
+import yaml
+
+from sb3_foraging.suite.cli import main
+from sb3_foraging.suite.runner import run_setting
+from sb3_foraging.suite.settings import load_suite
+
+TINY = {"n_envs": 8, "n_steps": 8, "batch_size": 32, "n_epochs": 1}
+
+
+def test_export_pretrained_keeps_the_weights_and_drops_the_optimizer_state(tmp_path):
+    from sb3_contrib import RecurrentPPO
+
+    from sb3_foraging.analysis.report import evaluate_run
+
+    path = tmp_path / "suite.yml"
+    path.write_text(yaml.safe_dump({
+        "defaults": {"seeds": [0], "budget": 128, "eval_every": 64, "eval_episodes": 4, "checkpoint_every": 64,
+                     "hyperparams": TINY, "evaluation": {"n_episodes": 8, "decoding": False, "plots": False}},
+        "settings": {"ScoreG-P2-FC-XP": {}}}), encoding="utf-8")
+    suite, out = load_suite(str(path)), str(tmp_path / "out")
+    spec = suite.select()[0]
+    row = run_setting(spec, spec.folder(out))  # in this process: the runner needs no Ray
+    assert row["status"] == "done" and row["env_steps"] == 256
+    target = str(tmp_path / "pretrained")
+    assert main(["--suite", str(path), "--out", out, "--export-pretrained", target]) == 0
+    shipped = os.path.join(target, "ScoreG-P2-FC-XP")
+    assert sorted(os.listdir(shipped)) == ["agent_0.zip", "agent_1.zip", "population.yml", "report.json"]
+    for i in range(2):
+        original = os.path.join(spec.folder(out), "population", f"agent_{i}.zip")
+        small = os.path.join(shipped, f"agent_{i}.zip")
+        assert os.path.getsize(small) < 0.6 * os.path.getsize(original)
+        a, b = RecurrentPPO.load(original), RecurrentPPO.load(small)
+        for (name, x), (_, y) in zip(a.policy.state_dict().items(), b.policy.state_dict().items()):
+            assert torch.equal(x, y), name
+        assert not b.policy.optimizer.state_dict()["state"]
+    report = evaluate_run(shipped, n_episodes=8, decoding=False, plots=False, progress=False,
+                          output=str(tmp_path / "eval"))
+    assert 0.0 <= report["pair_matrix"]["cross_sr"] <= 1.0
