@@ -12,9 +12,10 @@
 # unchanged; run them with  --conf-entry ScoreG-v0-paper. The plain "<env>" entries are the
 # defaults: the paper's values, a training budget that fits one machine, and (ScoreG-v0,
 # TemporalG-v0) partner_experience: True, the fastest reward-only setting of the controlled
-# plateau experiments (docs/plateau.md): every agent also trains on the complete episodes its
-# frozen snapshots played as the other learners' partners, so each env step trains both seats,
-# as the paper's simultaneous pair updates do.
+# plateau experiments (docs/plateau.md): every agent also trains on every step its frozen
+# snapshots played as the other learners' partners (an episode cut by the owner's update is kept
+# as two fragments, the head bootstrapped with the owner's value at the cut), so each env step
+# trains both seats, as the paper's simultaneous pair updates do.
 
 ScoreG-v0-paper: &paper
   n_timesteps: !!float 2e8
