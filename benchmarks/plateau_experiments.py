@@ -1,8 +1,9 @@
 """Controlled experiments on the ScoreG communication plateau.
 
 Each *setting* changes one thing against the ``baseline`` (the paper's PPO values, the
-``ScoreG-v0-paper`` entry of ``hyperparams/rppo.yml``, N=3, XP, fully connected) and trains a population through the library
-(:func:`sb3_foraging.population.experiment.build_driver`, the code ``train.py`` runs), evaluating
+``ScoreG-v0-paper`` entry of ``hyperparams/rppo.yml``, N=3, XP, fully connected) and trains a population
+through the suite's recorded run (:func:`sb3_foraging.suite.runner.run_setting`, checkpointed and
+resumable, as ``time_to_solve.py`` and ``reproduce.py`` train theirs), evaluating
 Cross-SR on held-out test scores every ``--eval-every`` steps per agent. The curve (env steps
 summed over the population, wall seconds, Cross-SR / Self-SR, outcome shares, and the language
 diagnostics of the last turn: speaker MI with the score bin and the goal bit, listener
@@ -105,11 +106,6 @@ SETTINGS: dict[str, dict[str, Any]] = {
                       "env_kwargs": {"agent_spawn": "random"}, "eval_env_kwargs": {"agent_spawn": "near"}},
 }
 
-#: curve columns (the diagnostics are the population means of the last turn before the evaluation)
-CURVE_DIAG = ("mi_bin", "mi_bin_first", "mi_bin_chance", "mi_goal", "mi_goal_first", "sens_action_tv_nothing",
-              "sens_action_tv_token", "sens_message_tv_nothing", "share_success")
-
-
 def _merge(base: dict, extra: dict) -> dict:
     out = copy.deepcopy(base)
     for key, value in extra.items():
@@ -120,35 +116,42 @@ def _merge(base: dict, extra: dict) -> dict:
     return out
 
 
-def build_config(name: str, seed: int, budget: int, env_id: str = "ScoreG-v0", device: str = "cpu"):
-    """The :class:`ExperimentConfig` of setting ``name`` (``budget``: env steps over the population)."""
-    from stable_baselines3.common.utils import LinearSchedule
-
-    from sb3_foraging.population.experiment import ExperimentConfig, load_entry
+def build_spec(name: str, seed: int, budget: int, eval_every: int, eval_episodes: int, stop_at: Optional[float],
+               env_id: str = "ScoreG-v0"):
+    """The suite :class:`~sb3_foraging.suite.settings.RunSpec` of setting ``name`` (``budget``: env
+    steps over the population): its changes as overrides of the YAML entry it starts from."""
+    from sb3_foraging.population.experiment import load_entry
+    from sb3_foraging.suite.settings import RunSpec, Setting
     from sb3_foraging.utils.hyperparams import safe_eval
 
     if name not in SETTINGS:
         raise ValueError(f"unknown setting {name!r}; settings: {sorted(SETTINGS)}")
     setting = SETTINGS[name]
-    entry, where = load_entry(env_id, None, setting.get("conf_entry", f"{env_id}-paper"))
+    conf_entry = setting.get("conf_entry", f"{env_id}-paper")
     # these curves were measured with SB3's joint ratio clip, before ForagingRPPO.train had per-head clipping
-    entry["clip_per_head"] = False
-    entry.update(copy.deepcopy(setting.get("hyperparams", {})))
+    overrides: dict[str, Any] = {"clip_per_head": False, **copy.deepcopy(setting.get("hyperparams", {}))}
     if "policy_kwargs" in setting:
-        pk = entry.get("policy_kwargs") or {}
+        entry, _ = load_entry(env_id, None, conf_entry)
+        pk = overrides.get("policy_kwargs", entry.get("policy_kwargs")) or {}
         pk = safe_eval(pk) if isinstance(pk, str) else dict(pk)
-        entry["policy_kwargs"] = _merge(pk, setting["policy_kwargs"])
-    if "message_ent_lin" in setting:
-        entry["message_ent_coef"] = LinearSchedule(float(setting["message_ent_lin"]), 0.0, 1.0)
-    n_agents = int(setting.get("population_size", 3))
+        overrides["policy_kwargs"] = _merge(pk, setting["policy_kwargs"])
+    if "message_ent_lin" in setting:  # linear from this value to 0 over the budget
+        overrides["message_ent_coef"] = f"lin_{float(setting['message_ent_lin'])}"
     if "turn_rollouts" in setting:
-        entry["turn_timesteps"] = int(setting["turn_rollouts"]) * int(entry["n_envs"]) * int(entry["n_steps"])
-    return ExperimentConfig(
-        env_id=env_id, hyperparams=entry, hyperparams_source=f"{where} + setting {name}", population_size=n_agents,
-        regime=setting.get("regime", "xp"), seed=seed, n_timesteps=max(1, int(budget) // n_agents),
-        env_kwargs=dict(setting.get("env_kwargs", {})), device=device, verbose=0, log_path=None, eval_freq=-1,
-        final_eval=False, max_steps_schedule=setting.get("max_steps_schedule"),
-    )
+        entry, _ = load_entry(env_id, None, conf_entry)
+        merged = {**entry, **overrides}
+        overrides["turn_timesteps"] = int(setting["turn_rollouts"]) * int(merged["n_envs"]) * int(merged["n_steps"])
+    if "max_steps_schedule" in setting:
+        overrides["max_steps_schedule"] = setting["max_steps_schedule"]
+    n_agents = int(setting.get("population_size", 3))
+    regime = setting.get("regime", "xp")
+    run = Setting(name=name, game="ScoreG", env_id=env_id, n_agents=n_agents, network="fc", regime=regime,
+                  variant=None, seeds=(seed,), budget=max(1, int(budget) // n_agents), eval_every=eval_every,
+                  eval_episodes=eval_episodes, checkpoint_every=eval_every, stop_cross_sr=stop_at,
+                  hyperparams=overrides, env_kwargs=dict(setting.get("env_kwargs", {})),
+                  eval_env_kwargs=dict(setting.get("eval_env_kwargs", {})), conf_entry=conf_entry,
+                  description=setting["description"])
+    return RunSpec(run, seed)
 
 
 def curve_path(out_dir: str, name: str, seed: int) -> str:
@@ -156,68 +159,19 @@ def curve_path(out_dir: str, name: str, seed: int) -> str:
 
 
 def run_setting(name: str, seed: int, budget: int, eval_every: int, eval_episodes: int, stop_at: Optional[float],
-                out_dir: str = RESULTS, device: str = "cpu", verbose: int = 1) -> list[dict]:
-    """Train one setting / seed, writing its curve CSV after every evaluation; returns the rows."""
-    from sb3_foraging.population.turn_callbacks import PopulationEvalCallback, TurnCallback
-    from sb3_foraging.population.curriculum import MaxStepsCurriculumCallback
-    from sb3_foraging.population.diagnostics import PopulationDiagnosticsCallback
-    from sb3_foraging.population.experiment import build_driver
+                out_dir: str = RESULTS, device: str = "cpu", log_folder: str = os.path.join("logs", "plateau"),
+                threads: int = 1) -> list[dict]:
+    """Train one setting / seed through the suite's recorded run (checkpointed in
+    ``<log_folder>/<name>_seed<k>``: the same call goes on from there), its curve in ``out_dir``."""
+    from sb3_foraging.suite.runner import read_curve
+    from sb3_foraging.suite.runner import run_setting as run_recorded
 
-    cfg = build_config(name, seed, budget, device=device)
-    driver, _ = build_driver(cfg)
-    diag = next((cb for cb in driver.turn_callbacks if isinstance(cb, PopulationDiagnosticsCallback)), None)
-    eval_kwargs = {**driver.manifest.env_kwargs, **SETTINGS[name].get("eval_env_kwargs", {})}
-    curve = PopulationEvalCallback(eval_every, cfg.env_id, eval_kwargs, eval_episodes,
-                                   seed=10_000 + seed, stop_cross_sr=stop_at, verbose=0, eval_at_start=True)
+    spec = build_spec(name, seed, budget, eval_every, eval_episodes, stop_at)
     path = curve_path(out_dir, name, seed)
     os.makedirs(out_dir, exist_ok=True)
-    rows: list[dict] = []
-
-    class Recorder(TurnCallback):
-        def on_turn_end(self, drv) -> bool:
-            while len(rows) < len(curve.history):
-                point = curve.history[len(rows)]
-                # the diagnostics of the last turn before this evaluation (none before the first turn)
-                history = diag.history if diag is not None else []
-                last = next((d for d in reversed(history) if d["steps_per_agent"] <= point["steps_per_agent"]), {})
-                row = {"setting": name, "seed": seed, "env_steps": point["total_env_steps"],
-                       "steps_per_agent": point["steps_per_agent"], "wall_s": point["wall_s"],
-                       "cross_sr": point["cross_sr"], "self_sr": point["self_sr"],
-                       "share_wrong_item": point.get("share_wrong_item", math.nan),
-                       "share_timeout": point.get("share_timeout", math.nan),
-                       "max_steps": getattr(drv.vec_envs[0].game, "max_steps", math.nan),
-                       **{f"train_{k}" if k.startswith("share") else k: last.get(k, math.nan) for k in CURVE_DIAG}}
-                rows.append(row)
-                if verbose:
-                    print(f"{name:>18} s{seed} {row['env_steps']:>10d} {row['wall_s']:>8.0f}s  Cross-SR {row['cross_sr']:.3f}"
-                          f"  MI(bin) {row['mi_bin']:.3f}  MI(goal) {row['mi_goal']:.3f}"
-                          f"  TV(a|msg->none) {row['sens_action_tv_nothing']:.4f}", flush=True)
-            _write(path, rows)
-            return True
-
-    # evaluation and recorder after the diagnostics, before the curriculum (which sets the next turn's
-    # T_max): a row's max_steps is the training T_max of the turn that ended
-    recorder = Recorder()
-    callbacks = list(driver.turn_callbacks)
-    at = next((i for i, cb in enumerate(callbacks) if isinstance(cb, MaxStepsCurriculumCallback)), len(callbacks))
-    driver.turn_callbacks = [*callbacks[:at], curve, recorder, *callbacks[at:]]
-    try:
-        driver.learn()
-    finally:
-        recorder.on_turn_end(driver)
-        driver.close()
-    return rows
-
-
-def _write(path: str, rows: list[dict]) -> None:
-    if not rows:
-        return
-    tmp = path + ".tmp"
-    with open(tmp, "w", newline="", encoding="utf-8") as handle:
-        writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
-    os.replace(tmp, path)
+    run_recorded(spec, os.path.join(log_folder, f"{name}_seed{seed}"), device=device, threads=threads,
+                 evaluate=False, curve_path=path, log=print)
+    return read_curve(path)
 
 
 # --------------------------------------------------------------------------- summary
@@ -245,11 +199,16 @@ def _num(value: str) -> Any:
         return value
 
 
+def _env_steps(row: dict) -> float:
+    """Population env steps of a curve row (``env_steps`` in the older curves, else ``total_env_steps``)."""
+    return row["env_steps"] if "env_steps" in row else row["total_env_steps"]
+
+
 def steps_to(rows: list[dict], threshold: float) -> float:
     """Env steps of the first evaluation with Cross-SR >= threshold (inf if none)."""
     for row in rows:
         if row["cross_sr"] >= threshold:
-            return float(row["env_steps"])
+            return float(_env_steps(row))
     return math.inf
 
 
@@ -289,7 +248,7 @@ def summarise(out_dir: str = RESULTS, doc: str = DOC) -> str:
         cells = []
         for threshold in THRESHOLDS:
             cells.append(_fmt_steps(statistics.median(steps_to(rows, threshold) for rows in seeds.values())))
-        budget = max(rows[-1]["env_steps"] for rows in seeds.values())
+        budget = max(_env_steps(rows[-1]) for rows in seeds.values())
         best = statistics.median(max(r["cross_sr"] for r in rows) for rows in seeds.values())
         mi = [rows[-1].get("mi_bin") for rows in seeds.values()]
         mi = [m for m in mi if isinstance(m, float) and math.isfinite(m)]
@@ -323,7 +282,9 @@ def main(argv=None) -> int:
     parser.add_argument("--eval-every", type=int, default=100_000, help="steps per agent between evaluations")
     parser.add_argument("--eval-episodes", type=int, default=200, help="episodes per ordered pair")
     parser.add_argument("--stop-at", type=float, default=0.95, help="stop a run at this Cross-SR (<= 0: never)")
-    parser.add_argument("--threads", type=int, default=2, help="torch threads")
+    parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
+    parser.add_argument("--log-folder", default=os.path.join("logs", "plateau"),
+                        help="run folders <log-folder>/<setting>_seed<k> (checkpoints: the same command goes on)")
     parser.add_argument("--device", default="cpu")
     parser.add_argument("--out-dir", default=RESULTS, help="folder of the curve CSVs")
     parser.add_argument("--doc", default=DOC, help="markdown file --summarise writes")
@@ -342,21 +303,22 @@ def main(argv=None) -> int:
     unknown = [n for n in names if n not in SETTINGS]
     if unknown:
         parser.error(f"unknown settings {unknown}; see --list")
-    import torch
+    from sb3_foraging.utils.signals import install_stop_handlers, stop_exit_status
 
-    torch.set_num_threads(args.threads)
+    install_stop_handlers()
     for name in names:
         for seed in args.seeds:
             start = time.perf_counter()
             try:
                 rows = run_setting(name, seed, int(args.budget), args.eval_every, args.eval_episodes,
-                                   args.stop_at if args.stop_at > 0 else None, args.out_dir, args.device)
-            except KeyboardInterrupt:
-                print(f"interrupted during {name} seed {seed}; its curve so far is in "
-                      f"{curve_path(args.out_dir, name, seed)}")
-                return 130
+                                   args.stop_at if args.stop_at > 0 else None, args.out_dir, args.device,
+                                   args.log_folder, args.threads)
+            except KeyboardInterrupt as exc:
+                print(f"stopped during {name} seed {seed}; saved: the same command goes on, and its curve so far "
+                      f"is in {curve_path(args.out_dir, name, seed)}")
+                return stop_exit_status(exc)
             best = max((r["cross_sr"] for r in rows), default=float("nan"))
-            print(f"{name} seed {seed}: {rows[-1]['env_steps'] if rows else 0} env steps, best Cross-SR {best:.3f}, "
+            print(f"{name} seed {seed}: {_env_steps(rows[-1]) if rows else 0} env steps, best Cross-SR {best:.3f}, "
                   f"{time.perf_counter() - start:.0f} s -> {curve_path(args.out_dir, name, seed)}", flush=True)
     return 0
 

@@ -46,6 +46,10 @@ STATUS_FILE = "status.json"
 RESULT_FILE = "result.json"
 #: the Cross-SR at which a ScoreG population counts as talking (``steps_to_solve`` in the result)
 SOLVED_CROSS_SR = 0.95
+#: language diagnostics of the last turn before each evaluation, added to the curve's rows
+#: (``share_*`` of training as ``train_share_*``, beside the evaluation's own ``share_*``)
+CURVE_DIAGNOSTICS = ("mi_bin", "mi_bin_first", "mi_bin_chance", "mi_goal", "mi_goal_first", "sens_action_tv_nothing",
+                     "sens_action_tv_token", "sens_message_tv_nothing", "share_success")
 
 
 # --------------------------------------------------------------------------- small files
@@ -107,6 +111,13 @@ def _write_curve(path: str, rows: list[dict]) -> None:
     writer.writeheader()
     writer.writerows(rows)
     atomic_write_text(path, buffer.getvalue())
+
+
+def _with_diagnostics(row: dict, diagnostics: list[dict], max_steps) -> dict:
+    """``row`` with the diagnostics of the last turn at or before it (none before the first turn)."""
+    last = next((d for d in reversed(diagnostics) if d["steps_per_agent"] <= row["steps_per_agent"]), {})
+    extra = {(f"train_{k}" if k.startswith("share") else k): last.get(k) for k in CURVE_DIAGNOSTICS}
+    return {**row, "max_steps": max_steps, **extra}
 
 
 # --------------------------------------------------------------------------- turn callbacks
@@ -216,15 +227,31 @@ def _train(spec: RunSpec, folder: str, curve_path: str, hyperparams_file: Option
     write_status(folder, "running", legs=leg, resumed_from_steps_per_agent=done_steps)
     cfg = _config(spec, folder, leg, resume, per_agent, hyperparams_file, device)
     driver, plan = build_driver(cfg)
-    curve = PopulationEvalCallback(setting.eval_every, setting.env_id, driver.manifest.env_kwargs,
+    from sb3_foraging.population.diagnostics import PopulationDiagnosticsCallback
+
+    eval_kwargs = {**driver.manifest.env_kwargs, **setting.eval_env_kwargs}
+    curve = PopulationEvalCallback(setting.eval_every, setting.env_id, eval_kwargs,
                                    setting.eval_episodes, seed=10_000 + spec.seed,
                                    stop_cross_sr=setting.stop_cross_sr, verbose=0, eval_at_start=not earlier)
-
+    diag = next((cb for cb in driver.turn_callbacks if isinstance(cb, PopulationDiagnosticsCallback)), None)
     machine = machine_description()
+    rows: list[dict] = []  # the curve's new rows, each with the training T_max and diagnostics of its time
+
+    class _Record(TurnCallback):
+        def on_turn_end(self, drv) -> bool:
+            envs = getattr(drv, "vec_envs", None)
+            max_steps = getattr(envs[0].game, "max_steps", None) if envs else None
+            for row in curve.history[len(rows):]:
+                rows.append({**_with_diagnostics(row, diag.history if diag is not None else [], max_steps),
+                             "machine": machine})
+            return True
+
+    record = _Record()
 
     def save() -> None:
         _save_population(driver, folder)
-        _write_curve(curve_path, earlier + [{**row, "machine": machine} for row in curve.history])
+        record.on_turn_end(driver)
+        _write_curve(curve_path, earlier + rows)
 
     wall = _WallLimit(max_wall_s)
 
@@ -243,8 +270,8 @@ def _train(spec: RunSpec, folder: str, curve_path: str, hyperparams_file: Option
 
     # evaluation and checkpoint after the diagnostics, before a T_max curriculum (which sets the next turn)
     at = next((i for i, cb in enumerate(callbacks) if isinstance(cb, MaxStepsCurriculumCallback)), len(callbacks))
-    driver.turn_callbacks = [*callbacks[:at], curve, _Log(), _Checkpoint(setting.checkpoint_every, save), wall,
-                             *callbacks[at:]]
+    driver.turn_callbacks = [*callbacks[:at], curve, record, _Log(), _Checkpoint(setting.checkpoint_every, save),
+                             wall, *callbacks[at:]]
     log(f"{setting.name} seed {spec.seed}: leg {leg}, {per_agent} env steps per agent to go"
         + (f" (resumed at {done_steps})" if resume else ""))
     try:
@@ -259,12 +286,12 @@ def _train(spec: RunSpec, folder: str, curve_path: str, hyperparams_file: Option
     save()
     driver.close()
     return {"trained": True, "why": "wall limit" if wall.hit else "done",
-            "population": os.path.join(folder, POPULATION), "curve": earlier + curve.history}
+            "population": os.path.join(folder, POPULATION), "curve": earlier + rows}
 
 
 #: what makes two runs the same run (the budget, evaluation and checkpoint cadence may change)
 SAME_RUN_KEYS = ("name", "seed", "env_id", "n_agents", "network", "regime", "hyperparams", "env_kwargs",
-                 "conf_entry")
+                 "eval_env_kwargs", "conf_entry")
 
 
 def _check_same_run(spec: RunSpec, folder: str) -> None:

@@ -53,7 +53,7 @@ _NAME = re.compile(
 #: keys a setting (or ``defaults``) may hold
 SETTING_KEYS = {
     "seeds", "budget", "eval_every", "eval_episodes", "checkpoint_every", "stop_cross_sr",
-    "hyperparams", "env_kwargs", "conf_entry", "rounds", "evaluation", "conditions", "paper",
+    "hyperparams", "env_kwargs", "eval_env_kwargs", "conf_entry", "rounds", "evaluation", "conditions", "paper",
     "description",
 }
 #: ``evaluation`` keys: arguments of :func:`sb3_foraging.analysis.report.evaluate_run`
@@ -100,6 +100,8 @@ class Setting:
     stop_cross_sr: Optional[float] = None
     hyperparams: dict = field(default_factory=dict)
     env_kwargs: dict = field(default_factory=dict)
+    #: game kwargs of the curve's evaluations over the training ones (e.g. another spawn rule)
+    eval_env_kwargs: dict = field(default_factory=dict)
     conf_entry: Optional[str] = None
     rounds: str = "sequential"
     evaluation: dict = field(default_factory=dict)
@@ -198,7 +200,7 @@ def _make_setting(name: str, entry: dict, defaults: dict, games: dict, where: st
     seeds = merged.get("seeds", [0])
     if not isinstance(seeds, list) or not seeds or any(isinstance(s, bool) or not isinstance(s, int) for s in seeds):
         raise ValueError(f"{label}: seeds={seeds!r} must be a non-empty list of integers")
-    for key in ("hyperparams", "env_kwargs", "evaluation", "paper"):
+    for key in ("hyperparams", "env_kwargs", "eval_env_kwargs", "evaluation", "paper"):
         if not isinstance(merged.get(key, {}), dict):
             raise ValueError(f"{label}: {key} must be a mapping, got {merged[key]!r}")
     _check_keys(f"{label} evaluation", merged.get("evaluation", {}), EVALUATION_KEYS)
@@ -224,6 +226,7 @@ def _make_setting(name: str, entry: dict, defaults: dict, games: dict, where: st
         checkpoint_every=_count(label, "checkpoint_every", merged.get("checkpoint_every", 500_000)),
         stop_cross_sr=None if stop is None else float(stop),
         hyperparams=dict(merged.get("hyperparams", {})), env_kwargs=dict(merged.get("env_kwargs", {})),
+        eval_env_kwargs=dict(merged.get("eval_env_kwargs", {})),
         conf_entry=merged.get("conf_entry"), rounds=rounds, evaluation=dict(merged.get("evaluation", {})),
         conditions=tuple(dict(c) for c in conditions), paper=dict(merged.get("paper", {})),
         description=str(merged.get("description", "")),
