@@ -2,7 +2,9 @@
 
 Partners in a population act through one :class:`PolicyBank`: each step, ``act`` preprocesses the
 observations of all M rows once, then runs exactly one forward per distinct policy id over the
-rows that use it (index-select, forward, scatter back) and samples all rows at once. One call per
+rows that use it (index-select, the policy's own one-step forward
+:meth:`~sb3_foraging.agents.policy.ForagingLstmPolicy.step`, scatter back) and samples all rows
+at once. One call per
 environment instead costs ~100x more (measured in ``benchmarks/bench_policy.py``).
 
 Copies are refreshed in place (``load_state_dict`` into the existing tensors, no re-allocation),
@@ -22,7 +24,7 @@ import torch as th
 from torch.nn import functional as F
 
 from sb3_foraging.agents.extractor import ForagingExtractor
-from sb3_foraging.agents.policy import ForagingLstmPolicy
+from sb3_foraging.agents.policy import ForagingLstmPolicy, PolicyStep
 from sb3_foraging.agents.precision import autocast, resolve_precision
 
 State = tuple[th.Tensor, th.Tensor]
@@ -37,23 +39,6 @@ def _as_policy(source: Any) -> ForagingLstmPolicy:
             f"got {type(policy).__name__}"
         )
     return policy
-
-
-def _lstm_step(lstm: th.nn.LSTM, x: th.Tensor, h: th.Tensor, c: th.Tensor) -> tuple[th.Tensor, State]:
-    """One time step of ``lstm`` with ``torch.lstm_cell`` per layer.
-
-    Same maths as ``lstm(x[None], (h, c))``; for one step over ~50-130 rows the fused cell is
-    ~1.4x faster here than the oneDNN sequence kernel (float rounding differs, ~1e-7).
-    """
-    hs, cs = [], []
-    for layer in range(lstm.num_layers):
-        weights = [getattr(lstm, f"{name}_l{layer}") for name in ("weight_ih", "weight_hh")]
-        biases = [getattr(lstm, f"{name}_l{layer}", None) for name in ("bias_ih", "bias_hh")] if lstm.bias else [None, None]
-        h_l, c_l = th.lstm_cell(x, (h[layer], c[layer]), *weights, *biases)
-        hs.append(h_l)
-        cs.append(c_l)
-        x = h_l
-    return x, (th.stack(hs), th.stack(cs))
 
 
 class PolicyBank:
@@ -173,11 +158,11 @@ class PolicyBank:
         return tensors  # ids: embedding lookups
 
     def _token_shift(self, ids: np.ndarray, tokens: th.Tensor) -> th.Tensor:
-        """Rows of each policy's token-to-action table ``E[token]`` (autoregressive heads)."""
+        """Each row's :meth:`~ForagingLstmPolicy.token_shift` by its own policy (autoregressive heads)."""
         shift = th.empty((len(ids), self.head_sizes[0]), device=self.device)
         for slot in np.unique(ids):
             rows = th.as_tensor(np.flatnonzero(ids == slot), device=self.device)
-            shift[rows] = self.policies[int(slot)].token_to_action.weight[tokens[rows]].float()
+            shift[rows] = self.policies[int(slot)].token_shift(tokens[rows])
         return shift
 
     @th.no_grad()
@@ -205,6 +190,22 @@ class PolicyBank:
             [log-probabilities, values].
         """
         tensors = self._preprocess(obs)
+        ids, starts = self._check_rows(tensors, policy_ids, state, episode_starts)
+        if ids.shape[0] == 0:
+            return self._no_rows(state, return_embeddings, return_extras)
+        step = self._forward(tensors, ids, self._reset(state, starts), with_value=return_extras)
+        actions, log_prob = self._sample(step.logits, ids, deterministic, with_log_prob=return_extras)
+        out: tuple = (actions, step.state)
+        if return_embeddings:
+            out += (step.embedding.float().cpu().numpy(),)
+        if return_extras:
+            out += (log_prob.cpu().numpy().astype(np.float32), step.value.cpu().numpy().astype(np.float32))
+        return out
+
+    # ------------------------------------------------------------- act's steps
+    def _check_rows(self, tensors: dict[str, th.Tensor], policy_ids: np.ndarray, state: State,
+                    episode_starts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(M,)`` policy ids and episode starts, checked against the observations and the state."""
         n_rows = tensors["grid"].shape[0]
         ids = np.asarray(policy_ids).reshape(-1)
         if ids.shape[0] != n_rows:
@@ -220,52 +221,63 @@ class PolicyBank:
         starts = np.asarray(episode_starts).reshape(-1)
         if starts.shape[0] != n_rows:
             raise ValueError(f"episode_starts has {starts.shape[0]} rows, obs has {n_rows}")
-        if n_rows == 0:
-            out: tuple = (np.empty((0, 2), dtype=np.int64), (h, c))
-            if return_embeddings:
-                out += (np.empty((0, self.embed_dim), np.float32),)
-            if return_extras:
-                out += (np.empty(0, np.float32), np.empty(0, np.float32))
-            return out
+        return ids, starts
+
+    def _no_rows(self, state: State, return_embeddings: bool, return_extras: bool) -> tuple:
+        """What :meth:`act` returns for zero rows (empty arrays of the right shapes)."""
+        out: tuple = (np.empty((0, 2), dtype=np.int64), state)
+        if return_embeddings:
+            out += (np.empty((0, self.embed_dim), np.float32),)
+        if return_extras:
+            out += (np.empty(0, np.float32), np.empty(0, np.float32))
+        return out
+
+    def _reset(self, state: State, starts: np.ndarray) -> State:
+        """Zero the state of the rows whose episode starts now."""
         keep = 1.0 - th.as_tensor(starts, dtype=th.float32, device=self.device).reshape(1, -1, 1)
-        h, c = h * keep, c * keep
-        logits = th.empty((n_rows, sum(self.head_sizes)), device=self.device)
-        new_h, new_c = th.empty_like(h), th.empty_like(c)
-        embeddings = th.empty((n_rows, self.embed_dim), device=self.device) if return_embeddings else None
-        values = th.empty(n_rows, device=self.device) if return_extras else None
+        return state[0] * keep, state[1] * keep
+
+    def _forward(self, tensors: dict[str, th.Tensor], ids: np.ndarray, state: State, with_value: bool) -> PolicyStep:
+        """One :meth:`ForagingLstmPolicy.step` per distinct policy over its rows, merged back in row order."""
+        slots = np.unique(ids)
         with autocast(self.precision, self.device):
-            for slot in np.unique(ids):
-                policy = self.policies[int(slot)]
-                if (ids == slot).all():
-                    rows = None
-                    part = tensors
-                    h_k, c_k = h, c
-                else:
-                    rows = th.as_tensor(np.flatnonzero(ids == slot), device=self.device)
-                    part = {key: value.index_select(0, rows) for key, value in tensors.items()}
-                    h_k, c_k = h.index_select(1, rows), c.index_select(1, rows)
-                features, embedding = policy.features_extractor.forward_with_embedding(part)
-                output, (h_k, c_k) = _lstm_step(policy.lstm_actor, features, h_k, c_k)
-                logits_k = policy.actor_logits(policy.mlp_extractor.forward_actor(output))
-                values_k = policy.value_net(policy.critic_latent(output, part)).float().reshape(-1) if return_extras else None
-                if rows is None:
-                    logits, new_h, new_c = logits_k, h_k, c_k
-                    if embeddings is not None:
-                        embeddings = embedding.float()
-                    if values is not None:
-                        values = values_k
-                else:
-                    logits[rows], new_h[:, rows], new_c[:, rows] = logits_k, h_k, c_k
-                    if embeddings is not None:
-                        embeddings[rows] = embedding
-                    if values is not None:
-                        values[rows] = values_k
+            if len(slots) == 1:  # one policy for every row: no gather / scatter
+                return self.policies[int(slots[0])].step(tensors, state, with_value=with_value)
+            groups = [th.as_tensor(np.flatnonzero(ids == slot), device=self.device) for slot in slots]
+            steps = [
+                self.policies[int(slot)].step({key: value.index_select(0, rows) for key, value in tensors.items()},
+                                              (state[0].index_select(1, rows), state[1].index_select(1, rows)),
+                                              with_value=with_value)
+                for slot, rows in zip(slots, groups, strict=True)
+            ]
+            return self._merge(groups, steps, state)
+
+    def _merge(self, groups: list[th.Tensor], steps: list[PolicyStep], state: State) -> PolicyStep:
+        """The per-policy steps scattered back into one step over all rows (float32)."""
+        n_rows = state[0].shape[1]
+        logits = th.empty((n_rows, sum(self.head_sizes)), device=self.device)
+        new_h, new_c = th.empty_like(state[0]), th.empty_like(state[1])
+        embedding = th.empty((n_rows, self.embed_dim), device=self.device)
+        value = th.empty(n_rows, device=self.device) if steps[0].value is not None else None
+        for rows, step in zip(groups, steps, strict=True):
+            logits[rows], new_h[:, rows], new_c[:, rows] = step.logits, step.state[0], step.state[1]
+            embedding[rows] = step.embedding
+            if value is not None:
+                value[rows] = step.value
+        return PolicyStep(logits, (new_h, new_c), embedding, value)
+
+    def _sample(self, logits: th.Tensor, ids: np.ndarray, deterministic: bool,
+                with_log_prob: bool) -> tuple[np.ndarray, th.Tensor | None]:
+        """Actions ``(M, 2)`` for all rows at once from the bank's generator, and their joint log-probability.
+
+        The factorised head draws the action, then the token; the autoregressive one draws the
+        token first and shifts the action logits by each row's token table.
+        """
+        n_rows = logits.shape[0]
         actions = np.empty((n_rows, 2), dtype=np.int64)
-        log_prob = th.zeros(n_rows, device=self.device) if return_extras else None
+        log_prob = th.zeros(n_rows, device=self.device) if with_log_prob else None
         action_logits, message_logits = th.split(logits, list(self.head_sizes), dim=1)
-        # the factorised head samples action then token; the autoregressive one the token first
-        order = (1, 0) if self.autoregressive else (0, 1)
-        for head in order:
+        for head in ((1, 0) if self.autoregressive else (0, 1)):
             head_logits = message_logits if head == 1 else action_logits
             if head == 0 and self.autoregressive:
                 head_logits = head_logits + self._token_shift(ids, th.as_tensor(actions[:, 1], device=self.device))
@@ -276,9 +288,4 @@ class PolicyBank:
             actions[:, head] = choice.cpu().numpy()
             if log_prob is not None:
                 log_prob += th.log_softmax(head_logits, dim=1).gather(1, choice.reshape(-1, 1)).reshape(-1)
-        out = (actions, (new_h, new_c))
-        if return_embeddings:
-            out += (embeddings.cpu().numpy(),)
-        if return_extras:
-            out += (log_prob.cpu().numpy().astype(np.float32), values.cpu().numpy().astype(np.float32))
-        return out
+        return actions, log_prob

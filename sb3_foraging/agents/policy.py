@@ -51,9 +51,63 @@ class HeadEvaluation(NamedTuple):
     distribution: Distribution
 
 
+class PolicyStep(NamedTuple):
+    """One inference step for a batch of rows: what a partner needs to act (:meth:`ForagingLstmPolicy.step`)."""
+
+    logits: th.Tensor  # (rows, n_actions + vocab) float32, the message mixture included
+    state: tuple[th.Tensor, th.Tensor]  # new LSTM state, each (n_layers, rows, hidden)
+    embedding: th.Tensor  # (rows, embed_dim) the received-message embedding
+    value: th.Tensor | None  # (rows,) float32 value estimate, when asked for
+
+
+def lstm_step(lstm: nn.LSTM, x: th.Tensor, h: th.Tensor, c: th.Tensor) -> tuple[th.Tensor, tuple[th.Tensor, th.Tensor]]:
+    """One time step of ``lstm`` with ``torch.lstm_cell`` per layer.
+
+    Same maths as ``lstm(x[None], (h, c))``; for one step over ~50-130 rows the fused cell is
+    ~1.4x faster here than the oneDNN sequence kernel (float rounding differs, ~1e-7).
+    """
+    hs, cs = [], []
+    for layer in range(lstm.num_layers):
+        weights = [getattr(lstm, f"{name}_l{layer}") for name in ("weight_ih", "weight_hh")]
+        biases = [getattr(lstm, f"{name}_l{layer}", None) for name in ("bias_ih", "bias_hh")] if lstm.bias else [None, None]
+        h_l, c_l = th.lstm_cell(x, (h[layer], c[layer]), *weights, *biases)
+        hs.append(h_l)
+        cs.append(c_l)
+        x = h_l
+    return x, (th.stack(hs), th.stack(cs))
+
+
 def _default_message_mix(state_dict: dict, prefix: str, *args: Any) -> None:
     """Zips saved before ``message_mix`` existed load with no mixture."""
     state_dict.setdefault(prefix + "message_mix", th.zeros(()))
+
+
+def _check_arguments(action_space: spaces.Space, shared_lstm: bool, enable_critic_lstm: bool,
+                     action_ent_coef: float, message_ent_coef: float) -> None:
+    """The heads the games need, the one shared LSTM, finite entropy weights."""
+    if not isinstance(action_space, spaces.MultiDiscrete) or len(action_space.nvec) != 2:
+        raise ValueError(
+            f"action_space must be MultiDiscrete([n_actions, vocab_size]), got {action_space!r}"
+        )
+    if not shared_lstm or enable_critic_lstm:
+        raise ValueError(
+            "ForagingLstmPolicy always uses one LSTM shared by actor and critic "
+            f"(got shared_lstm={shared_lstm!r}, enable_critic_lstm={enable_critic_lstm!r}); "
+            "use value_grad_to_lstm to choose whether the value loss reaches it"
+        )
+    for name, value in (("action_ent_coef", action_ent_coef), ("message_ent_coef", message_ent_coef)):
+        if not np.isfinite(value) or value < 0:
+            raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+
+
+def _paper_adam_kwargs(given: dict[str, Any] | None) -> dict[str, Any]:
+    """Adam eps 1e-5 (the paper; SB3's default when ``optimizer_kwargs`` is None; a dict given here
+    replaces it, as in SB3, so write eps=1e-5 in it too). The fused kernel, unless asked otherwise
+    (``fused=False``): ~3 % of an fp32 train() here, no measurable change under bf16."""
+    kwargs = {"eps": 1e-5} if given is None else dict(given)
+    if "fused" not in kwargs and "foreach" not in kwargs:
+        kwargs["fused"] = True
+    return kwargs
 
 
 class ForagingLstmPolicy(RecurrentActorCriticPolicy):
@@ -97,19 +151,7 @@ class ForagingLstmPolicy(RecurrentActorCriticPolicy):
         enable_critic_lstm: bool = False,
         **kwargs: Any,
     ) -> None:
-        if not isinstance(action_space, spaces.MultiDiscrete) or len(action_space.nvec) != 2:
-            raise ValueError(
-                f"action_space must be MultiDiscrete([n_actions, vocab_size]), got {action_space!r}"
-            )
-        if not shared_lstm or enable_critic_lstm:
-            raise ValueError(
-                "ForagingLstmPolicy always uses one LSTM shared by actor and critic "
-                f"(got shared_lstm={shared_lstm!r}, enable_critic_lstm={enable_critic_lstm!r}); "
-                "use value_grad_to_lstm to choose whether the value loss reaches it"
-            )
-        for name, value in (("action_ent_coef", action_ent_coef), ("message_ent_coef", message_ent_coef)):
-            if not np.isfinite(value) or value < 0:
-                raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+        _check_arguments(action_space, shared_lstm, enable_critic_lstm, action_ent_coef, message_ent_coef)
         self.action_ent_coef = float(action_ent_coef)
         self.message_ent_coef = float(message_ent_coef)
         self.value_grad_to_lstm = bool(value_grad_to_lstm)
@@ -119,13 +161,7 @@ class ForagingLstmPolicy(RecurrentActorCriticPolicy):
         self.biases = BiasConfig(positive_signalling_coef, positive_listening_coef,
                                  positive_signalling_target_entropy, positive_signalling_target_coef)
         if kwargs.get("optimizer_class", th.optim.Adam) is th.optim.Adam:
-            # paper: Adam eps 1e-5 (SB3's default when optimizer_kwargs is None; a dict given here
-            # replaces it, as in SB3, so write eps=1e-5 in it too). The fused kernel, unless asked
-            # otherwise (fused=False): ~3 % of an fp32 train() here, no measurable change under bf16
-            given = {"eps": 1e-5} if kwargs.get("optimizer_kwargs") is None else dict(kwargs["optimizer_kwargs"])
-            if "fused" not in given and "foreach" not in given:
-                given["fused"] = True
-            kwargs["optimizer_kwargs"] = given
+            kwargs["optimizer_kwargs"] = _paper_adam_kwargs(kwargs.get("optimizer_kwargs"))
         super().__init__(
             observation_space,
             action_space,
@@ -141,32 +177,49 @@ class ForagingLstmPolicy(RecurrentActorCriticPolicy):
             enable_critic_lstm=False,
             **kwargs,
         )
-        #: weight of the uniform distribution mixed into the message head (0: the paper's policy);
-        #: a buffer, so it travels with the weights into PolicyBank snapshots and zips
-        self.register_buffer("message_mix", th.zeros(()))
-        self._register_load_state_dict_pre_hook(_default_message_mix)
+        self._add_message_mix()
         if self.lstm_init:
-            for name, param in self.lstm_actor.named_parameters():
-                if name.startswith("weight"):
-                    nn.init.orthogonal_(param, gain=1.0)
-                else:
-                    nn.init.zeros_(param)
+            self._init_lstm()
         if self.autoregressive:
-            n_actions, vocab = self.head_sizes
-            self.action_dist = TokenThenActionDistribution(n_actions, vocab)
-            self.token_to_action = nn.Embedding(vocab, n_actions)
-            nn.init.zeros_(self.token_to_action.weight)  # at init: exactly the factorised paper head
+            self._add_token_then_action_head()
         #: opt-in centralised critic: the value head also reads the game's ``critic_scores`` (both
         #: seats' scores, a training-time privileged input the actor never sees: centralised
         #: training, decentralised execution, as MAPPO-style critics; still reward-only)
         self.central_critic = isinstance(observation_space, spaces.Dict) and "critic_scores" in observation_space.spaces
         if self.central_critic:
-            self.critic_net = nn.Sequential(nn.Linear(2, 16), nn.ReLU())
-            self.value_net = nn.Linear(self.mlp_extractor.latent_dim_vf + 16, 1)
-            nn.init.orthogonal_(self.value_net.weight, gain=1.0)
-            nn.init.zeros_(self.value_net.bias)
+            self._add_central_critic()
         if self.autoregressive or self.central_critic:  # new parameters: the optimizer must see them
             self.optimizer = self.optimizer_class(self.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)
+
+    # ------------------------------------------------------- construction steps
+    def _add_message_mix(self) -> None:
+        """The weight of the uniform distribution mixed into the message head (0: the paper's policy);
+        a buffer, so it travels with the weights into PolicyBank snapshots and zips."""
+        self.register_buffer("message_mix", th.zeros(()))
+        self._register_load_state_dict_pre_hook(_default_message_mix)
+
+    def _init_lstm(self) -> None:
+        """The paper's LSTM init: orthogonal gain 1 weights, zero biases."""
+        for name, param in self.lstm_actor.named_parameters():
+            if name.startswith("weight"):
+                nn.init.orthogonal_(param, gain=1.0)
+            else:
+                nn.init.zeros_(param)
+
+    def _add_token_then_action_head(self) -> None:
+        """Token first, then the action shifted by a per-token table (zero at init: exactly the
+        factorised paper head)."""
+        n_actions, vocab = self.head_sizes
+        self.action_dist = TokenThenActionDistribution(n_actions, vocab)
+        self.token_to_action = nn.Embedding(vocab, n_actions)
+        nn.init.zeros_(self.token_to_action.weight)
+
+    def _add_central_critic(self) -> None:
+        """A value head on the critic latent plus the encoded ``critic_scores``."""
+        self.critic_net = nn.Sequential(nn.Linear(2, 16), nn.ReLU())
+        self.value_net = nn.Linear(self.mlp_extractor.latent_dim_vf + 16, 1)
+        nn.init.orthogonal_(self.value_net.weight, gain=1.0)
+        nn.init.zeros_(self.value_net.bias)
 
     @property
     def head_sizes(self) -> tuple[int, int]:
@@ -279,6 +332,27 @@ class ForagingLstmPolicy(RecurrentActorCriticPolicy):
         log_prob = distribution.log_prob(actions)
         actions = actions.reshape((-1, *self.action_space.shape))
         return actions, values, log_prob, RNNStates(states, (states[0].detach(), states[1].detach()))
+
+    def step(self, obs: dict[str, th.Tensor], state: tuple[th.Tensor, th.Tensor], with_value: bool = False) -> PolicyStep:
+        """:meth:`forward` for one time step of prepared rows, up to the logits (partner inference).
+
+        The same trunk and heads: extractor, the shared LSTM (one fused cell step, :func:`lstm_step`),
+        :meth:`actor_logits` and, with ``with_value``, the value head on :meth:`critic_latent`.
+        ``obs`` holds tensors as the extractor reads them (message ids, or one-hots for
+        ``encoder="none"``; no SB3 preprocessing); the caller resets the state at episode starts and
+        samples from the logits (:class:`~sb3_foraging.agents.bank.PolicyBank` does both for many
+        policies at once).
+        """
+        features, embedding = self.features_extractor.forward_with_embedding(obs)
+        latent, state = lstm_step(self.lstm_actor, features, *state)
+        logits = self.actor_logits(self.mlp_extractor.forward_actor(latent))
+        value = self.value_net(self.critic_latent(latent, obs)).float().reshape(-1) if with_value else None
+        return PolicyStep(logits, state, embedding, value)
+
+    def token_shift(self, tokens: th.Tensor) -> th.Tensor:
+        """Float32 rows ``E[token]`` of the token-to-action table: what the autoregressive head adds
+        to the action logits once the token is drawn."""
+        return self.token_to_action.weight[tokens].float()
 
     def predict_values(
         self, obs: th.Tensor, lstm_states: tuple[th.Tensor, th.Tensor], episode_starts: th.Tensor
