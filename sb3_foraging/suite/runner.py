@@ -37,7 +37,7 @@ from sb3_foraging.population.turn_callbacks import EveryNSteps, PopulationEvalCa
 from sb3_foraging.suite.settings import RunSpec
 from sb3_foraging.utils.io import atomic_write_text, atomic_write_yaml
 
-__all__ = ["CURVE_FILE", "RESULT_FILE", "STATUS_FILE", "SOLVED_CROSS_SR", "load_result", "read_curve",
+__all__ = ["CURVE_FILE", "RESULT_FILE", "STATUS_FILE", "SOLVED_CROSS_SR", "load_result", "read_csv", "read_curve",
            "read_status", "run_setting", "write_status"]
 
 POPULATION = "population"
@@ -82,22 +82,33 @@ def load_result(folder: str) -> Optional[dict]:
     return _read_json(os.path.join(folder, RESULT_FILE))
 
 
-def read_curve(path: str) -> list[dict]:
-    """The rows of a curve CSV (numbers as floats; ``turn`` / steps as ints)."""
+def read_csv(path: str, ints: tuple = (), texts: tuple = ()) -> list[dict]:
+    """The rows of a CSV with numbers parsed: ``ints`` columns as ints, ``texts`` kept as text, the
+    rest as floats where they parse; an empty cell is ``None`` (missing, never zero)."""
     if not os.path.isfile(path):
         return []
     with open(path, newline="", encoding="utf-8") as handle:
         rows = list(csv.DictReader(handle))
     out = []
     for row in rows:
-        parsed = {}
+        parsed: dict[str, Any] = {}
         for key, value in row.items():
-            try:
-                parsed[key] = int(value) if key in ("turn", "steps_per_agent", "total_env_steps") else float(value)
-            except (TypeError, ValueError):
+            if value == "" or value is None:
+                parsed[key] = None
+            elif key in texts:
                 parsed[key] = value
+            else:
+                try:
+                    parsed[key] = int(value) if key in ints else float(value)
+                except ValueError:
+                    parsed[key] = value
         out.append(parsed)
     return out
+
+
+def read_curve(path: str) -> list[dict]:
+    """The rows of a curve CSV (numbers as floats; ``turn`` / steps as ints)."""
+    return read_csv(path, ints=("turn", "steps_per_agent", "total_env_steps"), texts=("machine",))
 
 
 def _write_curve(path: str, rows: list[dict]) -> None:

@@ -10,9 +10,9 @@ from __future__ import annotations
 import csv
 import io
 import os
-from typing import Iterable, Optional
+from typing import Iterable
 
-from sb3_foraging.suite.runner import CURVE_FILE, load_result, read_curve, read_status
+from sb3_foraging.suite.runner import CURVE_FILE, load_result, read_csv, read_curve, read_status
 from sb3_foraging.suite.settings import RunSpec
 from sb3_foraging.utils.io import atomic_write_text
 
@@ -71,23 +71,5 @@ def write_runs(path: str, rows: list[dict]) -> str:
 
 def read_runs(path: str) -> list[dict]:
     """``runs.csv`` as dicts; empty cells become ``None``, numbers floats (``seed`` an int)."""
-    if not os.path.isfile(path):
-        return []
-    with open(path, newline="", encoding="utf-8") as handle:
-        rows = list(csv.DictReader(handle))
-    out = []
-    for row in rows:
-        parsed: dict[str, Optional[object]] = {}
-        for key, value in row.items():
-            if value == "":
-                parsed[key] = None
-            elif key in ("setting", "status", "node", "game", "network", "regime", "variant", "machine",
-                         "finished", "error", "folder"):
-                parsed[key] = value
-            else:
-                try:
-                    parsed[key] = int(value) if key == "seed" else float(value)
-                except ValueError:
-                    parsed[key] = value
-        out.append(parsed)
-    return out
+    return read_csv(path, ints=("seed",), texts=("setting", "status", "node", "game", "network", "regime",
+                                                  "variant", "machine", "finished", "error", "folder"))
