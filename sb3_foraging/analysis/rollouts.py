@@ -219,105 +219,130 @@ def run_episodes(
     for lo in range(0, m_total, int(max_batch)):
         hi = min(lo + int(max_batch), m_total)
         game = make_game(game_name, num_envs=hi - lo, seed=seed, **kwargs)
-        logs.append(_run_batch(bank, game, game_name, kwargs, seat0[lo:hi], seat1[lo:hi],
-                               episode_ids[lo:hi], seed, deterministic, record, progress))
+        logs.append(_run_batch(bank, game, seat0[lo:hi], seat1[lo:hi], episode_ids[lo:hi], seed, deterministic,
+                               record, progress))
     return EpisodeLog.concatenate(logs)
 
 
-def _run_batch(bank, game, game_name, kwargs, seat0, seat1, episode_ids, seed, deterministic,
-               record, progress):
+def _run_batch(bank, game, seat0, seat1, episode_ids, seed, deterministic, record, progress) -> EpisodeLog:
+    """Play one batched game to the end: each step one ``bank.act`` over both seats of the unfinished
+    copies, the records of the step, the game step, then the finished copies leave the batch."""
     m = game.num_envs
-    t_max = int(game.max_steps)
-    g_size = int(game.grid_size)
-    want_msgs = "messages" in record
-    want_emb = "embeddings" in record
-    want_act = "actions" in record
     obs = start_episodes(game, seed, episode_ids)
     semantics = game.semantics()
-
-    ids_rows = np.stack([seat0, seat1], axis=1).reshape(-1)  # row 2m + s
-    success = np.zeros(m, dtype=bool)
-    outcome = np.zeros(m, dtype=np.int8)
-    length = np.zeros(m, dtype=np.int64)
-    returns = np.zeros((m, 2), dtype=np.float32)
-    bumps = np.zeros((m, 2), dtype=np.int64)
-    rdv_step = np.full(m, -1, dtype=np.int64)
-    rdv_cells = np.full((m, 2, 2), -1, dtype=np.int64)
-    sent = np.full((m, 2, t_max), PAD, dtype=np.int8) if want_msgs else None
-    received = np.full((m, 2, t_max), PAD, dtype=np.int8) if want_msgs else None
-    embeddings = None
-    env_actions = np.full((m, 2, t_max), PAD, dtype=np.int8) if want_act else None
-
-    def _rendezvous(cur_obs, copies, k):
-        cells = np.rint(cur_obs["position"][copies] * g_size).astype(np.int64)  # (n, 2, 2)
-        near = np.abs(cells[:, 0] - cells[:, 1]).max(axis=1) <= 1
-        new = near & (rdv_step[copies] < 0)
-        if new.any():
-            sel = copies[new]
-            rdv_step[sel] = k
-            rdv_cells[sel] = cells[new]
-
+    records = _BatchRecords(game, record)
     active = np.arange(m)  # copies still playing, ascending
-    _rendezvous(obs, active, 0)
+    records.rendezvous(obs, active, 0)
     state = bank.initial_state(2 * m)
     starts = np.ones(2 * m, dtype=bool)
-    actions = np.zeros((m, 2, 2), dtype=np.int64)
-    for t in range(t_max):
-        full = active.shape[0] == m
-        if full:
-            sub = {k: v.reshape((2 * m,) + v.shape[2:]) for k, v in obs.items()}
-            ids = ids_rows
-        else:
-            sub = {k: v[active].reshape((2 * active.shape[0],) + v.shape[2:]) for k, v in obs.items()}
-            ids = np.stack([seat0[active], seat1[active]], axis=1).reshape(-1)
-        out = bank.act(sub, ids, state, starts[: ids.shape[0]], deterministic=deterministic,
-                       return_embeddings=want_emb)
-        act_rows, state = out[0], out[1]
-        act_rows = np.asarray(act_rows, dtype=np.int64).reshape(-1, 2, 2)
-        if want_emb:
-            emb = np.asarray(out[2], dtype=np.float32).reshape(active.shape[0], 2, -1)
-            if embeddings is None:
-                embeddings = np.zeros((m, 2, t_max, emb.shape[-1]), dtype=np.float32)
-            embeddings[active, :, t] = emb
-        if want_msgs:
-            received[active, :, t] = sub["message"].reshape(-1, 2)
-            sent[active, :, t] = act_rows[:, :, 1]
-        if want_act:
-            env_actions[active, :, t] = act_rows[:, :, 0]
-        if full:
-            actions = act_rows
-        else:
-            actions[:] = 0
-            actions[active] = act_rows
-        obs, rewards, terminated, info = game.step(actions)
-        returns[active] += rewards[active]
-        bumps[active] += np.asarray(info["bumps"])[active]
-        _rendezvous(obs, active, t + 1)
+    for t in range(records.max_steps):
+        rows, ids = _seat_rows(obs, seat0, seat1, active, m)
+        out = bank.act(rows, ids, state, starts[: ids.shape[0]], deterministic=deterministic,
+                       return_embeddings=records.want_embeddings)
+        act_rows, state = np.asarray(out[0], dtype=np.int64).reshape(-1, 2, 2), out[1]
+        records.step(t, active, rows, act_rows, out[2] if records.want_embeddings else None)
+        obs, rewards, terminated, info = game.step(_actions_of_all_copies(act_rows, active, m))
+        records.rewards(active, rewards, info)
+        records.rendezvous(obs, active, t + 1)
         done = np.asarray(terminated)[active]
         if done.any():
-            fin = active[done]
-            success[fin] = np.asarray(info["success"])[fin]
-            outcome[fin] = np.asarray(info["outcome"])[fin]
-            length[fin] = np.asarray(info["t"])[fin]
+            records.finish(active[done], info)
             if progress is not None:
-                progress(int(fin.shape[0]))
+                progress(int(done.sum()))
             keep = np.flatnonzero(~done)
             active = active[keep]
             if active.shape[0] == 0:
                 break
-            rows = np.stack([2 * keep, 2 * keep + 1], axis=1).reshape(-1)
-            state = _take_rows(state, rows)
+            state = _take_rows(state, np.stack([2 * keep, 2 * keep + 1], axis=1).reshape(-1))
         starts[:] = False
     if active.shape[0]:
-        raise RuntimeError(f"{active.shape[0]} episodes did not end within max_steps={t_max}; "
+        raise RuntimeError(f"{active.shape[0]} episodes did not end within max_steps={records.max_steps}; "
                            "the game core must terminate every episode at T_max")
-    if want_emb and embeddings is None:  # pragma: no cover - every batch acts at least once
-        embeddings = np.zeros((m, 2, t_max, 0), dtype=np.float32)
-    return EpisodeLog(
-        seat_ids=np.stack([seat0, seat1], axis=1),
-        episode_ids=episode_ids.copy(),
-        success=success, outcome=outcome, length=length, returns=returns, bumps=bumps,
-        rendezvous_step=rdv_step, rendezvous_cells=rdv_cells, semantics=semantics,
-        sent=sent, received=received, embeddings=embeddings, actions=env_actions,
-        vocab_size=int(game.vocab_size), max_steps=t_max, grid_size=g_size,
-    )
+    return records.log(game, seat0, seat1, episode_ids, semantics)
+
+
+def _seat_rows(obs: dict, seat0: np.ndarray, seat1: np.ndarray, active: np.ndarray, m: int) -> tuple[dict, np.ndarray]:
+    """Both seats' observations of the active copies as rows ``2 m + seat``, and each row's agent id."""
+    if active.shape[0] == m:
+        rows = {k: v.reshape((2 * m,) + v.shape[2:]) for k, v in obs.items()}
+    else:
+        rows = {k: v[active].reshape((2 * active.shape[0],) + v.shape[2:]) for k, v in obs.items()}
+    return rows, np.stack([seat0[active], seat1[active]], axis=1).reshape(-1)
+
+
+def _actions_of_all_copies(act_rows: np.ndarray, active: np.ndarray, m: int) -> np.ndarray:
+    """``(m, 2, 2)`` actions for the game: the active copies' own, zeros for the finished ones
+    (stepping a finished copy is a no-op in the core)."""
+    if active.shape[0] == m:
+        return act_rows
+    actions = np.zeros((m, 2, 2), dtype=np.int64)
+    actions[active] = act_rows
+    return actions
+
+
+class _BatchRecords:
+    """The arrays of one batch's :class:`EpisodeLog`, filled as the episodes run."""
+
+    def __init__(self, game, record: Sequence[str]) -> None:
+        m = game.num_envs
+        self.max_steps = t_max = int(game.max_steps)
+        self.grid_size = int(game.grid_size)
+        self.want_embeddings = "embeddings" in record
+        self.success = np.zeros(m, dtype=bool)
+        self.outcome = np.zeros(m, dtype=np.int8)
+        self.length = np.zeros(m, dtype=np.int64)
+        self.returns = np.zeros((m, 2), dtype=np.float32)
+        self.bumps = np.zeros((m, 2), dtype=np.int64)
+        self.rendezvous_step = np.full(m, -1, dtype=np.int64)
+        self.rendezvous_cells = np.full((m, 2, 2), -1, dtype=np.int64)
+        self.sent = np.full((m, 2, t_max), PAD, dtype=np.int8) if "messages" in record else None
+        self.received = np.full((m, 2, t_max), PAD, dtype=np.int8) if "messages" in record else None
+        self.actions = np.full((m, 2, t_max), PAD, dtype=np.int8) if "actions" in record else None
+        self.embeddings: Optional[np.ndarray] = None  # (m, 2, t_max, D), allocated once D is known
+
+    def rendezvous(self, obs: dict, copies: np.ndarray, k: int) -> None:
+        """Mark the copies whose agents stand within Chebyshev distance 1 for the first time after ``k`` steps."""
+        cells = np.rint(obs["position"][copies] * self.grid_size).astype(np.int64)  # (n, 2, 2)
+        near = np.abs(cells[:, 0] - cells[:, 1]).max(axis=1) <= 1
+        new = near & (self.rendezvous_step[copies] < 0)
+        if new.any():
+            sel = copies[new]
+            self.rendezvous_step[sel] = k
+            self.rendezvous_cells[sel] = cells[new]
+
+    def step(self, t: int, active: np.ndarray, rows: dict, act_rows: np.ndarray, embeddings) -> None:
+        """What the active copies' seats received, embedded, sent and did at step ``t``."""
+        if self.want_embeddings:
+            emb = np.asarray(embeddings, dtype=np.float32).reshape(active.shape[0], 2, -1)
+            if self.embeddings is None:
+                self.embeddings = np.zeros((len(self.success), 2, self.max_steps, emb.shape[-1]), dtype=np.float32)
+            self.embeddings[active, :, t] = emb
+        if self.sent is not None:
+            self.received[active, :, t] = rows["message"].reshape(-1, 2)
+            self.sent[active, :, t] = act_rows[:, :, 1]
+        if self.actions is not None:
+            self.actions[active, :, t] = act_rows[:, :, 0]
+
+    def rewards(self, active: np.ndarray, rewards: np.ndarray, info: dict) -> None:
+        self.returns[active] += rewards[active]
+        self.bumps[active] += np.asarray(info["bumps"])[active]
+
+    def finish(self, copies: np.ndarray, info: dict) -> None:
+        """The outcome of the copies whose episodes just ended."""
+        self.success[copies] = np.asarray(info["success"])[copies]
+        self.outcome[copies] = np.asarray(info["outcome"])[copies]
+        self.length[copies] = np.asarray(info["t"])[copies]
+
+    def log(self, game, seat0: np.ndarray, seat1: np.ndarray, episode_ids: np.ndarray, semantics: dict) -> EpisodeLog:
+        embeddings = self.embeddings
+        if self.want_embeddings and embeddings is None:  # pragma: no cover - every batch acts at least once
+            embeddings = np.zeros((len(self.success), 2, self.max_steps, 0), dtype=np.float32)
+        return EpisodeLog(
+            seat_ids=np.stack([seat0, seat1], axis=1),
+            episode_ids=episode_ids.copy(),
+            success=self.success, outcome=self.outcome, length=self.length, returns=self.returns,
+            bumps=self.bumps, rendezvous_step=self.rendezvous_step, rendezvous_cells=self.rendezvous_cells,
+            semantics=semantics, sent=self.sent, received=self.received, embeddings=embeddings,
+            actions=self.actions, vocab_size=int(game.vocab_size), max_steps=self.max_steps,
+            grid_size=self.grid_size,
+        )
