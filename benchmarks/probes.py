@@ -1,14 +1,22 @@
-"""Learnability probes: one ForagingRPPO learner against a scripted ScoreG partner.
+"""Learnability probes: one ForagingRPPO learner against a scripted ScoreG or TemporalG partner.
 
     python benchmarks/probes.py --probe leader|follower [--seed 0] [--steps 3e6]
         [--conf-entry ScoreG-v0-paper] [-params key:value ...] [--env-kwargs key:value ...]
         [--tag NAME] [--threads 1] [--out benchmarks/results/probes] [--save learner.zip]
+    python benchmarks/probes.py --probe temporal_leader|temporal_follower [--env TemporalG-v0]
+        [--conf-entry TemporalG-v0] [-params ...] [--env-kwargs own_message:True] [--steps 5e5]
     python benchmarks/probes.py --breakdown learner.zip [--conf-entry ScoreG-v0] [--env-kwargs own_message:True]
 
 ``leader``: the partner knows both scores and says who should come (the learner must listen;
 ceiling ~1.0). ``follower``: the partner obeys the learner's first token (the learner must speak
 from its own score; ceiling ~0.75, a constant speaker 0.5). See
-``sb3_foraging/analysis/probe_partners.py``. Hyperparameters: the YAML entry (default the
+``sb3_foraging/analysis/probe_partners.py``. ``temporal_leader``: the partner knows the spawn
+order, meets the learner near the centre, says which item is first and where its own is, and
+collects them in order (ceiling ~0.94 with a hand-written listener); ``temporal_follower``: the
+partner goes first to the item the learner's first delivered token names (ceiling ~0.77 from the
+learner's own spawn time, a constant speaker ~0.48); see
+``sb3_foraging/analysis/temporal_probe_partners.py``. ``--env`` defaults to the probe's game and
+``--conf-entry`` to ``<env>-paper``. Hyperparameters: the YAML entry (default the
 paper's values) with ``-params`` overrides, as in ``scripts/train.py``; schedules (``lin_``)
 run over the probe's ``--steps``. Writes ``<out>/<probe>_<tag>_seed<seed>.csv`` and prints a
 one-line summary (training SR at 1e6 / 3e6 env steps, final MI and stay shares, the argmax SR
@@ -28,13 +36,14 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 
 def main(argv=None) -> dict:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--probe", choices=["leader", "follower"])
+    parser.add_argument("--probe", choices=["leader", "follower", "temporal_leader", "temporal_follower"])
+    parser.add_argument("--env", default=None, help="ScoreG-v0 or TemporalG-v0 (default: the probe's game)")
     parser.add_argument("--summary", action="store_true", help="print the table of all curves in --out and exit")
     parser.add_argument("--breakdown", default=None, metavar="ZIP",
                         help="print the per-score-bin table of a saved learner (argmax, test scores) and exit")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--steps", type=float, default=3e6)
-    parser.add_argument("--conf-entry", default="ScoreG-v0-paper")
+    parser.add_argument("--conf-entry", default=None, help="YAML entry (default <env>-paper)")
     parser.add_argument("-conf", "--conf-file", default=None, help="hyperparameter YAML (default hyperparams/rppo.yml)")
     parser.add_argument("-params", "--hyperparams", nargs="+", default=None, metavar="KEY:VALUE")
     parser.add_argument("--env-kwargs", nargs="+", default=None, metavar="KEY:VALUE")
@@ -48,12 +57,21 @@ def main(argv=None) -> dict:
     parser.add_argument("--out", default=os.path.join(HERE, "results", "probes"))
     parser.add_argument("--verbose", type=int, default=1)
     args = parser.parse_args(argv)
+    game = "TemporalG" if (args.probe or "").startswith("temporal_") else "ScoreG"
+    if args.env is None:
+        args.env = f"{game}-v0"
+    elif args.probe and not args.env.startswith(game + "-"):
+        parser.error(f"--probe {args.probe} plays {game}, got --env {args.env}")
+    if args.conf_entry is None:
+        args.conf_entry = f"{args.env}-paper"
     if args.summary:
         from sb3_foraging.population.probes import summary_table
 
         print(summary_table(args.out))
         return {"summary": True}
     if args.breakdown:
+        if game == "TemporalG" or not args.env.startswith("ScoreG-"):
+            parser.error("--breakdown tables ScoreG score bins; it has no TemporalG form")
         from sb3_foraging.agents import ForagingRPPO
         from sb3_foraging.population.experiment import load_entry
         from sb3_foraging.population.probes import breakdown_table, play_probe, probe_env
@@ -69,7 +87,7 @@ def main(argv=None) -> dict:
         print(breakdown_table(played, int(vec.game.vocab_size)))
         return {"breakdown": True}
     if args.probe is None:
-        parser.error("--probe leader|follower is required (or --summary / --breakdown)")
+        parser.error("--probe leader|follower|temporal_leader|temporal_follower is required (or --summary / --breakdown)")
 
     import torch
 
@@ -78,7 +96,7 @@ def main(argv=None) -> dict:
     from sb3_foraging.population.probes import run_probe
     from sb3_foraging.utils.hyperparams import parse_key_values
 
-    entry, where = load_entry("ScoreG-v0", conf_file=args.conf_file, entry=args.conf_entry)
+    entry, where = load_entry(args.env, conf_file=args.conf_file, entry=args.conf_entry)
     entry.pop("n_timesteps", None)
     entry["partner_experience"] = False
     overrides = parse_key_values(args.hyperparams, "--hyperparams")

@@ -1,4 +1,4 @@
-"""Learnability probes: ONE ForagingRPPO learner against a scripted ScoreG partner.
+"""Learnability probes: ONE ForagingRPPO learner against a scripted ScoreG or TemporalG partner.
 
 Why: a population curve to 3e7 env steps costs an hour here; a probe isolates listening
 (:class:`~sb3_foraging.analysis.probe_partners.LeaderPartner`) or speaking
@@ -14,6 +14,15 @@ set's median) and high-score first tokens. Those are *training* numbers: sampled
 actions (with any token exploration mixed in) on training scores. Every ``eval_every`` env steps
 (and at the end) :func:`evaluate_probe` also plays the learner's argmax policy on held-out test
 scores, as the population's Cross-SR does (columns ``det_*``; nan between evaluations).
+
+TemporalG probes (``temporal_leader`` / ``temporal_follower``,
+:mod:`~sb3_foraging.analysis.temporal_probe_partners`) keep the columns with the learner's own
+item's spawn time in place of its score: the first token is the first one *delivered* to the
+partner (tokens pass only within ``comm_range``; episodes where none was are left out of the
+token columns), the bins are the spawn times, and the halves split at the middle spawn time. A
+learner that says "yours first" (tokens ``>= vocab / 2``) for late spawns has stay shares 0 / 1
+(low / high); in ScoreG the right speaker has 1 / 0. TemporalG has no score split: the
+evaluation plays the training distribution on other seeds.
 """
 
 from __future__ import annotations
@@ -30,13 +39,17 @@ from stable_baselines3.common.callbacks import BaseCallback
 
 from sb3_foraging.analysis.decoding import score_bins
 from sb3_foraging.analysis.language import mutual_information
-from sb3_foraging.analysis.probe_partners import PROBES
+from sb3_foraging.analysis.probe_partners import PROBES as SCOREG_PROBES
+from sb3_foraging.analysis.temporal_probe_partners import TEMPORAL_PROBES
 from sb3_foraging.games.scores import score_set
 from sb3_foraging.population.vec_env import PartnerVecEnv
 from sb3_foraging.utils.hyperparams import resolve_hyperparams
 from sb3_foraging.utils.io import atomic_write_text
 
-__all__ = ["ProbeCurveCallback", "ProbeResult", "make_probe", "run_probe", "curve_columns", "evaluate_probe", "probe_env", "play_probe", "breakdown_table"]
+#: every probe name -> scripted partner class
+PROBES = {**SCOREG_PROBES, **TEMPORAL_PROBES}
+
+__all__ = ["PROBES", "probe_game", "ProbeCurveCallback", "ProbeResult", "make_probe", "run_probe", "curve_columns", "evaluate_probe", "probe_env", "play_probe", "breakdown_table"]
 
 #: the deterministic evaluation's columns (see :func:`evaluate_probe`)
 EVAL_COLUMNS = ("det_sr", "det_mi_first_token_score_bin", "det_stay_share_low_score", "det_stay_share_high_score")
@@ -49,41 +62,93 @@ def curve_columns(vocab_size: int) -> list[str]:
             + ["stay_share_low_score", "stay_share_high_score"] + list(EVAL_COLUMNS))
 
 
+def probe_game(probe: str) -> str:
+    """The game a probe plays (ScoreG or TemporalG); a clear error for an unknown probe."""
+    if probe not in PROBES:
+        raise ValueError(f"unknown probe {probe!r}; valid probes: {sorted(PROBES)}")
+    return "TemporalG" if probe in TEMPORAL_PROBES else "ScoreG"
+
+
 def first_token_stats(tokens: np.ndarray, scores: np.ndarray, success: np.ndarray, vocab_size: int,
-                      median_score: float) -> dict:
-    """SR, MI(first token; score bin) and the "stay" share (tokens ``>= vocab / 2``) per score half."""
+                      median_score: float, bins: np.ndarray | None = None) -> dict:
+    """SR, MI(first token; score bin) and the "stay" share (tokens ``>= vocab / 2``) per score half.
+
+    ``bins``: the classes of ``scores`` (default ScoreG's score bins of 25); tokens ``< 0`` (none
+    delivered, TemporalG) count for the SR only.
+    """
     tokens, scores = np.asarray(tokens, np.int64), np.asarray(scores)
     success = np.asarray(success, dtype=bool)
+    bins = score_bins(scores) if bins is None else np.asarray(bins)
+    sr = float(success.mean()) if len(tokens) else float("nan")
+    said = tokens >= 0
+    tokens, scores, bins = tokens[said], scores[said], bins[said]
     stay, low = tokens >= vocab_size // 2, scores < median_score
     return {
-        "sr": float(success.mean()) if len(tokens) else float("nan"),
-        "mi_first_token_score_bin": mutual_information(tokens, score_bins(scores)) if len(tokens) > 1 else float("nan"),
+        "sr": sr,
+        "mi_first_token_score_bin": mutual_information(tokens, bins) if len(tokens) > 1 else float("nan"),
         "stay_share_low_score": float(stay[low].mean()) if low.any() else float("nan"),
         "stay_share_high_score": float(stay[~low].mean()) if (~low).any() else float("nan"),
     }
 
 
 def _learner_scores(vec: PartnerVecEnv) -> np.ndarray:
+    """The learner's score (ScoreG) or its own item's spawn time (TemporalG), per copy."""
     game = vec.game
     rows = np.arange(game.num_envs)
-    return game.scores[rows, game.seen[rows, vec.seats]]
+    values = game.spawn if vec.game_name == "TemporalG" else game.scores
+    return values[rows, game.seen[rows, vec.seats]]
+
+
+def _bins(vec: PartnerVecEnv, values: np.ndarray) -> np.ndarray:
+    return np.asarray(values) if vec.game_name == "TemporalG" else score_bins(values)
+
+
+def _median(vec: PartnerVecEnv) -> float:
+    """Where the halves of the stay shares split: the score set's median, or the middle spawn time."""
+    if vec.game_name == "TemporalG":
+        return (1 + int(vec.game.spawn_steps)) / 2
+    return float(np.median(score_set(vec.game.score_split)))
+
+
+class _FirstDelivered:
+    """Per copy, the learner's first token delivered to the partner (TemporalG) or sent (ScoreG).
+
+    Call :meth:`step` with the learner's actions right after ``vec.step``; finished copies are
+    already reset then, so a token delivered only on an episode's last step is not seen.
+    """
+
+    def __init__(self, vec: PartnerVecEnv) -> None:
+        self.vec = vec
+        self.delivered_only = vec.game_name == "TemporalG"
+        self.token = np.full(vec.num_envs, -1, dtype=np.int64)
+
+    def step(self, actions: np.ndarray, dones: np.ndarray, fresh: np.ndarray) -> None:
+        if not self.delivered_only:
+            self.token[fresh] = actions[fresh, 1]
+            return
+        game, rows = self.vec.game, np.arange(self.vec.num_envs)
+        got = game.delivered[rows, 1 - self.vec.seats] < game.vocab_size
+        new = got & ~dones & (self.token < 0)
+        self.token[new] = actions[new, 1]
+
+    def restart(self, dones: np.ndarray) -> None:
+        if self.delivered_only:
+            self.token[dones] = -1
 
 
 def probe_env(probe: str, num_envs: int, seed: int | None, **game_kwargs: Any) -> PartnerVecEnv:
-    """A ScoreG PartnerVecEnv whose every copy plays against the scripted ``probe`` partner."""
-    if probe not in PROBES:
-        raise ValueError(f"unknown probe {probe!r}; valid probes: {sorted(PROBES)}")
-    vec = PartnerVecEnv("ScoreG", num_envs=int(num_envs), seed=seed, **game_kwargs)
+    """A PartnerVecEnv of the probe's game whose every copy plays against the scripted ``probe`` partner."""
+    vec = PartnerVecEnv(probe_game(probe), num_envs=int(num_envs), seed=seed, **game_kwargs)
     vec.set_bank(PROBES[probe](vocab_size=int(vec.game.vocab_size)).bind(vec))
     vec.assign_partners(np.arange(vec.num_envs), np.zeros(vec.num_envs, dtype=np.int64))
     return vec
 
 
 def play_probe(model: Any, vec: PartnerVecEnv, n_episodes: int, deterministic: bool = True) -> np.ndarray:
-    """``(n_episodes, 4)`` int64 rows of the learner's first token, its score, success (0/1) and
-    episode length, from ``model.predict`` on a :func:`probe_env`."""
+    """``(n_episodes, 4)`` int64 rows of the learner's first token (TemporalG: first delivered, -1
+    if none), its score (spawn time), success (0/1) and episode length, from ``model.predict``."""
     obs, starts, state = vec.reset(), np.ones(vec.num_envs, dtype=bool), None
-    score, token = _learner_scores(vec).copy(), np.zeros(vec.num_envs, dtype=np.int64)
+    score, first = _learner_scores(vec).copy(), _FirstDelivered(vec)
     length = np.zeros(vec.num_envs, dtype=np.int64)
     # a fixed quota per copy (as SB3's evaluate_policy): stopping at the first n_episodes to finish
     # would leave out the long episodes still running at the cut, and the timeouts among them
@@ -93,8 +158,9 @@ def play_probe(model: Any, vec: PartnerVecEnv, n_episodes: int, deterministic: b
     while (counted < quota).any():
         actions, state = model.predict(obs, state=state, episode_start=starts, deterministic=deterministic)
         actions = np.asarray(actions).reshape(vec.num_envs, -1)
-        token[starts] = actions[starts, 1]
         obs, _, dones, infos = vec.step(actions)
+        first.step(actions, dones, starts)
+        token = first.token
         length += 1
         if dones.any():
             done = np.flatnonzero(dones & (counted < quota))
@@ -103,6 +169,7 @@ def play_probe(model: Any, vec: PartnerVecEnv, n_episodes: int, deterministic: b
             counted[done] += 1
             score[dones] = _learner_scores(vec)[dones]
             length[dones] = 0
+            first.restart(dones)
         starts = np.asarray(dones, dtype=bool)
     return np.concatenate(episodes)
 
@@ -139,10 +206,11 @@ def evaluate_probe(model: Any, probe: str, n_episodes: int = 2048, seed: int = 0
     :func:`probe_env`) replaces the env built from ``probe``, ``num_envs``, ``seed`` and the kwargs.
     """
     if vec is None:
-        vec = probe_env(probe, num_envs, seed, **{**dict(env_kwargs or {}), "score_split": score_split})
+        split = {"score_split": score_split} if probe_game(probe) == "ScoreG" else {}
+        vec = probe_env(probe, num_envs, seed, **{**dict(env_kwargs or {}), **split})
     played = play_probe(model, vec, n_episodes, deterministic)
-    median = float(np.median(score_set(vec.game.score_split)))
-    stats = first_token_stats(played[:, 0], played[:, 1], played[:, 2], int(vec.game.vocab_size), median)
+    stats = first_token_stats(played[:, 0], played[:, 1], played[:, 2], int(vec.game.vocab_size), _median(vec),
+                              bins=_bins(vec, played[:, 1]))
     return {f"det_{k}": v for k, v in stats.items()}
 
 
@@ -173,7 +241,7 @@ class ProbeCurveCallback(BaseCallback):
     def _on_training_start(self) -> None:
         n = self.training_env.num_envs
         self._fresh = np.ones(n, dtype=bool)
-        self._token = np.zeros(n, dtype=np.int64)
+        self._first = _FirstDelivered(self.training_env)
         self._score = self._learner_scores().copy()
         self._start = time.perf_counter()
         self._last_log = self._last_eval = self.num_timesteps
@@ -182,14 +250,15 @@ class ProbeCurveCallback(BaseCallback):
         actions = np.asarray(self.locals["actions"]).reshape(self.training_env.num_envs, -1)
         dones = np.asarray(self.locals["dones"], dtype=bool)
         infos = self.locals["infos"]
-        self._token[self._fresh] = actions[self._fresh, 1]
+        self._first.step(actions, dones, self._fresh)
         self._fresh[:] = False
         if dones.any():
             done = np.flatnonzero(dones)
             success = np.array([infos[b].get("success", False) for b in done], dtype=np.int64)
-            self._episodes.append(np.stack([self._token[done], self._score[done], success], axis=1))
+            self._episodes.append(np.stack([self._first.token[done], self._score[done], success], axis=1))
             self._score[dones] = self._learner_scores()[dones]
             self._fresh[dones] = True
+            self._first.restart(dones)
         if self.num_timesteps - self._last_log >= self.log_every:
             self._log_row()
         return True
@@ -212,11 +281,13 @@ class ProbeCurveCallback(BaseCallback):
         episodes = np.concatenate(self._episodes).astype(np.int64) if self._episodes else np.zeros((0, 3), np.int64)
         self._episodes, self._last_log = [], self.num_timesteps
         tokens, scores, success = episodes[:, 0], episodes[:, 1], episodes[:, 2]
-        stats = first_token_stats(tokens, scores, success, vocab, self.median_score)
+        stats = first_token_stats(tokens, scores, success, vocab, self.median_score,
+                                  bins=_bins(self.training_env, scores))
+        tokens = tokens[tokens >= 0]
         row = {
             "env_steps": int(self.num_timesteps),
             "wall_s": round(time.perf_counter() - self._start, 2),
-            "episodes": int(len(tokens)),
+            "episodes": int(len(episodes)),
             "sr": stats["sr"], "mi_first_token_score_bin": stats["mi_first_token_score_bin"],
             **{f"first_token_{k}": float(np.mean(tokens == k)) if len(tokens) else float("nan") for k in range(vocab)},
             "stay_share_low_score": stats["stay_share_low_score"],
@@ -251,8 +322,7 @@ def make_probe(probe: str, hyperparams: Mapping[str, Any], seed: int, steps: int
     and the game kwargs it trains on (the entry's ``env_kwargs`` updated by ``env_kwargs``)."""
     from sb3_foraging.agents import ForagingRPPO
 
-    if probe not in PROBES:
-        raise ValueError(f"unknown probe {probe!r}; valid probes: {sorted(PROBES)}")
+    probe_game(probe)
     if int(steps) < 1:
         raise ValueError(f"steps must be >= 1, got {steps!r}")
     resolved = resolve_hyperparams(dict(hyperparams), ForagingRPPO, where=where)
@@ -278,7 +348,7 @@ def run_probe(probe: str, hyperparams: Mapping[str, Any], seed: int = 0, steps: 
     seeded from ``seed``).
     """
     model, vec, game_kwargs = make_probe(probe, hyperparams, seed, steps, env_kwargs, where)
-    median = float(np.median(score_set(vec.game.score_split)))
+    median = _median(vec)
     callback = ProbeCurveCallback(log_every, median, csv_path=csv_path, verbose=verbose, probe=probe,
                                   eval_every=eval_every, eval_episodes=eval_episodes, eval_seed=seed + 10_000,
                                   env_kwargs=game_kwargs)
@@ -315,7 +385,7 @@ def summarise(rows: list[dict]) -> dict:
     return {
         "env_steps": last["env_steps"], "wall_s": last["wall_s"],
         "sr_1e6": sr_at(rows, 1e6), "sr_3e6": sr_at(rows, 3e6), "sr_final": last["sr"],
-        "best_sr": max(r["sr"] for r in rows),
+        "best_sr": max((r["sr"] for r in rows if not np.isnan(r["sr"])), default=float("nan")),
         "mi_final": last["mi_first_token_score_bin"],
         "stay_low": last["stay_share_low_score"], "stay_high": last["stay_share_high_score"],
         "det_sr_3e6": det_3e6[-1]["det_sr"] if det_3e6 and last["env_steps"] >= 0.99 * 3e6 else float("nan"),
@@ -343,7 +413,7 @@ def summary_table(folder: str) -> str:
     lines = ["| probe | setting | seed | SR at 1e6 | SR at 3e6 | best SR | last MI (bits) | stay share low / high score "
              "| argmax test SR at 3e6 / last | argmax stay low / high | steps | wall (s) |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
-    pattern = re.compile(r"^(?P<probe>leader|follower)_(?P<tag>.+)_seed(?P<seed>\d+)\.csv$")
+    pattern = re.compile(r"^(?P<probe>temporal_leader|temporal_follower|leader|follower)_(?P<tag>.+)_seed(?P<seed>\d+)\.csv$")
     found = []
     for name in sorted(os.listdir(folder)):
         match = pattern.match(name)
