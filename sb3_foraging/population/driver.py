@@ -103,24 +103,59 @@ class TurnDriver:
         verbose: int = 0,
     ) -> None:
         self.models = list(models)
-        n = len(self.models)
-        if n < 1:
+        if not self.models:
             raise ValueError("models must hold at least one model")
+        self.envs = self._attach_envs(envs)
+        self.vec_envs = [env.unwrapped for env in self.envs]
+        self.bank = self._attach_bank(bank)
+        self.samplers = self._per_agent_samplers(samplers)
+        self.turn_timesteps = self._turn_size(turn_timesteps)
+        self.total_timesteps_per_agent = total_timesteps_per_agent
+        self.sampling_callbacks = [PopulationSamplingCallback(s, i) for i, s in enumerate(self.samplers)]
+        self.timing_callbacks = [RolloutTimingCallback() for _ in self.models]
+        self._agent_callbacks = [
+            CallbackList([sampling, timing, *extra])
+            for sampling, timing, extra in zip(self.sampling_callbacks, self.timing_callbacks,
+                                               self._per_agent_callbacks(callbacks), strict=True)
+        ]
+        self.turn_callbacks = list(turn_callbacks)
+        self.save_path = save_path
+        self.manifest = manifest
+        self.verbose = verbose
+        self.logger = logger
+        self._set_loggers(loggers)
+        #: partner-seat recorders (one per env) when any model trains on partner experience
+        self.partner_recorders: list[Any] = self._record_partner_experience()
+        self.turn = int(manifest.turns) if manifest is not None else 0
+        self.learn_time = np.zeros(self.n_agents)
+        self._wall_time_before = float(manifest.wall_time_s) if manifest is not None else 0.0
+        self._wall_start: Optional[float] = None
+        self._wall_accum = 0.0
+
+    # ------------------------------------------------------------------ construction steps
+    def _attach_envs(self, envs: Optional[Sequence[Any]]) -> list[Any]:
+        """Each model's own env (default ``model.get_env()``; a given one is set with ``set_env``)."""
         if envs is None:
             envs = [m.get_env() for m in self.models]
-        if len(envs) != n:
-            raise ValueError(f"got {len(envs)} envs for {n} models")
+        if len(envs) != self.n_agents:
+            raise ValueError(f"got {len(envs)} envs for {self.n_agents} models")
         for model, env in zip(self.models, envs):
             if model.get_env() is not env:
                 model.set_env(env)
-        self.envs = list(envs)
-        self.vec_envs = [env.unwrapped for env in self.envs]
+        return list(envs)
+
+    def _attach_bank(self, bank: Any) -> Any:
+        """The one :class:`PolicyBank` every env's partners act through."""
         if bank is None:
             raise ValueError("bank is required: the PolicyBank the partners act through")
-        self.bank = bank
         for vec in self.vec_envs:
             if getattr(vec, "bank", None) is not bank:
                 vec.set_bank(bank)
+        return bank
+
+    def _per_agent_samplers(self, samplers: Any) -> list[PartnerSampler]:
+        """One :class:`PartnerSampler` per agent (one given is shared by all), each for N agents."""
+        n = self.n_agents
         if samplers is None:
             raise ValueError("samplers is required: one PartnerSampler per agent or one shared")
         if isinstance(samplers, PartnerSampler) or not isinstance(samplers, (list, tuple)):
@@ -130,53 +165,48 @@ class TurnDriver:
         for sampler in samplers:
             if sampler.n_agents != n:
                 raise ValueError(f"sampler {sampler!r} is for {sampler.n_agents} agents, the population has {n}")
-        self.samplers = list(samplers)
+        return list(samplers)
 
-        rollouts = [m.n_steps * m.n_envs for m in self.models]
+    def _turn_size(self, turn_timesteps: Optional[int]) -> int:
+        """Env steps per agent per turn (default: the longest rollout, ``n_steps * n_envs``)."""
         if turn_timesteps is None:
-            turn_timesteps = max(rollouts)
+            turn_timesteps = max(m.n_steps * m.n_envs for m in self.models)
         if isinstance(turn_timesteps, bool) or int(turn_timesteps) != turn_timesteps or turn_timesteps < 1:
             raise ValueError(f"turn_timesteps={turn_timesteps!r} must be an integer >= 1")
-        self.turn_timesteps = int(turn_timesteps)
-        self.total_timesteps_per_agent = total_timesteps_per_agent
-        self.sampling_callbacks = [PopulationSamplingCallback(s, i) for i, s in enumerate(self.samplers)]
-        self.timing_callbacks = [RolloutTimingCallback() for _ in range(n)]
+        return int(turn_timesteps)
+
+    def _per_agent_callbacks(self, callbacks: Any) -> list[list[BaseCallback]]:
+        """The extra SB3 callbacks of each agent: none, one callback or one list for all, or one list each."""
+        n = self.n_agents
         if callbacks is None:
-            extra: list[list[BaseCallback]] = [[] for _ in range(n)]
-        elif isinstance(callbacks, BaseCallback):
-            extra = [[callbacks]] * n
-        elif callbacks and all(isinstance(c, (list, tuple)) for c in callbacks):
+            return [[] for _ in range(n)]
+        if isinstance(callbacks, BaseCallback):
+            return [[callbacks]] * n
+        if callbacks and all(isinstance(c, (list, tuple)) for c in callbacks):
             if len(callbacks) != n:
                 raise ValueError(f"got {len(callbacks)} callback lists for {n} models")
-            extra = [list(c) for c in callbacks]
-        else:
-            extra = [list(callbacks)] * n
-        self._agent_callbacks = [
-            CallbackList([self.sampling_callbacks[i], self.timing_callbacks[i], *extra[i]]) for i in range(n)
-        ]
-        self.turn_callbacks = list(turn_callbacks)
-        self.save_path = save_path
-        self.manifest = manifest
-        self.verbose = verbose
-        self.logger = logger
+            return [list(c) for c in callbacks]
+        return [list(callbacks)] * n
+
+    def _set_loggers(self, loggers: Optional[Sequence[Logger]]) -> None:
+        """One SB3 logger per agent, set once (default: a silent one, or the model's own custom logger)."""
         if loggers is None:
             loggers = [make_logger() if not getattr(m, "_custom_logger", False) else m.logger for m in self.models]
-        if len(loggers) != n:
-            raise ValueError(f"got {len(loggers)} loggers for {n} models")
+        if len(loggers) != self.n_agents:
+            raise ValueError(f"got {len(loggers)} loggers for {self.n_agents} models")
         for model, agent_logger in zip(self.models, loggers):
             model.set_logger(agent_logger)
-        #: partner-seat recorders (one per env) when any model trains on partner experience
-        self.partner_recorders: list[Any] = []
-        if any(getattr(m, "partner_experience", False) for m in self.models):
-            self.partner_recorders = [vec.record_partner_experience() for vec in self.vec_envs]
-            for i, model in enumerate(self.models):
-                if getattr(model, "partner_experience", False):  # handed down before each update
-                    self._agent_callbacks[i].callbacks.append(PartnerExperienceCallback(self.partner_recorders, i))
-        self.turn = int(manifest.turns) if manifest is not None else 0
-        self.learn_time = np.zeros(n)
-        self._wall_time_before = float(manifest.wall_time_s) if manifest is not None else 0.0
-        self._wall_start: Optional[float] = None
-        self._wall_accum = 0.0
+
+    def _record_partner_experience(self) -> list[Any]:
+        """When any model trains on partner experience: every env records its partner seats, and
+        each such model gets its rows handed down before each update."""
+        if not any(getattr(m, "partner_experience", False) for m in self.models):
+            return []
+        recorders = [vec.record_partner_experience() for vec in self.vec_envs]
+        for i, model in enumerate(self.models):
+            if getattr(model, "partner_experience", False):
+                self._agent_callbacks[i].callbacks.append(PartnerExperienceCallback(recorders, i))
+        return recorders
 
     # ------------------------------------------------------------------ counters
     @property

@@ -1,5 +1,5 @@
-"""Turn callbacks: population-level hooks that :class:`~sb3_foraging.population.driver.TurnDriver`
-calls after every turn with the driver (all agents at once), as SB3's callbacks are called by ``learn``.
+"""Turn callbacks: population-level hooks that a driver calls after every turn with itself (all
+agents at once), as SB3's callbacks are called by ``learn``.
 
 :class:`PopulationEvalCallback` (Cross-SR / Self-SR on held-out test scores every ``eval_freq``
 steps per agent, through :func:`sb3_foraging.analysis.evaluation.evaluate_population`, as SB3's
@@ -8,6 +8,11 @@ population checkpoints every ``save_freq`` steps per agent) and
 :class:`PopulationProgressBarCallback`. Diagnostics, the T_max curriculum and Optuna pruning plug
 in the same way: subclass :class:`TurnCallback`, return ``False`` from ``on_turn_end`` to stop
 training, or raise (``optuna.TrialPruned``) to abort it.
+
+Callbacks see the driver through :class:`PopulationView`, the counters and the few methods they
+read, so this module does not import the driver (the driver imports it): the sequential
+:class:`~sb3_foraging.population.driver.TurnDriver` and the parallel rounds'
+``ParallelRoundsDriver`` both satisfy it.
 
 Console output during training goes through :func:`emit` (``tqdm.write`` to stdout, flushed), so
 that the one-line summaries print above the progress bar instead of through it, and appear at
@@ -20,16 +25,14 @@ import csv
 import os
 import sys
 import time
-from typing import TYPE_CHECKING, Any, Callable, Optional
+from typing import Any, Callable, Optional, Protocol, Sequence, runtime_checkable
 
 import numpy as np
 
 from sb3_foraging.analysis.evaluation import evaluate_population
 
-if TYPE_CHECKING:  # pragma: no cover
-    from sb3_foraging.population.driver import TurnDriver
-
 __all__ = [
+    "PopulationView",
     "TurnCallback",
     "EveryNSteps",
     "PopulationEvalCallback",
@@ -40,6 +43,34 @@ __all__ = [
     "format_number",
     "save_folder_atomically",
 ]
+
+
+@runtime_checkable
+class PopulationView(Protocol):
+    """What a turn callback reads from the driver that calls it: the agents, the counters, the
+    population logger and ``save``."""
+
+    models: Sequence[Any]
+    turn: int  # turns (rounds) completed over the population's life
+    total_timesteps_per_agent: Optional[int]  # the budget the schedules anneal over
+    logger: Any  # population-level SB3 logger (evaluation results), or None
+
+    @property
+    def n_agents(self) -> int: ...
+
+    @property
+    def min_steps(self) -> int: ...  # the smallest agent's env steps
+
+    @property
+    def total_steps(self) -> int: ...  # learner env steps summed over the population
+
+    @property
+    def wall_time(self) -> float: ...  # seconds of training over the population's life
+
+    @property
+    def bank_device(self) -> Any: ...  # where partner inference runs (evaluation banks go there too)
+
+    def save(self, folder: Optional[str] = None) -> str: ...  # zips + population.yml, atomically
 
 
 def emit(line: str) -> None:
@@ -58,7 +89,7 @@ def format_number(value: Any, digits: int = 3) -> str:
     return f"{value:.{digits}f}"
 
 
-def save_folder_atomically(driver: "TurnDriver", folder: str) -> str:
+def save_folder_atomically(driver: PopulationView, folder: str) -> str:
     """``driver.save`` into a fresh sibling folder, then swap it in for ``folder`` by renames, so
     that ``folder`` never holds the zips of one save beside the manifest of another."""
     import shutil
@@ -85,25 +116,25 @@ def format_duration(seconds: float) -> str:
 
 
 class TurnCallback:
-    """Population-level hook of :class:`TurnDriver` (one call per turn, all agents).
+    """Population-level hook of a driver (one call per turn, all agents; the driver as a :class:`PopulationView`).
 
     Override :meth:`on_turn_end` (return ``False`` to stop training); :meth:`init_callback` runs
     once when ``driver.learn`` starts and :meth:`on_training_end` when it stops (also on error);
     :meth:`on_agent_end` runs after each agent's part of a turn (progress display).
     """
 
-    driver: Optional["TurnDriver"] = None
+    driver: Optional[PopulationView] = None
 
-    def init_callback(self, driver: "TurnDriver") -> None:
+    def init_callback(self, driver: PopulationView) -> None:
         self.driver = driver
 
-    def on_agent_end(self, driver: "TurnDriver", agent: int) -> None:
+    def on_agent_end(self, driver: PopulationView, agent: int) -> None:
         pass
 
-    def on_turn_end(self, driver: "TurnDriver") -> bool:
+    def on_turn_end(self, driver: PopulationView) -> bool:
         return True
 
-    def on_training_end(self, driver: "TurnDriver") -> None:
+    def on_training_end(self, driver: PopulationView) -> None:
         pass
 
 
@@ -116,12 +147,12 @@ class EveryNSteps(TurnCallback):
         self.freq = int(freq)
         self._last_bucket: Optional[int] = None
 
-    def init_callback(self, driver: "TurnDriver") -> None:
+    def init_callback(self, driver: PopulationView) -> None:
         super().init_callback(driver)
         if self._last_bucket is None:
             self._last_bucket = driver.min_steps // self.freq
 
-    def _due(self, driver: "TurnDriver") -> bool:
+    def _due(self, driver: PopulationView) -> bool:
         bucket = driver.min_steps // self.freq
         if bucket > self._last_bucket:
             self._last_bucket = bucket
@@ -180,13 +211,13 @@ class PopulationEvalCallback(EveryNSteps):
         self._bank = None
         self._clock: Optional[tuple[float, int]] = None  # (time, population env steps) at learn start
 
-    def init_callback(self, driver: "TurnDriver") -> None:
+    def init_callback(self, driver: PopulationView) -> None:
         super().init_callback(driver)
         self._clock = (time.perf_counter(), driver.total_steps)
         if self.eval_at_start and not self.history:
             self.evaluate(driver)
 
-    def speed(self, driver: "TurnDriver") -> tuple[float, float]:
+    def speed(self, driver: PopulationView) -> tuple[float, float]:
         """(population env steps per second since ``learn`` started, ETA in seconds)."""
         if self._clock is None:
             return float("nan"), float("nan")
@@ -199,7 +230,7 @@ class PopulationEvalCallback(EveryNSteps):
         eta = remaining / rate if np.isfinite(rate) else float("nan")
         return rate, eta
 
-    def evaluate(self, driver: "TurnDriver") -> dict:
+    def evaluate(self, driver: PopulationView) -> dict:
         """Run one evaluation now; log it and return the result dict."""
         if self._bank is None:
             from sb3_foraging.agents import PolicyBank
@@ -260,7 +291,7 @@ class PopulationEvalCallback(EveryNSteps):
                 writer.writeheader()
             writer.writerow(row)
 
-    def on_turn_end(self, driver: "TurnDriver") -> bool:
+    def on_turn_end(self, driver: PopulationView) -> bool:
         if not self._due(driver):
             return True
         result = self.evaluate(driver)
@@ -285,7 +316,7 @@ class PopulationCheckpointCallback(EveryNSteps):
         self.verbose = verbose
         self.saved: list[str] = []
 
-    def on_turn_end(self, driver: "TurnDriver") -> bool:
+    def on_turn_end(self, driver: PopulationView) -> bool:
         if self._due(driver):
             folder = os.path.join(self.save_path, f"{self.name_prefix}_{driver.min_steps}_steps")
             driver.save(folder)
@@ -306,7 +337,7 @@ class PopulationProgressBarCallback(TurnCallback):
         self.bar = None
         self.file = file
 
-    def init_callback(self, driver: "TurnDriver") -> None:
+    def init_callback(self, driver: PopulationView) -> None:
         super().init_callback(driver)
         from tqdm.auto import tqdm
 
@@ -314,18 +345,18 @@ class PopulationProgressBarCallback(TurnCallback):
         self.bar = tqdm(total=total, initial=min(driver.total_steps, total), unit="step", unit_scale=True,
                         desc="env steps", dynamic_ncols=True, file=self.file if self.file is not None else sys.stdout)
 
-    def _update(self, driver: "TurnDriver") -> None:
+    def _update(self, driver: PopulationView) -> None:
         if self.bar is not None:
             self.bar.update(max(0, min(driver.total_steps, self.bar.total) - self.bar.n))
 
-    def on_agent_end(self, driver: "TurnDriver", agent: int) -> None:
+    def on_agent_end(self, driver: PopulationView, agent: int) -> None:
         self._update(driver)
 
-    def on_turn_end(self, driver: "TurnDriver") -> bool:
+    def on_turn_end(self, driver: PopulationView) -> bool:
         self._update(driver)
         return True
 
-    def on_training_end(self, driver: "TurnDriver") -> None:
+    def on_training_end(self, driver: PopulationView) -> None:
         if self.bar is not None:
             self._update(driver)
             self.bar.close()

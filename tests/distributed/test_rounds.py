@@ -16,7 +16,7 @@ from sb3_foraging.distributed.rounds import merge_partner_rows  # noqa: E402
 from sb3_foraging.population.driver import TurnDriver  # noqa: E402
 from sb3_foraging.population.experience import PartnerExperienceRecorder, gather_partner_experience  # noqa: E402
 from sb3_foraging.population.experiment import ExperimentConfig, build_driver, load_entry, make_plan, run_experiment  # noqa: E402
-from sb3_foraging.population.turn_callbacks import TurnCallback  # noqa: E402
+from sb3_foraging.population.turn_callbacks import PopulationView, TurnCallback  # noqa: E402
 from sb3_foraging.utils.run_folder import PopulationManifest  # noqa: E402
 
 ROLLOUT = 4 * 8  # n_envs x n_steps: one round per agent
@@ -97,6 +97,7 @@ def test_every_agent_collects_against_the_round_start_snapshots_then_all_update(
                                          max_steps_schedule=schedule))
     try:
         assert driver.turn_timesteps == ROLLOUT
+        assert isinstance(driver, PopulationView)  # what the turn callbacks read
         for round_ in range(2):
             start = [_weights(m) for m in driver.models]
             versions = [int(m._n_updates) for m in driver.models]

@@ -1,0 +1,105 @@
+"""Turn callbacks read a driver through PopulationView: any object with its counters works,
+and the sequential driver is one."""
+
+import os
+
+import numpy as np
+import pytest
+
+from sb3_foraging.population.driver import TurnDriver
+from sb3_foraging.population.experiment import ExperimentConfig, build_driver, load_entry
+from sb3_foraging.population.turn_callbacks import (
+    EveryNSteps,
+    PopulationCheckpointCallback,
+    PopulationProgressBarCallback,
+    PopulationView,
+)
+
+
+class CountingView:
+    """A population of ``n_agents`` whose agents all have ``steps`` env steps; not a driver."""
+
+    def __init__(self, n_agents=3, budget=100):
+        self.models, self.turn, self.total_timesteps_per_agent, self.logger = [None] * n_agents, 0, budget, None
+        self.steps, self.saved = 0, []
+
+    n_agents = property(lambda self: len(self.models))
+    min_steps = property(lambda self: self.steps)
+    total_steps = property(lambda self: self.steps * self.n_agents)
+    wall_time = property(lambda self: 0.0)
+    bank_device = property(lambda self: "cpu")
+
+    def save(self, folder=None):
+        self.saved.append(folder)
+        return folder
+
+    def advance(self, steps):
+        self.steps += steps
+        self.turn += 1
+
+
+def test_a_counting_view_is_a_population_view_and_a_bare_object_is_not():
+    assert isinstance(CountingView(), PopulationView)
+    assert not isinstance(object(), PopulationView)
+
+
+def test_checkpoints_fire_when_the_smallest_step_count_crosses_a_multiple(tmp_path):
+    view = CountingView()
+    callback = PopulationCheckpointCallback(save_freq=25, save_path=str(tmp_path))
+    callback.init_callback(view)
+    for _ in range(6):
+        view.advance(10)
+        assert callback.on_turn_end(view) is True
+    # 10, 20 | 30 | 40 | 50 | 60: multiples of 25 crossed after 30 and 50 steps
+    assert view.saved == [os.path.join(str(tmp_path), f"population_{s}_steps") for s in (30, 50)]
+
+
+def test_every_n_steps_starts_counting_from_where_the_population_is():
+    view = CountingView()
+    view.advance(60)  # a resumed population: no catch-up firing
+    due = EveryNSteps(25)
+    due.init_callback(view)
+    assert not due._due(view)
+    view.advance(15)
+    assert due._due(view) and not due._due(view)
+
+
+def test_progress_bar_follows_the_population_steps(tmp_path):
+    view = CountingView(n_agents=2, budget=50)
+    with open(tmp_path / "bar.txt", "w", encoding="utf-8") as handle:
+        bar = PopulationProgressBarCallback(file=handle)
+        bar.init_callback(view)
+        assert bar.bar.total == 100
+        view.advance(20)
+        bar.on_agent_end(view, 0)
+        assert bar.bar.n == 40
+        view.advance(40)  # past the budget: the bar stops at its total
+        bar.on_turn_end(view)
+        assert bar.bar.n == 100
+        bar.on_training_end(view)
+        assert bar.bar is None
+
+
+def test_turn_driver_is_a_population_view():
+    entry, where = load_entry("ScoreG-v0")
+    entry.update(n_envs=2, n_steps=4, batch_size=8, n_epochs=1)
+    driver, _ = build_driver(ExperimentConfig(env_id="ScoreG-v0", hyperparams=entry, hyperparams_source=where,
+                                              population_size=2, seed=1, n_timesteps=8, device="cpu", verbose=0))
+    try:
+        assert isinstance(driver, TurnDriver) and isinstance(driver, PopulationView)
+        assert (driver.n_agents, driver.min_steps, driver.total_steps, driver.turn) == (2, 0, 0, 0)
+        assert np.isfinite(driver.wall_time)
+    finally:
+        driver.close()
+
+
+def test_a_view_missing_a_counter_is_refused():
+    class NoCounters:
+        models, turn, total_timesteps_per_agent, logger = [], 0, None, None
+
+        def save(self, folder=None):
+            return folder
+
+    assert not isinstance(NoCounters(), PopulationView)
+    with pytest.raises(AttributeError, match="min_steps"):
+        EveryNSteps(5).init_callback(NoCounters())
