@@ -20,7 +20,7 @@ import json
 import math
 import os
 import time
-from typing import Any, Optional, Sequence
+from typing import Any, NamedTuple, Optional, Sequence
 
 import numpy as np
 
@@ -139,94 +139,32 @@ def evaluate_run(
     :param output: folder for the files (default: ``folder``).
     """
     t_start = time.perf_counter()
-    manifest, models, bank = load_population(folder, device=device)
-    game = game_name(manifest.env_id)
-    n = manifest.n_agents
-    kwargs = ev.condition_kwargs(game, manifest.env_kwargs, score_split, ablation, partner_visible)
-    check_population_fits(models, manifest, game, kwargs, folder)
-    has_attrs = game in ev.ATTRIBUTES
-    do_decode = decoding and has_attrs
-    speakers = None
-    if decode_agents is not None:
-        if int(decode_agents) < 1:
-            raise ValueError(f"decode_agents must be >= 1 or None, got {decode_agents}")
-        speakers = np.arange(min(int(decode_agents), n))
+    manifest, play = _load_under_condition(folder, device, score_split, ablation, partner_visible, seed,
+                                           deterministic, max_batch)
+    n, game = play.n_agents, play.game
+    do_decode = decoding and game in ev.ATTRIBUTES
+    speakers = _speakers(decode_agents, n)
     n_speakers = n if speakers is None else speakers.size
     phases = Phases(enabled=progress)
     tsne_points = n_speakers * int(tsne_per_agent) if (do_decode and tsne and plots) else 0
     expected = estimate_seconds(n, int(n_episodes), language, do_decode, n_speakers, n_train, n_test,
                                 len(decoding_seeds), n_jobs, tsne_points, plots)
-    phases.say(f"{n} agents, {n * n} ordered pairs x {n_episodes} episodes"
-               + (f", decoding {n_speakers} speakers x {n_train + n_test} episodes x {len(decoding_seeds)} splits"
-                  if do_decode else "")
-               + f": about {format_seconds(sum(expected.values()))} in all ("
-               + ", ".join(f"{k} {format_seconds(v)}" for k, v in expected.items()) + ")")
-    timing = {}
+    _announce(phases, expected, n, n_episodes, n_speakers if do_decode else 0, n_train + n_test, len(decoding_seeds))
 
-    t0 = time.perf_counter()
-    phases.start("pair matrix", f"({n * n * int(n_episodes)} episodes)", expected["pair matrix"])
-    pm = ev.pair_matrix(bank, n, game, kwargs, n_episodes=n_episodes, seed=seed, score_split=None,
-                        deterministic=deterministic, record=("messages",),
-                        max_batch=max_batch, progress=phases.bar(n * n * int(n_episodes), "ep"))
-    timing["pair_matrix_s"] = phases.end()
+    pm, timing = _pair_matrix(phases, expected, play, int(n_episodes))
     rate = n * n * int(n_episodes) / max(timing["pair_matrix_s"], 1e-9)  # refines the estimate of what follows
-    report: dict = {
-        "run": os.path.abspath(os.fspath(folder)),
-        "env_id": manifest.env_id, "game": game, "n_agents": n, "regime": manifest.regime,
-        "network": manifest.network, "network_edges": manifest.network_edges,
-        "steps_per_agent": manifest.steps_per_agent,
-        "condition": {"score_split": kwargs.get("score_split"), "message_ablation": kwargs.get("message_ablation"),
-                      "partner_visible": kwargs.get("partner_visible", False)},
-        "game_kwargs": kwargs, "seed": seed, "deterministic": deterministic,
-        "pair_matrix": pm.to_dict(),
-    }
-    from sb3_foraging.analysis import social
-
-    dist = social.shortest_path_lengths(n, manifest.network_edges)
-    report["social"] = {"distance": dist, "sr_by_distance": social.by_distance_stats(pm.sr, dist) if n > 1 else {}}
-
-    lang = None
-    if language or do_decode:
-        t0 = time.perf_counter()
-        lang = {}
-        if language:
-            phases.start("language (LS, topsim)", "", expected.get("language (LS, topsim)"))
-            lang["ls"] = ev.ls_report(pm, references=references)
-            lang["topsim"] = ev.topsim_report(pm, n_topsim=n_topsim, references=references)
-            phases.end()
-            ls = lang["ls"]
-            report["language"] = {"ls_matrix": ls["ls"], "population_ls": ls["population_ls"],
-                                  "references": ls["references"],
-                                  "reference_rule": "mean over references r not in {i, j} (all r when N < 3)",
-                                  "topsim": lang["topsim"]}
-            if n > 1:
-                report["social"]["ls_by_distance"] = social.by_distance_stats(ls["ls"], dist)
-        if do_decode:
-            n_decode = n_speakers * (n_train + n_test)
-            phases.start("decoding episodes", f"({n_speakers} speakers x {n_train + n_test})", n_decode / rate)
-            datasets = ev.decoding_datasets(bank, n, game, kwargs, n_episodes=n_train + n_test, seed=seed,
-                                            speakers=speakers, deterministic=deterministic, episode_offset=10 ** 7,
-                                            max_batch=max_batch, progress=phases.bar(n_decode, "ep"))
-            phases.start("decoding fits", f"({n_speakers} speakers x {len(decoding_seeds)} splits, "
-                         f"{max(1, min(int(n_jobs), n_speakers))} at a time)", expected["decoding fits"])
-            lang["decoding"] = ev.decoding_report(datasets, n_train=n_train, n_test=n_test, seeds=decoding_seeds,
-                                                  n_jobs=n_jobs, progress=phases.bar(n_speakers, "speaker"))
-            phases.end()
-            lang["tsne"] = ev.tsne_inputs(datasets, per_agent=tsne_per_agent, seed=seed)
-            report["decoding"] = lang["decoding"]
+    report = _report_head(folder, manifest, play, pm)
+    dist = _social_distance(report, manifest, pm)
+    lang, t0 = ({} if (language or do_decode) else None), time.perf_counter()
+    if language:
+        lang.update(_language(report, phases, expected, pm, dist, references, n_topsim))
+    if do_decode:
+        lang.update(_decoding(report, phases, expected, rate, play, speakers, n_train, n_test, decoding_seeds,
+                              n_jobs, tsne_per_agent))
+    if lang is not None:
         timing["language_s"] = time.perf_counter() - t0
-
     if game == "TemporalG":
-        cross = np.flatnonzero(pm.agent_i != pm.agent_j) if n > 1 else None
-        cells = ev.rendezvous_cells(pm.log, cross)
-        from sb3_foraging.analysis.plots import rendezvous_counts
-
-        steps = pm.log.rendezvous_step if cross is None else pm.log.rendezvous_step[cross]
-        report["rendezvous"] = {"counts": rendezvous_counts(cells, pm.log.grid_size),
-                                "met_share": float(np.mean(steps >= 0)),
-                                "mean_step": float(np.mean(steps[steps >= 0])) if (steps >= 0).any() else float("nan"),
-                                "episodes": "cross-play pairs" if cross is not None else "self-play",
-                                "cells": "both agents' cells at the first step within Chebyshev 1"}
+        report["rendezvous"] = _rendezvous(pm)
 
     tag = condition_tag(score_split, ablation, partner_visible)
     out_dir = os.fspath(output) if output is not None else os.fspath(folder)
@@ -235,20 +173,159 @@ def evaluate_run(
         t0 = time.perf_counter()
         plot_files = _plots(out_dir, tag, pm, lang if language else None, dist, report,
                             lang.get("tsne") if (lang and tsne) else None, seed, phases=phases,
-                            expected=expected)
-        from sb3_foraging.analysis.curves import write_run_curves
-
-        curves_png = write_run_curves(folder, out_dir)  # the run's training curves; None without CSVs
-        plot_files += [curves_png] if curves_png else []
+                            expected=expected) + _curves(folder, out_dir)
         phases.end()
         timing["plots_s"] = time.perf_counter() - t0
     timing["total_s"] = time.perf_counter() - t_start
+    return _write_report(report, plot_files, timing, os.path.join(out_dir, f"report{tag}.json"))
+
+
+# ------------------------------------------------------------------ evaluate_run's steps
+class _Play(NamedTuple):
+    """How the report plays its episodes: the population's bank, the game under the test-time
+    condition, the seed, argmax or sampled actions, the batch size."""
+
+    bank: Any
+    n_agents: int
+    game: str
+    kwargs: dict
+    seed: int
+    deterministic: bool
+    max_batch: int
+
+
+def _load_under_condition(folder: str, device: str, score_split: Optional[str], ablation: Optional[str],
+                          partner_visible: Optional[bool], seed: int, deterministic: bool,
+                          max_batch: int) -> tuple[Any, "_Play"]:
+    """The run's manifest and how to play its agents under the test-time condition (checked to fit)."""
+    manifest, models, bank = load_population(folder, device=device)
+    game = game_name(manifest.env_id)
+    kwargs = ev.condition_kwargs(game, manifest.env_kwargs, score_split, ablation, partner_visible)
+    check_population_fits(models, manifest, game, kwargs, folder)
+    return manifest, _Play(bank, manifest.n_agents, game, kwargs, seed, deterministic, max_batch)
+
+
+def _speakers(decode_agents: Optional[int], n: int) -> Optional[np.ndarray]:
+    """The first ``decode_agents`` speakers to decode (``None``: all)."""
+    if decode_agents is None:
+        return None
+    if int(decode_agents) < 1:
+        raise ValueError(f"decode_agents must be >= 1 or None, got {decode_agents}")
+    return np.arange(min(int(decode_agents), n))
+
+
+def _announce(phases: Phases, expected: dict, n: int, n_episodes: int, n_speakers: int, per_speaker: int,
+              n_splits: int) -> None:
+    """One line up front: what will run and about how long each phase takes."""
+    phases.say(f"{n} agents, {n * n} ordered pairs x {n_episodes} episodes"
+               + (f", decoding {n_speakers} speakers x {per_speaker} episodes x {n_splits} splits"
+                  if n_speakers else "")
+               + f": about {format_seconds(sum(expected.values()))} in all ("
+               + ", ".join(f"{k} {format_seconds(v)}" for k, v in expected.items()) + ")")
+
+
+def _pair_matrix(phases: Phases, expected: dict, play: "_Play", n_episodes: int) -> tuple[Any, dict]:
+    """Every ordered pair on the same ``n_episodes`` episodes (messages recorded), and its time."""
+    n = play.n_agents
+    phases.start("pair matrix", f"({n * n * n_episodes} episodes)", expected["pair matrix"])
+    pm = ev.pair_matrix(play.bank, n, play.game, play.kwargs, n_episodes=n_episodes, seed=play.seed, score_split=None,
+                        deterministic=play.deterministic, record=("messages",),
+                        max_batch=play.max_batch, progress=phases.bar(n * n * n_episodes, "ep"))
+    return pm, {"pair_matrix_s": phases.end()}
+
+
+def _report_head(folder: str, manifest: Any, play: "_Play", pm: Any) -> dict:
+    """The run, its condition and the pair matrix: the report's first keys."""
+    game, kwargs, seed, deterministic = play.game, play.kwargs, play.seed, play.deterministic
+    return {
+        "run": os.path.abspath(os.fspath(folder)),
+        "env_id": manifest.env_id, "game": game, "n_agents": manifest.n_agents, "regime": manifest.regime,
+        "network": manifest.network, "network_edges": manifest.network_edges,
+        "steps_per_agent": manifest.steps_per_agent,
+        "condition": {"score_split": kwargs.get("score_split"), "message_ablation": kwargs.get("message_ablation"),
+                      "partner_visible": kwargs.get("partner_visible", False)},
+        "game_kwargs": kwargs, "seed": seed, "deterministic": deterministic,
+        "pair_matrix": pm.to_dict(),
+    }
+
+
+def _social_distance(report: dict, manifest: Any, pm: Any) -> np.ndarray:
+    """Shortest-path distances of the social network, and SR by distance into ``report["social"]``."""
+    from sb3_foraging.analysis import social
+
+    n = manifest.n_agents
+    dist = social.shortest_path_lengths(n, manifest.network_edges)
+    report["social"] = {"distance": dist, "sr_by_distance": social.by_distance_stats(pm.sr, dist) if n > 1 else {}}
+    return dist
+
+
+def _language(report: dict, phases: Phases, expected: dict, pm: Any, dist: np.ndarray,
+              references: Optional[Sequence[int]], n_topsim: int) -> dict:
+    """LS (via reference partners) and topsim / PosDis / BosDis from the pair matrix's messages."""
+    from sb3_foraging.analysis import social
+
+    phases.start("language (LS, topsim)", "", expected.get("language (LS, topsim)"))
+    ls = ev.ls_report(pm, references=references)
+    topsim = ev.topsim_report(pm, n_topsim=n_topsim, references=references)
+    phases.end()
+    report["language"] = {"ls_matrix": ls["ls"], "population_ls": ls["population_ls"],
+                          "references": ls["references"],
+                          "reference_rule": "mean over references r not in {i, j} (all r when N < 3)",
+                          "topsim": topsim}
+    if pm.n_agents > 1:
+        report["social"]["ls_by_distance"] = social.by_distance_stats(ls["ls"], dist)
+    return {"ls": ls, "topsim": topsim}
+
+
+def _decoding(report: dict, phases: Phases, expected: dict, rate: float, play: "_Play", speakers: Optional[np.ndarray],
+              n_train: int, n_test: int, decoding_seeds: Sequence[int], n_jobs: int, tsne_per_agent: int) -> dict:
+    """Each speaker's extra episodes (``rate``: pair-matrix episodes per second, for the estimate),
+    the decoders fitted on them, and the t-SNE inputs."""
+    n_speakers = play.n_agents if speakers is None else speakers.size
+    n_decode = n_speakers * (n_train + n_test)
+    phases.start("decoding episodes", f"({n_speakers} speakers x {n_train + n_test})", n_decode / rate)
+    datasets = ev.decoding_datasets(play.bank, play.n_agents, play.game, play.kwargs, n_episodes=n_train + n_test,
+                                    seed=play.seed, speakers=speakers, deterministic=play.deterministic,
+                                    episode_offset=10 ** 7, max_batch=play.max_batch,
+                                    progress=phases.bar(n_decode, "ep"))
+    phases.start("decoding fits", f"({n_speakers} speakers x {len(decoding_seeds)} splits, "
+                 f"{max(1, min(int(n_jobs), n_speakers))} at a time)", expected["decoding fits"])
+    decoded = ev.decoding_report(datasets, n_train=n_train, n_test=n_test, seeds=decoding_seeds,
+                                 n_jobs=n_jobs, progress=phases.bar(n_speakers, "speaker"))
+    phases.end()
+    report["decoding"] = decoded
+    return {"decoding": decoded, "tsne": ev.tsne_inputs(datasets, per_agent=tsne_per_agent, seed=play.seed)}
+
+
+def _rendezvous(pm: Any) -> dict:
+    """TemporalG: where and when the agents first stand within Chebyshev 1 (cross-play pairs when N > 1)."""
+    from sb3_foraging.analysis.plots import rendezvous_counts
+
+    cross = np.flatnonzero(pm.agent_i != pm.agent_j) if pm.n_agents > 1 else None
+    cells = ev.rendezvous_cells(pm.log, cross)
+    steps = pm.log.rendezvous_step if cross is None else pm.log.rendezvous_step[cross]
+    return {"counts": rendezvous_counts(cells, pm.log.grid_size),
+            "met_share": float(np.mean(steps >= 0)),
+            "mean_step": float(np.mean(steps[steps >= 0])) if (steps >= 0).any() else float("nan"),
+            "episodes": "cross-play pairs" if cross is not None else "self-play",
+            "cells": "both agents' cells at the first step within Chebyshev 1"}
+
+
+def _curves(folder: str, out_dir: str) -> list:
+    """``learning_curves.png`` of the run's training CSVs (none without them)."""
+    from sb3_foraging.analysis.curves import write_run_curves
+
+    curves_png = write_run_curves(folder, out_dir)
+    return [curves_png] if curves_png else []
+
+
+def _write_report(report: dict, plot_files: list, timing: dict, path: str) -> dict:
+    """``report<tag>.json`` (plain JSON, atomically); the report returned carries its path."""
+    from sb3_foraging.utils.io import atomic_write_text
+
     report["plots"] = [os.path.basename(p) for p in plot_files]
     report["timing"] = timing
     report = to_jsonable(report)
-    from sb3_foraging.utils.io import atomic_write_text
-
-    path = os.path.join(out_dir, f"report{tag}.json")
     atomic_write_text(path, json.dumps(report, indent=1) + "\n")
     report["report_path"] = path
     return report
