@@ -226,6 +226,87 @@ def _check_float(key: str, value: Any, where: str, low: float, high: float, low_
     return float(value)
 
 
+def _check_known_keys(params: Mapping[str, Any], algo_class: type, where: str) -> None:
+    """Every key is a constructor argument of ``algo_class`` or one of :data:`SPECIAL_KEYS`."""
+    allowed = algo_arguments(algo_class)
+    unknown = sorted(k for k in params if k not in allowed and k not in SPECIAL_KEYS)
+    if unknown:
+        raise ValueError(
+            f"unknown hyperparameter {unknown[0]!r} in {where} (unknown: {unknown}); "
+            f"allowed: {sorted(allowed | set(SPECIAL_KEYS))}"
+        )
+
+
+def _optional_int(params: dict[str, Any], key: str, where: str) -> Optional[int]:
+    """``params.pop(key)`` checked to be an integer >= 1, or ``None`` when absent."""
+    value = params.pop(key, None)
+    return None if value is None else _check_int(key, value, where)
+
+
+def _policy_name(params: dict[str, Any], where: str) -> str:
+    policy = params.pop("policy", "ForagingLstmPolicy")
+    if not isinstance(policy, str) or not policy:
+        raise ValueError(f"hyperparameter policy={policy!r} in {where}: must be a policy name")
+    return policy
+
+
+def _dict_value(value: Any, key: str, where: str) -> dict[str, Any]:
+    """A dict, or a ``dict(...)`` string through :func:`safe_eval`."""
+    if isinstance(value, str):
+        value = safe_eval(value)
+    if not isinstance(value, dict):
+        raise ValueError(f"hyperparameter {key}={value!r} in {where}: must be a dict")
+    return value
+
+
+def _policy_kwargs(value: Any, where: str) -> dict[str, Any]:
+    """``policy_kwargs`` as a dict (a string through :func:`safe_eval`, ``None`` as ``{}``)."""
+    if isinstance(value, str):
+        try:
+            value = safe_eval(value)
+        except ValueError as exc:
+            raise ValueError(f"hyperparameter policy_kwargs in {where}: {exc}") from None
+    if value is None:
+        value = {}
+    if not isinstance(value, dict):
+        raise ValueError(f"hyperparameter policy_kwargs={value!r} in {where}: must be a dict")
+    return value
+
+
+def _build_schedules(params: dict[str, Any], where: str) -> None:
+    """``lin_<x>`` strings of :data:`SCHEDULE_KEYS` become linear schedules, numbers are checked >= 0."""
+    for key in SCHEDULE_KEYS:
+        value = params.get(key)
+        if value is None or callable(value):
+            continue
+        if isinstance(value, str):
+            if not value.startswith("lin_"):
+                raise ValueError(f"hyperparameter {key}={value!r} in {where}: use a number or lin_<x>")
+            params[key] = _linear(key, value, where)
+        else:
+            params[key] = _check_float(key, value, where, 0.0, float("inf"))
+
+
+#: range checks of common PPO keys: (low, high, low end open)
+_RANGES = {"gamma": (0.0, 1.0, True), "gae_lambda": (0.0, 1.0, False), "vf_coef": (0.0, float("inf"), False),
+           "ent_coef": (0.0, float("inf"), False), "max_grad_norm": (0.0, float("inf"), True)}
+
+
+def _check_ranges(params: dict[str, Any], n_envs: int, where: str) -> None:
+    """Integer rollout sizes, the ranges of :data:`_RANGES`, and a minibatch no larger than one rollout."""
+    for key in ("n_steps", "batch_size", "n_epochs"):
+        if key in params:
+            params[key] = _check_int(key, params[key], where)
+    for key, (low, high, low_open) in _RANGES.items():
+        if key in params:
+            params[key] = _check_float(key, params[key], where, low, high, low_open)
+    if "batch_size" in params and "n_steps" in params and params["batch_size"] > params["n_steps"] * n_envs:
+        raise ValueError(
+            f"hyperparameter batch_size={params['batch_size']} in {where}: larger than one rollout "
+            f"(n_steps * n_envs = {params['n_steps'] * n_envs})"
+        )
+
+
 @dataclass
 class ResolvedHyperparams:
     """Hyperparameters split into what goes where.
@@ -259,68 +340,17 @@ def resolve_hyperparams(
     saved: dict[str, Any] = copy.deepcopy(dict(entry))
     for key, value in (overrides or {}).items():
         saved[key] = copy.deepcopy(value)
-    allowed = algo_arguments(algo_class)
-    unknown = sorted(k for k in saved if k not in allowed and k not in SPECIAL_KEYS)
-    if unknown:
-        raise ValueError(
-            f"unknown hyperparameter {unknown[0]!r} in {where} (unknown: {unknown}); "
-            f"allowed: {sorted(allowed | set(SPECIAL_KEYS))}"
-        )
+    _check_known_keys(saved, algo_class, where)
     params = copy.deepcopy(saved)
-
     n_envs = _check_int("n_envs", params.pop("n_envs", 1), where)
-    n_timesteps = params.pop("n_timesteps", None)
-    if n_timesteps is not None:
-        n_timesteps = _check_int("n_timesteps", n_timesteps, where)
-    turn_timesteps = params.pop("turn_timesteps", None)
-    if turn_timesteps is not None:
-        turn_timesteps = _check_int("turn_timesteps", turn_timesteps, where)
-    policy = params.pop("policy", "ForagingLstmPolicy")
-    if not isinstance(policy, str) or not policy:
-        raise ValueError(f"hyperparameter policy={policy!r} in {where}: must be a policy name")
-    env_kwargs = params.pop("env_kwargs", None) or {}
-    if isinstance(env_kwargs, str):
-        env_kwargs = safe_eval(env_kwargs)
-    if not isinstance(env_kwargs, dict):
-        raise ValueError(f"hyperparameter env_kwargs={env_kwargs!r} in {where}: must be a dict")
-
+    n_timesteps = _optional_int(params, "n_timesteps", where)
+    turn_timesteps = _optional_int(params, "turn_timesteps", where)
+    policy = _policy_name(params, where)
+    env_kwargs = _dict_value(params.pop("env_kwargs", None) or {}, "env_kwargs", where)
     if "policy_kwargs" in params:
-        pk = params["policy_kwargs"]
-        if isinstance(pk, str):
-            try:
-                pk = safe_eval(pk)
-            except ValueError as exc:
-                raise ValueError(f"hyperparameter policy_kwargs in {where}: {exc}") from None
-        if pk is None:
-            pk = {}
-        if not isinstance(pk, dict):
-            raise ValueError(f"hyperparameter policy_kwargs={pk!r} in {where}: must be a dict")
-        params["policy_kwargs"] = pk
-
-    for key in SCHEDULE_KEYS:
-        value = params.get(key)
-        if value is None or callable(value):
-            continue
-        if isinstance(value, str):
-            if not value.startswith("lin_"):
-                raise ValueError(f"hyperparameter {key}={value!r} in {where}: use a number or lin_<x>")
-            params[key] = _linear(key, value, where)
-        else:
-            params[key] = _check_float(key, value, where, 0.0, float("inf"))
-
-    for key in ("n_steps", "batch_size", "n_epochs"):
-        if key in params:
-            params[key] = _check_int(key, params[key], where)
-    for key, (low, high, low_open) in {"gamma": (0.0, 1.0, True), "gae_lambda": (0.0, 1.0, False),
-                                       "vf_coef": (0.0, float("inf"), False), "ent_coef": (0.0, float("inf"), False),
-                                       "max_grad_norm": (0.0, float("inf"), True)}.items():
-        if key in params:
-            params[key] = _check_float(key, params[key], where, low, high, low_open)
-    if "batch_size" in params and "n_steps" in params and params["batch_size"] > params["n_steps"] * n_envs:
-        raise ValueError(
-            f"hyperparameter batch_size={params['batch_size']} in {where}: larger than one rollout "
-            f"(n_steps * n_envs = {params['n_steps'] * n_envs})"
-        )
+        params["policy_kwargs"] = _policy_kwargs(params["policy_kwargs"], where)
+    _build_schedules(params, where)
+    _check_ranges(params, n_envs, where)
     return ResolvedHyperparams(
         algo_kwargs=params,
         policy=policy,
