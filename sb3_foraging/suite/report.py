@@ -84,8 +84,9 @@ def _beside_paper(suite: Suite, names: list[str], by_setting: dict) -> list[str]
 
 
 def _runs_table(rows: list[dict]) -> list[str]:
-    lines = ["| setting | seed | status | env steps | wall s | Cross-SR | Self-SR | IC | LS | topsim | node |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| setting | seed | status | env steps | wall s | Cross-SR | Self-SR | IC | LS | topsim | "
+             "best Cross-SR during training | node |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
 
     def f(v, fmt="{:.3f}"):
         return "" if v is None else (fmt.format(v) if isinstance(v, (int, float)) else str(v))
@@ -95,7 +96,8 @@ def _runs_table(rows: list[dict]) -> list[str]:
             continue
         lines.append(f"| `{r['setting']}` | {r['seed']} | {r.get('status')} | {f(r.get('env_steps'), '{:.3g}')} | "
                      f"{f(r.get('wall_s'), '{:.0f}')} | {f(r.get('cross_sr'))} | {f(r.get('self_sr'))} | "
-                     f"{f(r.get('ic'))} | {f(r.get('ls'))} | {f(r.get('topsim'))} | {r.get('node') or ''} |")
+                     f"{f(r.get('ic'))} | {f(r.get('ls'))} | {f(r.get('topsim'))} | {f(r.get('best_curve_cross_sr'))} | "
+                     f"{r.get('node') or ''} |")
     return lines
 
 
