@@ -471,7 +471,7 @@ def check_agent_spaces(path: str | Path, observation_space: Any, action_space: A
         reason = (
             f"vocabulary mismatch: agent vocab_size={saved_vocab}, env vocab_size={env_vocab}"
             if saved_vocab != env_vocab
-            else space_mismatch(saved_obs, saved_act, observation_space, action_space)
+            else f"space mismatch: {space_mismatch(saved_obs, saved_act, observation_space, action_space)}"
         )
         raise ValueError(
             f"cannot load {path} for this env: {reason}; agent observation_space={saved_obs}, "
