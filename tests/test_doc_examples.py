@@ -123,6 +123,9 @@ def tiny(script, argv):
     elif script == "evaluate.py":
         argv += ["--n-episodes", "4", "--decode-episodes", "60", "30", "--decode-seeds", "1", "--no-progress",
                  "--threads", "1"]
+    elif script == "reproduce.py":
+        argv += ["--suite", _tiny_suite(), "--budget", "64", "--num-cpus", "2", "--out", "paper"]
+        _set(argv, ("--seeds",), "0", add=False)
     elif script == "enjoy.py":
         argv += ["-n", "1"]
     elif script == "probes.py":
@@ -133,6 +136,23 @@ def tiny(script, argv):
         else:
             argv[at + 1:at + 1] = TINY_PARAMS
     return argv
+
+
+def _tiny_suite() -> str:
+    """The paper's suite with tiny hyperparameters and evaluations, in the current folder."""
+    import yaml
+
+    from sb3_foraging.suite.settings import default_suite_file
+
+    with open(default_suite_file(), encoding="utf-8") as handle:
+        data = yaml.safe_load(handle)
+    data["defaults"].update(eval_every=32, eval_episodes=2, checkpoint_every=32,
+                            hyperparams=dict(p.split(":") for p in TINY_PARAMS),
+                            evaluation={"n_episodes": 4, "decoding": False, "plots": False})
+    data["defaults"]["hyperparams"] = {k: int(v) for k, v in data["defaults"]["hyperparams"].items()}
+    with open("tiny_suite.yml", "w", encoding="utf-8") as handle:
+        yaml.safe_dump(data, handle)
+    return os.path.abspath("tiny_suite.yml")
 
 
 _SCRIPTS = {}
@@ -182,6 +202,8 @@ def run_command(argv, where):
         return None
     if argv[:3] == ["python", "-m", "pytest"]:
         return "this test suite"
+    if "--address" in argv:
+        return "needs a running Ray cluster (--address)"
     assert argv[0] == "python" and argv[1].startswith(("scripts/", "benchmarks/")), \
         f"{where}: unknown command {shlex.join(argv)}"
     script, folder = os.path.basename(argv[1]), os.path.dirname(argv[1])
@@ -223,7 +245,7 @@ def test_every_example_runs_as_written(doc, tmp_path, monkeypatch):
     finally:
         optuna.logging.set_verbosity(verbosity)
     allowed = {"installs the project (already installed)", "this test suite", "server administration",
-               "needs a PostgreSQL server (SB3F_POSTGRES_URL)"}
+               "needs a PostgreSQL server (SB3F_POSTGRES_URL)", "needs a running Ray cluster (--address)"}
     assert {why for *_, why in skipped} <= allowed, skipped
     if doc != "docs/architecture.md":
         assert ran, f"no example of {doc} ran"

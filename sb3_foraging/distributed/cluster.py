@@ -3,9 +3,10 @@ parallel rounds), and where a process runs."""
 
 from __future__ import annotations
 
-from typing import Any, Optional
+import contextlib
+from typing import Any, Iterator, Optional
 
-__all__ = ["init_ray", "node_label"]
+__all__ = ["init_ray", "node_label", "ray_session"]
 
 
 def init_ray(address: Optional[str] = None, num_cpus: Optional[int] = None) -> dict:
@@ -24,6 +25,21 @@ def init_ray(address: Optional[str] = None, num_cpus: Optional[int] = None) -> d
             kwargs["address"] = address
         ray.init(**kwargs)
     return dict(ray.cluster_resources())
+
+
+@contextlib.contextmanager
+def ray_session(address: Optional[str] = None, num_cpus: Optional[int] = None) -> Iterator[dict]:
+    """:func:`init_ray` for a block; Ray is shut down at its end if the block started it (a
+    process that calls the suite twice, such as a test, then gets a fresh Ray each time)."""
+    import ray
+
+    started = not ray.is_initialized()
+    resources = init_ray(address, num_cpus)
+    try:
+        yield resources
+    finally:
+        if started:
+            ray.shutdown()
 
 
 def node_label() -> str:

@@ -184,15 +184,17 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                   f"Self-SR {row.get('self_sr')}, LS {row.get('ls')} on {row.get('node')}", flush=True)
         build_report(suite, out, report_specs)
 
-    from sb3_foraging.distributed.suite_tasks import init_ray, run_tasks
+    from sb3_foraging.distributed.cluster import ray_session
+    from sb3_foraging.distributed.suite_tasks import run_tasks
 
     calls = [((spec, spec.folder(out)), {"hyperparams_file": os.path.abspath(args.conf_file) if args.conf_file else None,
                                           "log": print}) for spec in todo]
     try:
         if todo:
-            init_ray(args.address, args.num_cpus)
-            install_stop_handlers()  # after ray.init, which installs a SIGTERM handler that aborts
-            run_tasks(run_setting, calls, on_done, address=args.address, num_cpus=args.num_cpus, retries=args.retries)
+            with ray_session(args.address, args.num_cpus):
+                install_stop_handlers()  # after ray.init, which installs a SIGTERM handler that aborts
+                run_tasks(run_setting, calls, on_done, address=args.address, num_cpus=args.num_cpus,
+                          retries=args.retries)
     except KeyboardInterrupt as exc:
         build_report(suite, out, report_specs)
         print("Stopped; the runs saved their populations. Run the same command again to go on.", flush=True)
