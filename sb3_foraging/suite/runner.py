@@ -209,95 +209,108 @@ def _config(spec: RunSpec, folder: str, leg: int, resume: Optional[str], per_age
     return ExperimentConfig(**fields)
 
 
-def _train(spec: RunSpec, folder: str, curve_path: str, hyperparams_file: Optional[str], device: str,
-           max_wall_s: Optional[float], log: Callable[[str], None]) -> dict:
-    """Train (or go on training) the run's population; returns what happened."""
-    from sb3_foraging.population.experiment import build_driver
-    from sb3_foraging.utils.machine import machine_description
+class _CurveRecorder(TurnCallback):
+    """The curve's new rows, each with the training T_max and the diagnostics of its time; the
+    rows are written with the population, so the curve never runs ahead of the checkpoint."""
+
+    def __init__(self, curve: PopulationEvalCallback, diagnostics, earlier: list[dict], path: str,
+                 log: Callable[[str], None], label: str) -> None:
+        from sb3_foraging.utils.machine import machine_description
+
+        self.curve, self.diagnostics, self.earlier, self.path = curve, diagnostics, earlier, path
+        self.log, self.label = log, label
+        self.machine = machine_description()
+        self.rows: list[dict] = []
+
+    def on_turn_end(self, driver) -> bool:
+        envs = getattr(driver, "vec_envs", None)
+        max_steps = getattr(envs[0].game, "max_steps", None) if envs else None
+        history = self.diagnostics.history if self.diagnostics is not None else []
+        for row in self.curve.history[len(self.rows):]:
+            self.rows.append({**_with_diagnostics(row, history, max_steps), "machine": self.machine})
+            self.log(f"{self.label}: {row['total_env_steps']} env steps, {row['wall_s']:.0f} s, "
+                     f"Cross-SR {row['cross_sr']:.3f}, Self-SR {row['self_sr']:.3f}")
+        return True
+
+    def write(self) -> list[dict]:
+        _write_curve(self.path, self.earlier + self.rows)
+        return self.earlier + self.rows
+
+
+def _where_it_stands(spec: RunSpec, folder: str, curve_path: str, max_wall_s: Optional[float]) -> dict:
+    """The resume point, steps done, the curve kept, and why nothing is left to train (if so)."""
     from sb3_foraging.utils.run_folder import PopulationManifest
 
     setting = spec.setting
-    resume = _resume_point(folder)
-    done_steps, earlier = 0, []
-    if resume is not None:
-        saved = PopulationManifest.load(resume)
-        done_steps = int(max(saved.steps_per_agent))
+    state = {"resume": _resume_point(folder), "done_steps": 0, "earlier": [], "why_not": None}
+    if state["resume"] is not None:
+        saved = PopulationManifest.load(state["resume"])
+        state["done_steps"] = int(max(saved.steps_per_agent))
         total = sum(saved.steps_per_agent)
-        earlier = [r for r in read_curve(curve_path) if int(r["total_env_steps"]) <= total]
-        _write_curve(curve_path, earlier)  # rows past the checkpoint were written by a leg that was killed
+        state["earlier"] = [r for r in read_curve(curve_path) if int(r["total_env_steps"]) <= total]
+        _write_curve(curve_path, state["earlier"])  # rows past the checkpoint were written by a leg that was killed
         if max_wall_s is not None and saved.wall_time_s >= max_wall_s:
-            return {"trained": False, "why": "past the wall limit", "population": resume, "curve": earlier}
-    solved_before = setting.stop_cross_sr is not None and any(
-        float(r["cross_sr"]) >= setting.stop_cross_sr for r in earlier)
-    per_agent = setting.budget - done_steps
-    if per_agent <= 0 or solved_before:
-        return {"trained": False, "why": "budget spent" if per_agent <= 0 else "target reached",
-                "population": resume, "curve": earlier}
-    status = read_status(folder) or {}
-    leg = int(status.get("legs", 0)) + 1
-    write_status(folder, "running", legs=leg, resumed_from_steps_per_agent=done_steps)
-    cfg = _config(spec, folder, leg, resume, per_agent, hyperparams_file, device)
-    driver, plan = build_driver(cfg)
+            state["why_not"] = "past the wall limit"
+    if state["why_not"] is None and setting.budget - state["done_steps"] <= 0:
+        state["why_not"] = "budget spent"
+    if state["why_not"] is None and setting.stop_cross_sr is not None and any(
+            float(r["cross_sr"]) >= setting.stop_cross_sr for r in state["earlier"]):
+        state["why_not"] = "target reached"
+    return state
+
+
+def _run_callbacks(driver, spec: RunSpec, recorder: _CurveRecorder, save: Callable[[], None],
+                   wall: _WallLimit) -> list:
+    """The driver's turn callbacks with the curve's evaluation, recorder, checkpoint and wall limit
+    after the diagnostics and before a T_max curriculum (which sets the next turn's T_max)."""
+    from sb3_foraging.population.curriculum import MaxStepsCurriculumCallback
+
+    callbacks = list(driver.turn_callbacks)
+    at = next((i for i, cb in enumerate(callbacks) if isinstance(cb, MaxStepsCurriculumCallback)), len(callbacks))
+    ours = [recorder.curve, recorder, _Checkpoint(spec.setting.checkpoint_every, save), wall]
+    return [*callbacks[:at], *ours, *callbacks[at:]]
+
+
+def _train(spec: RunSpec, folder: str, curve_path: str, hyperparams_file: Optional[str], device: str,
+           max_wall_s: Optional[float], log: Callable[[str], None]) -> dict:
+    """Train (or go on training) the run's population; returns what happened."""
     from sb3_foraging.population.diagnostics import PopulationDiagnosticsCallback
+    from sb3_foraging.population.experiment import build_driver
 
-    eval_kwargs = {**driver.manifest.env_kwargs, **setting.eval_env_kwargs}
-    curve = PopulationEvalCallback(setting.eval_every, setting.env_id, eval_kwargs,
-                                   setting.eval_episodes, seed=10_000 + spec.seed,
-                                   stop_cross_sr=setting.stop_cross_sr, verbose=0, eval_at_start=not earlier)
-    diag = next((cb for cb in driver.turn_callbacks if isinstance(cb, PopulationDiagnosticsCallback)), None)
-    machine = machine_description()
-    rows: list[dict] = []  # the curve's new rows, each with the training T_max and diagnostics of its time
-
-    class _Record(TurnCallback):
-        def on_turn_end(self, drv) -> bool:
-            envs = getattr(drv, "vec_envs", None)
-            max_steps = getattr(envs[0].game, "max_steps", None) if envs else None
-            for row in curve.history[len(rows):]:
-                rows.append({**_with_diagnostics(row, diag.history if diag is not None else [], max_steps),
-                             "machine": machine})
-            return True
-
-    record = _Record()
+    setting, label = spec.setting, f"{spec.setting.name} seed {spec.seed}"
+    state = _where_it_stands(spec, folder, curve_path, max_wall_s)
+    if state["why_not"] is not None:
+        return {"trained": False, "why": state["why_not"], "population": state["resume"], "curve": state["earlier"]}
+    per_agent = setting.budget - state["done_steps"]
+    leg = int((read_status(folder) or {}).get("legs", 0)) + 1
+    write_status(folder, "running", legs=leg, resumed_from_steps_per_agent=state["done_steps"])
+    driver, _ = build_driver(_config(spec, folder, leg, state["resume"], per_agent, hyperparams_file, device))
+    curve = PopulationEvalCallback(setting.eval_every, setting.env_id,
+                                   {**driver.manifest.env_kwargs, **setting.eval_env_kwargs}, setting.eval_episodes,
+                                   seed=10_000 + spec.seed, stop_cross_sr=setting.stop_cross_sr, verbose=0,
+                                   eval_at_start=not state["earlier"])
+    diagnostics = next((cb for cb in driver.turn_callbacks if isinstance(cb, PopulationDiagnosticsCallback)), None)
+    recorder = _CurveRecorder(curve, diagnostics, state["earlier"], curve_path, log, label)
 
     def save() -> None:
         _save_population(driver, folder)
-        record.on_turn_end(driver)
-        _write_curve(curve_path, earlier + rows)
+        recorder.on_turn_end(driver)
+        recorder.write()
 
     wall = _WallLimit(max_wall_s)
-
-    class _Log(TurnCallback):
-        printed = 0
-
-        def on_turn_end(self, drv) -> bool:
-            for row in curve.history[self.printed:]:
-                log(f"{setting.name} seed {spec.seed}: {row['total_env_steps']} env steps, {row['wall_s']:.0f} s, "
-                    f"Cross-SR {row['cross_sr']:.3f}, Self-SR {row['self_sr']:.3f}")
-            self.printed = len(curve.history)
-            return True
-
-    callbacks = list(driver.turn_callbacks)
-    from sb3_foraging.population.curriculum import MaxStepsCurriculumCallback
-
-    # evaluation and checkpoint after the diagnostics, before a T_max curriculum (which sets the next turn)
-    at = next((i for i, cb in enumerate(callbacks) if isinstance(cb, MaxStepsCurriculumCallback)), len(callbacks))
-    driver.turn_callbacks = [*callbacks[:at], curve, record, _Log(), _Checkpoint(setting.checkpoint_every, save),
-                             wall, *callbacks[at:]]
-    log(f"{setting.name} seed {spec.seed}: leg {leg}, {per_agent} env steps per agent to go"
-        + (f" (resumed at {done_steps})" if resume else ""))
+    driver.turn_callbacks = _run_callbacks(driver, spec, recorder, save, wall)
+    log(f"{label}: leg {leg}, {per_agent} env steps per agent to go"
+        + (f" (resumed at {state['done_steps']})" if state["resume"] else ""))
     try:
         driver.learn()
+        save()
     except KeyboardInterrupt:
         save()  # Ctrl-C, SIGTERM or a cancelled Ray task: keep what was trained
-        driver.close()
         raise
-    except BaseException:
+    finally:
         driver.close()
-        raise
-    save()
-    driver.close()
     return {"trained": True, "why": "wall limit" if wall.hit else "done",
-            "population": os.path.join(folder, POPULATION), "curve": earlier + rows}
+            "population": os.path.join(folder, POPULATION), "curve": recorder.earlier + recorder.rows}
 
 
 #: what makes two runs the same run (the budget, evaluation and checkpoint cadence may change)

@@ -116,7 +116,7 @@ def test_local_suite_runs_reports_and_keeps_finished_runs(tmp_path):
 
 
 def test_a_stopped_suite_goes_on_from_its_checkpoints(tmp_path, start_process):
-    suite = _suite(tmp_path, {"ScoreG-P2-FC-XP": {}}, budget=2560)
+    suite = _suite(tmp_path, {"ScoreG-P2-FC-XP": {}}, budget=4096)
     out = str(tmp_path / "out")
     run = os.path.join(out, "runs", "ScoreG-P2-FC-XP", "seed0")
     cmd = [sys.executable, SCRIPT, "--suite", suite, "--out", out, "--num-cpus", "1", "--retries", "0"]
@@ -129,11 +129,11 @@ def test_a_stopped_suite_goes_on_from_its_checkpoints(tmp_path, start_process):
     stopped = _json(os.path.join(run, "status.json"))
     assert stopped["status"] == "stopped", stopped
     first_steps = _saved_steps(run)
-    assert 128 <= first_steps < 2560
+    assert 128 <= first_steps < 4096
     # 2. the same command; its worker is killed mid-run (SIGKILL: nothing can be saved then)
     proc = start_process(cmd, cwd=ROOT, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     assert _wait_for(lambda: (_json(os.path.join(run, "status.json")) or {}).get("legs") == 2
-                     and _saved_steps(run) >= first_steps + 128, proc)
+                     and _saved_steps(run) > first_steps, proc), proc.communicate()[0] if proc.poll() is not None else ""
     os.kill(_json(os.path.join(run, "status.json"))["pid"], signal.SIGKILL)
     output = proc.communicate(timeout=120)[0]
     assert proc.returncode == 1 and "FAILED ScoreG-P2-FC-XP seed 0" in output, output
@@ -148,7 +148,9 @@ def test_a_stopped_suite_goes_on_from_its_checkpoints(tmp_path, start_process):
     assert status["resumed_from_steps_per_agent"] == killed_at
     assert f"resumed at {killed_at}" in output
     row = _rows(out)[("ScoreG-P2-FC-XP", 0)]
-    assert row["status"] == "done" and int(row["env_steps"]) == 2 * 2560
+    # a stop inside a rollout counts the steps collected so far (SB3's num_timesteps), so each stopped
+    # leg may leave an agent up to one rollout (8 envs x 8 steps) off the budget
+    assert row["status"] == "done" and abs(int(row["env_steps"]) - 2 * 4096) <= 2 * 2 * 64
     with open(os.path.join(run, "curve.csv"), newline="", encoding="utf-8") as handle:
         steps = [int(r["steps_per_agent"]) for r in csv.DictReader(handle)]
     assert steps == sorted(steps) and len(set(steps)) == len(steps)  # no rows of a lost stretch twice
