@@ -25,19 +25,20 @@ def readme_commands():
 def test_the_repository_yaml_is_the_packaged_one():
     from sb3_foraging.population.experiment import default_hyperparams_file
 
-    link = os.path.join(ROOT, "sb3_foraging", "hyperparams")
-    assert os.path.islink(link) and os.readlink(link) == os.path.join("..", "hyperparams")
+    link = os.path.join(ROOT, "hyperparams")  # where rl-zoo users look: a link to the package data
+    assert os.path.islink(link) and os.readlink(link) == os.path.join("sb3_foraging", "hyperparams")
     path = default_hyperparams_file()
     assert path == os.path.join(ROOT, "sb3_foraging", "hyperparams", "rppo.yml")
-    assert os.path.realpath(path) == os.path.realpath(YAML)  # one file, edited in hyperparams/
+    assert os.path.realpath(path) == os.path.realpath(YAML)  # one file: hyperparams/ links to the package's
+    assert not os.path.islink(os.path.dirname(path))
     assert default_hyperparams_file("ppo_lstm") == path
 
 
 def _source_copy(dest):
-    """The files a build reads, copied with the package's symlink kept as a symlink."""
+    """The files a build reads (the top-level hyperparams/ link kept as a link)."""
     for name in ("pyproject.toml", "setup.cfg", "README.md"):
         shutil.copy(os.path.join(ROOT, name), dest)
-    shutil.copytree(os.path.join(ROOT, "hyperparams"), os.path.join(dest, "hyperparams"))
+    os.symlink(os.path.join("sb3_foraging", "hyperparams"), os.path.join(dest, "hyperparams"))
     shutil.copytree(os.path.join(ROOT, "sb3_foraging"), os.path.join(dest, "sb3_foraging"), symlinks=True,
                     ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
 

@@ -148,11 +148,10 @@ def get_algo_class(algo: str) -> type:
 def default_hyperparams_file(algo: str = "rppo") -> str:
     """The packaged ``sb3_foraging/hyperparams/<algo>.yml`` (``ppo_lstm`` uses ``rppo.yml``).
 
-    The repository's ``hyperparams/`` folder is the one place the defaults are edited; the
-    package's ``hyperparams`` is a symlink to it, which setuptools materialises as package data
-    in wheels and sdists, so an installed (non-editable) package finds its defaults too. A
-    checkout whose symlink did not survive (e.g. ``core.symlinks=false``) falls back to the
-    repository folder next to the package.
+    The package's ``hyperparams/`` folder is the one place the defaults are edited, shipped as
+    package data, so an installed (non-editable) package finds them; the repository's top-level
+    ``hyperparams`` (where rl-zoo users look) is a link to it. The repository folder next to the
+    package is the fallback of an unusual layout.
     """
     import sb3_foraging
 
