@@ -48,6 +48,7 @@ from stable_baselines3.common.callbacks import CallbackList
 
 from sb3_foraging.distributed.cluster import init_ray
 from sb3_foraging.population.callbacks import PopulationSamplingCallback, RolloutTimingCallback
+from sb3_foraging.population.driver import PopulationCounters
 from sb3_foraging.population.experience import discard_partner_experience, gather_partner_experience
 from sb3_foraging.population.experiment import (
     ExperimentPlan,
@@ -254,7 +255,7 @@ class _RemoteVecEnv:
         self.game = _RemoteGame(actor)
 
 
-class ParallelRoundsDriver:
+class ParallelRoundsDriver(PopulationCounters):
     """Synchronous rounds on Ray actors with the :class:`TurnDriver` interface (see module docstring).
 
     Build it with :meth:`from_plan` (``build_driver`` does for ``rounds="parallel"``).
@@ -328,23 +329,7 @@ class ParallelRoundsDriver:
                    manifest=make_manifest(plan, models), logger=make_population_logger(plan),
                    verbose=plan.config.verbose, owns_ray=owns_ray)
 
-    # ------------------------------------------------------------------ counters (as TurnDriver)
-    @property
-    def n_agents(self) -> int:
-        return len(self.models)
-
-    @property
-    def steps_per_agent(self) -> list[int]:
-        return [int(m.num_timesteps) for m in self.models]
-
-    @property
-    def min_steps(self) -> int:
-        return min(self.steps_per_agent)
-
-    @property
-    def total_steps(self) -> int:
-        """Learner env steps summed over the population."""
-        return int(sum(self.steps_per_agent))
+    # ------------------------------------------------------------------ counters (PopulationCounters)
 
     @property
     def turn_timesteps(self) -> int:

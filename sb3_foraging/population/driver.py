@@ -42,7 +42,7 @@ from sb3_foraging.population.turn_callbacks import TurnCallback, emit
 from sb3_foraging.utils.io import atomic_save_model
 from sb3_foraging.utils.run_folder import PopulationManifest, agent_filename
 
-__all__ = ["TurnDriver", "make_logger"]
+__all__ = ["PopulationCounters", "TurnDriver", "make_logger"]
 
 
 def make_logger(
@@ -66,7 +66,30 @@ def make_logger(
     return Logger(folder=folder, output_formats=outputs)
 
 
-class TurnDriver:
+class PopulationCounters:
+    """The step counters every driver derives from its ``models`` (sequential turns or parallel rounds)."""
+
+    models: list
+
+    @property
+    def n_agents(self) -> int:
+        return len(self.models)
+
+    @property
+    def steps_per_agent(self) -> list[int]:
+        return [int(m.num_timesteps) for m in self.models]
+
+    @property
+    def min_steps(self) -> int:
+        return min(self.steps_per_agent)
+
+    @property
+    def total_steps(self) -> int:
+        """Learner env steps summed over the population."""
+        return int(sum(self.steps_per_agent))
+
+
+class TurnDriver(PopulationCounters):
     """Turn-based training of ``models`` (see module docstring).
 
     :param models: N ``ForagingRPPO`` (or any ``RecurrentPPO``) models, each built on its own
@@ -208,23 +231,7 @@ class TurnDriver:
                 self._agent_callbacks[i].callbacks.append(PartnerExperienceCallback(recorders, i))
         return recorders
 
-    # ------------------------------------------------------------------ counters
-    @property
-    def n_agents(self) -> int:
-        return len(self.models)
-
-    @property
-    def steps_per_agent(self) -> list[int]:
-        return [int(m.num_timesteps) for m in self.models]
-
-    @property
-    def min_steps(self) -> int:
-        return min(self.steps_per_agent)
-
-    @property
-    def total_steps(self) -> int:
-        """Learner env steps summed over the population."""
-        return int(sum(self.steps_per_agent))
+    # ------------------------------------------------------------------ counters (PopulationCounters)
 
     @property
     def wall_time(self) -> float:
