@@ -116,7 +116,9 @@ def test_local_suite_runs_reports_and_keeps_finished_runs(tmp_path):
 
 
 def test_a_stopped_suite_goes_on_from_its_checkpoints(tmp_path, start_process):
-    suite = _suite(tmp_path, {"ScoreG-P2-FC-XP": {}}, budget=4096)
+    # a budget no leg can finish while the test stops it (a loaded CI machine included); the last
+    # command shortens it with --budget (the budget is not part of what makes a run the same run)
+    suite = _suite(tmp_path, {"ScoreG-P2-FC-XP": {}}, budget=65536)
     out = str(tmp_path / "out")
     run = os.path.join(out, "runs", "ScoreG-P2-FC-XP", "seed0")
     cmd = [sys.executable, SCRIPT, "--suite", suite, "--out", out, "--num-cpus", "1", "--retries", "0"]
@@ -129,7 +131,7 @@ def test_a_stopped_suite_goes_on_from_its_checkpoints(tmp_path, start_process):
     stopped = _json(os.path.join(run, "status.json"))
     assert stopped["status"] == "stopped", stopped
     first_steps = _saved_steps(run)
-    assert 128 <= first_steps < 4096
+    assert 128 <= first_steps < 65536
     # 2. the same command; its worker is killed mid-run (SIGKILL: nothing can be saved then)
     proc = start_process(cmd, cwd=ROOT, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     assert _wait_for(lambda: (_json(os.path.join(run, "status.json")) or {}).get("legs") == 2
@@ -139,8 +141,10 @@ def test_a_stopped_suite_goes_on_from_its_checkpoints(tmp_path, start_process):
     assert proc.returncode == 1 and "FAILED ScoreG-P2-FC-XP seed 0" in output, output
     killed_at = _saved_steps(run)
     assert killed_at > first_steps and _json(os.path.join(run, "status.json"))["status"] == "failed"
-    # 3. the same command once more: resumes at the checkpoint's step count and finishes
-    proc = start_process(cmd, cwd=ROOT, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    # 3. the same command once more (to a budget just past the checkpoint): resumes there and finishes
+    budget = killed_at + 256
+    proc = start_process(cmd + ["--budget", str(budget)], cwd=ROOT, env=ENV, stdout=subprocess.PIPE,
+                         stderr=subprocess.STDOUT, text=True)
     output = proc.communicate(timeout=240)[0]
     assert proc.returncode == 0, output
     status = _json(os.path.join(run, "status.json"))
@@ -150,7 +154,7 @@ def test_a_stopped_suite_goes_on_from_its_checkpoints(tmp_path, start_process):
     row = _rows(out)[("ScoreG-P2-FC-XP", 0)]
     # a stop inside a rollout counts the steps collected so far (SB3's num_timesteps), so each stopped
     # leg may leave an agent up to one rollout (8 envs x 8 steps) off the budget
-    assert row["status"] == "done" and abs(int(row["env_steps"]) - 2 * 4096) <= 2 * 2 * 64
+    assert row["status"] == "done" and abs(int(row["env_steps"]) - 2 * budget) <= 2 * 2 * 64
     with open(os.path.join(run, "curve.csv"), newline="", encoding="utf-8") as handle:
         steps = [int(r["steps_per_agent"]) for r in csv.DictReader(handle)]
     assert steps == sorted(steps) and len(set(steps)) == len(steps)  # no rows of a lost stretch twice
