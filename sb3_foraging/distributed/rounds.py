@@ -453,11 +453,6 @@ class ParallelRoundsDriver(PopulationCounters):
                 emit(f"Interrupted: saving the population to {self.save_path}")
             self.save(self.save_path)
 
-    def _stop_clock(self) -> None:
-        if self._wall_start is not None:
-            self._wall_accum += time.perf_counter() - self._wall_start
-            self._wall_start = None
-
     # ------------------------------------------------------------------ persistence
     def save(self, folder: Optional[str] = None) -> str:
         """Write the actors' ``agent_<i>.zip`` and then ``population.yml`` (all atomically)."""
@@ -467,14 +462,7 @@ class ParallelRoundsDriver(PopulationCounters):
         os.makedirs(folder, exist_ok=True)
         for i, data in enumerate(ray.get([a.save_bytes.remote() for a in self.actors])):
             atomic_write_bytes(os.path.join(folder, agent_filename(i)), data)
-        if self.manifest is not None:
-            m = self.manifest
-            m.steps_per_agent = self.steps_per_agent
-            m.turns = self.turn
-            m.total_timesteps_per_agent = self.total_timesteps_per_agent
-            m.turn_timesteps = self.turn_timesteps
-            m.wall_time_s = round(self.wall_time, 3)
-            m.save(folder)
+        self._write_manifest(folder)
         return folder
 
     def close(self) -> None:

@@ -67,7 +67,7 @@ def make_logger(
 
 
 class PopulationCounters:
-    """The step counters every driver derives from its ``models`` (sequential turns or parallel rounds)."""
+    """What every driver derives from its ``models`` and clock: step counters, the manifest written on save."""
 
     models: list
 
@@ -87,6 +87,22 @@ class PopulationCounters:
     def total_steps(self) -> int:
         """Learner env steps summed over the population."""
         return int(sum(self.steps_per_agent))
+
+    def _stop_clock(self) -> None:
+        if self._wall_start is not None:
+            self._wall_accum += time.perf_counter() - self._wall_start
+            self._wall_start = None
+
+    def _write_manifest(self, folder: str) -> None:
+        """``population.yml`` with the counters as they stand (after the agents' zips)."""
+        if self.manifest is not None:
+            m = self.manifest
+            m.steps_per_agent = self.steps_per_agent
+            m.turns = self.turn
+            m.total_timesteps_per_agent = self.total_timesteps_per_agent
+            m.turn_timesteps = self.turn_timesteps
+            m.wall_time_s = round(self.wall_time, 3)
+            m.save(folder)
 
 
 class TurnDriver(PopulationCounters):
@@ -332,11 +348,6 @@ class TurnDriver(PopulationCounters):
                 cb.on_training_end(self)
         return self
 
-    def _stop_clock(self) -> None:
-        if self._wall_start is not None:
-            self._wall_accum += time.perf_counter() - self._wall_start
-            self._wall_start = None
-
     # ------------------------------------------------------------------ persistence
     def save(self, folder: Optional[str] = None) -> str:
         """Write ``agent_<i>.zip`` for every agent, then ``population.yml`` (all atomically)."""
@@ -346,14 +357,7 @@ class TurnDriver(PopulationCounters):
         os.makedirs(folder, exist_ok=True)
         for i, model in enumerate(self.models):
             atomic_save_model(model, os.path.join(folder, agent_filename(i)))
-        if self.manifest is not None:
-            m = self.manifest
-            m.steps_per_agent = self.steps_per_agent
-            m.turns = self.turn
-            m.total_timesteps_per_agent = self.total_timesteps_per_agent
-            m.turn_timesteps = self.turn_timesteps
-            m.wall_time_s = round(self.wall_time, 3)
-            m.save(folder)
+        self._write_manifest(folder)
         return folder
 
     def close(self) -> None:
