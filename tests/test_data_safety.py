@@ -50,6 +50,42 @@ def test_atomic_writes_get_the_mode_open_would_give(tmp_path, umask):
     assert not [p for p in os.listdir(tmp_path) if p.endswith(".tmp")]  # no temporary file left
 
 
+class _ModelStoppedMidSave:
+    """Its save receives a stop signal half-way (what tore a zip when a suite was stopped)."""
+
+    def __init__(self, signum):
+        self.signum = signum
+
+    def save(self, handle):
+        handle.write(b"first half ")
+        signal.raise_signal(self.signum)
+        handle.write(b"second half")
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_a_stop_during_a_save_waits_for_the_whole_zip(tmp_path, signum):
+    from sb3_foraging.utils.signals import Terminated, install_stop_handlers
+
+    before = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        install_stop_handlers()
+        with pytest.raises(KeyboardInterrupt) as stopped:
+            atomic_save_model(_ModelStoppedMidSave(signum), tmp_path / "agent_0.zip")
+        assert isinstance(stopped.value, Terminated) == (signum == signal.SIGTERM)
+        assert (tmp_path / "agent_0.zip").read_bytes() == b"first half second half"
+        assert signal.getsignal(signal.SIGINT) is not None and signal.getsignal(signal.SIGINT).__name__ == "_raise_stop"
+    finally:
+        for s, handler in before.items():
+            signal.signal(s, handler)
+
+
+def test_a_save_without_a_stop_raises_nothing_and_restores_the_handlers(tmp_path):
+    before = signal.getsignal(signal.SIGINT)
+    atomic_save_model(_Model(), tmp_path / "agent_0.zip")
+    assert signal.getsignal(signal.SIGINT) is before
+    assert (tmp_path / "agent_0.zip").read_bytes() == b"zip bytes"
+
+
 def _wait_for(path, lines=2, timeout=120):
     deadline = time.time() + timeout
     while time.time() < deadline and not (path.exists() and len(path.read_text().splitlines()) > lines):

@@ -64,6 +64,7 @@ from sb3_foraging.population.experiment import (
 from sb3_foraging.population.turn_callbacks import TurnCallback, emit
 from sb3_foraging.utils.io import atomic_write_bytes
 from sb3_foraging.utils.run_folder import PopulationManifest, agent_filename
+from sb3_foraging.utils.signals import deferred_stop
 from sb3_foraging.utils.seeding import derived_seed
 
 __all__ = ["AgentWorker", "ParallelRoundsDriver", "merge_partner_rows", "start_ray"]
@@ -219,10 +220,12 @@ class AgentWorker:
         }
 
     def save_bytes(self) -> bytes:
-        """The agent's zip, in memory (the driver writes it where it saves the population)."""
-        buffer = io.BytesIO()
-        self.model.save(buffer)
-        return buffer.getvalue()
+        """The agent's zip, in memory (the driver writes it where it saves the population); a stop
+        arriving meanwhile waits for the zip (``torch.save`` would turn it into a RuntimeError)."""
+        with deferred_stop():
+            buffer = io.BytesIO()
+            self.model.save(buffer)
+            return buffer.getvalue()
 
     def snapshots(self) -> tuple[list, list]:
         """``(versions, state_dicts)`` the bank holds now: the last round's snapshots (tests)."""

@@ -70,8 +70,12 @@ def read_status(folder: str) -> Optional[dict]:
 
 
 def write_status(folder: str, status: str, **fields: Any) -> dict:
-    """Update ``status.json`` (keeps earlier fields such as ``legs``)."""
+    """Update ``status.json`` (keeps earlier fields such as ``legs``; ``why`` and ``traceback``
+    say why the run last stopped or failed, so they go when it runs again)."""
     data = read_status(folder) or {}
+    if status in ("running", "evaluating", "done"):
+        data.pop("why", None)
+        data.pop("traceback", None)
     data.update(fields, status=status, updated=time.strftime("%Y-%m-%dT%H:%M:%S"))
     _write_json(os.path.join(folder, STATUS_FILE), data)
     return data

@@ -99,8 +99,13 @@ def atomic_save_model(model: Any, path: str | os.PathLike) -> str:
     """``model.save`` into memory, then write the zip to ``path`` atomically.
 
     SB3's ``save`` accepts a file object; going through memory keeps the rename the only step
-    that touches the destination. ``path`` is used as given (add ``.zip`` yourself).
+    that touches the destination. ``path`` is used as given (add ``.zip`` yourself). A stop signal
+    arriving meanwhile is delivered once the file is written (see
+    :func:`~sb3_foraging.utils.signals.deferred_stop`).
     """
-    buffer = io.BytesIO()
-    model.save(buffer)
-    return atomic_write_bytes(path, buffer.getvalue())
+    from sb3_foraging.utils.signals import deferred_stop
+
+    with deferred_stop():
+        buffer = io.BytesIO()
+        model.save(buffer)
+        return atomic_write_bytes(path, buffer.getvalue())

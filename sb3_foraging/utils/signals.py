@@ -14,15 +14,20 @@ population also saves it on SIGTERM; :func:`stop_exit_status` gives the conventi
 Only the main thread receives the exception. Work that runs in other threads (Optuna trials with
 ``--n-jobs`` above 1) polls :func:`raise_if_stop_requested` at its own safe points, so that it
 saves and stops too instead of running to its end while the main thread waits for it.
+
+:func:`deferred_stop` holds a stop back while a checkpoint is written: ``torch.save`` turns an
+exception raised inside its writer into a ``RuntimeError`` ("unexpected pos ..."), so a Ctrl-C,
+SIGTERM or Ray cancel landing mid-write would otherwise fail the run instead of stopping it.
 """
 
 from __future__ import annotations
 
+import contextlib
 import signal
 import threading
-from typing import Optional
+from typing import Iterator, Optional
 
-__all__ = ["Terminated", "install_sigint_handler", "install_stop_handlers", "raise_if_stop_requested",
+__all__ = ["Terminated", "deferred_stop", "install_sigint_handler", "install_stop_handlers", "raise_if_stop_requested",
            "stop_exit_status", "stop_requested"]
 
 #: the signal number of the stop received since the handlers were installed (None: none)
@@ -89,3 +94,28 @@ def stop_exit_status(exc: BaseException) -> int:
     ``ray.wait`` does) loses the exception's signal; the recorded request still has it."""
     signum = getattr(exc, "signum", None) or _requested or signal.SIGINT
     return 128 + int(signum)
+
+
+@contextlib.contextmanager
+def deferred_stop() -> Iterator[None]:
+    """Hold SIGINT and SIGTERM (and Ray's cancel, which simulates SIGINT) until the block ends,
+    then deliver them to whatever handlers were in place before: the write inside finishes whole,
+    and the stop happens right after it. Nests; outside the main thread it holds nothing."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    held: list[int] = []
+
+    def hold(signum, frame):  # noqa: ARG001  (signal handler signature)
+        held.append(int(signum))
+
+    previous = {signum: signal.getsignal(signum) for signum in (signal.SIGINT, signal.SIGTERM)}
+    for signum in previous:
+        signal.signal(signum, hold)
+    try:
+        yield
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler if handler is not None else signal.SIG_DFL)
+        for signum in dict.fromkeys(held):
+            signal.raise_signal(signum)
