@@ -302,6 +302,7 @@ class ParallelRoundsDriver(PopulationCounters):
         self._reports: list[dict] = ray.get([a.report.remote() for a in self.actors])
         self.owners = [r["partner_experience"] for r in self._reports]
         self._wall_time_before = float(manifest.wall_time_s) if manifest is not None else 0.0
+        self.callback_time: dict[str, float] = {}  # seconds per turn-callback class, this process
         self._wall_start: Optional[float] = None
         self._wall_accum = 0.0
         self._pending: Optional[list] = None
@@ -396,12 +397,8 @@ class ParallelRoundsDriver(PopulationCounters):
                 if self.verbose >= 2:
                     emit(f"round {self.turn}: steps per agent {self.steps_per_agent}")
                 for i in range(self.n_agents):
-                    for cb in self.turn_callbacks:
-                        cb.on_agent_end(self, i)
-                keep_going = True
-                for cb in self.turn_callbacks:
-                    keep_going = (cb.on_turn_end(self) is not False) and keep_going
-                if not keep_going:
+                    self._run_turn_hooks("on_agent_end", i)
+                if not self._run_turn_hooks("on_turn_end"):
                     break
         except KeyboardInterrupt:
             self._stop_clock()

@@ -88,6 +88,22 @@ class PopulationCounters:
         """Learner env steps summed over the population."""
         return int(sum(self.steps_per_agent))
 
+    def _run_turn_hooks(self, hook: str, *args) -> bool:
+        """Call ``hook`` (``on_turn_end`` / ``on_agent_end``) of every turn callback, adding each
+        call's seconds to ``callback_time[class name]`` (what evaluation, diagnostics and
+        checkpoints cost beside training); False if any callback asks to stop."""
+        times = self.callback_time
+        keep_going = True
+        for cb in self.turn_callbacks:
+            fn = getattr(cb, hook, None)
+            if fn is None:
+                continue
+            start = time.perf_counter()
+            keep_going = (fn(self, *args) is not False) and keep_going
+            name = type(cb).__name__
+            times[name] = times.get(name, 0.0) + time.perf_counter() - start
+        return keep_going
+
     def _stop_clock(self) -> None:
         if self._wall_start is not None:
             self._wall_accum += time.perf_counter() - self._wall_start
@@ -168,6 +184,7 @@ class TurnDriver(PopulationCounters):
         self.turn = int(manifest.turns) if manifest is not None else 0
         self.learn_time = np.zeros(self.n_agents)
         self._wall_time_before = float(manifest.wall_time_s) if manifest is not None else 0.0
+        self.callback_time: dict[str, float] = {}  # seconds per turn-callback class, this process
         self._wall_start: Optional[float] = None
         self._wall_accum = 0.0
 
@@ -322,18 +339,12 @@ class TurnDriver(PopulationCounters):
                     self.learn_time[i] += time.perf_counter() - start
                     if self.partner_recorders and not getattr(model, "partner_experience", False):
                         discard_partner_experience(self.partner_recorders, i)
-                    for cb in self.turn_callbacks:
-                        hook = getattr(cb, "on_agent_end", None)
-                        if hook is not None:
-                            hook(self, i)
+                    self._run_turn_hooks("on_agent_end", i)
                 self.turn += 1
                 turns_here += 1
                 if self.verbose >= 2:
                     emit(f"turn {self.turn}: steps per agent {self.steps_per_agent}")
-                keep_going = True
-                for cb in self.turn_callbacks:
-                    keep_going = (cb.on_turn_end(self) is not False) and keep_going
-                if not keep_going:
+                if not self._run_turn_hooks("on_turn_end"):
                     break
         except KeyboardInterrupt:
             self._stop_clock()

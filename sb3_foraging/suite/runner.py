@@ -10,7 +10,8 @@ Run folder (``<out>/runs/<setting>/seed<k>/``)::
     status.json          running / stopped / failed / done, with pid, node, legs, error
     population/          the latest population (agent_<i>.zip + population.yml): the resume point,
                          replaced as a whole (written to population.new/, then renamed)
-    curve.csv            Cross-SR / Self-SR / outcome shares every ``eval_every`` env steps per agent
+    curve.csv            Cross-SR / Self-SR / outcome shares every ``eval_every`` env steps per agent,
+                         with the seconds spent so far in evaluation, diagnostics and checkpoints
     leg<k>/              leg k's training logs (today's run-folder layout: progress CSVs, config.yml)
     report.json, *.png   the final evaluation (analysis.report.evaluate_run) and its plots
     report_<tag>.json    each extra test-time condition
@@ -46,6 +47,10 @@ STATUS_FILE = "status.json"
 RESULT_FILE = "result.json"
 #: the Cross-SR at which a ScoreG population counts as talking (``steps_to_solve`` in the result)
 SOLVED_CROSS_SR = 0.95
+#: curve column -> the turn callback whose seconds (all legs so far) it records: the share of the
+#: wall time that is not training
+OVERHEAD_COLUMNS = {"eval_s": "PopulationEvalCallback", "diagnostics_s": "PopulationDiagnosticsCallback",
+                    "checkpoint_s": "_Checkpoint"}
 #: language diagnostics of the last turn before each evaluation, added to the curve's rows
 #: (``share_*`` of training as ``train_share_*``, beside the evaluation's own ``share_*``)
 CURVE_DIAGNOSTICS = ("mi_bin", "mi_bin_first", "mi_bin_chance", "mi_goal", "mi_goal_first", "sens_action_tv_nothing",
@@ -225,13 +230,24 @@ class _CurveRecorder(TurnCallback):
         self.log, self.label = log, label
         self.machine = machine_description()
         self.rows: list[dict] = []
+        last = earlier[-1] if earlier else {}
+        #: seconds spent in these callbacks by the earlier legs (the curve's columns go on from them)
+        self.cost_before = {column: float(last.get(column) or 0.0) for column in OVERHEAD_COLUMNS}
+
+    def _costs(self, driver) -> dict:
+        """Seconds so far (all legs) in evaluation, diagnostics and checkpoints: the overhead the
+        wall time includes beside training."""
+        times = getattr(driver, "callback_time", {})
+        return {column: round(self.cost_before[column] + times.get(name, 0.0), 3)
+                for column, name in OVERHEAD_COLUMNS.items()}
 
     def on_turn_end(self, driver) -> bool:
         envs = getattr(driver, "vec_envs", None)
         max_steps = getattr(envs[0].game, "max_steps", None) if envs else None
         history = self.diagnostics.history if self.diagnostics is not None else []
         for row in self.curve.history[len(self.rows):]:
-            self.rows.append({**_with_diagnostics(row, history, max_steps), "machine": self.machine})
+            self.rows.append({**_with_diagnostics(row, history, max_steps), **self._costs(driver),
+                              "machine": self.machine})
             self.log(f"{self.label}: {row['total_env_steps']} env steps, {row['wall_s']:.0f} s, "
                      f"Cross-SR {row['cross_sr']:.3f}, Self-SR {row['self_sr']:.3f}")
         return True
@@ -456,5 +472,16 @@ def _row(spec: RunSpec, folder: str, population: str, curve: list, node: str) ->
         "variant": setting.variant or "", "budget_per_agent": setting.budget,
         "steps_to_solve": int(solved[0]["total_env_steps"]) if solved else None,
         "best_curve_cross_sr": max((float(r["cross_sr"]) for r in curve), default=None),
+        "overhead_share": _overhead_share(curve),
         "legs": int(status.get("legs", 0)), "node": node, "machine": machine_description(),
     }
+
+
+def _overhead_share(curve: list) -> Optional[float]:
+    """The share of the training wall time spent in evaluation and diagnostics, from the curve's
+    last row (None for a curve recorded before these columns existed)."""
+    last = curve[-1] if curve else {}
+    if last.get("eval_s") in (None, "") or not last.get("wall_s"):
+        return None
+    spent = float(last["eval_s"]) + float(last.get("diagnostics_s") or 0.0)
+    return round(spent / float(last["wall_s"]), 4)

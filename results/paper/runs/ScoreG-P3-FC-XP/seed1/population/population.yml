@@ -19,11 +19,11 @@ n_steps: 32
 turn_timesteps: 4096
 total_timesteps_per_agent: 6000640
 steps_per_agent:
-- 4042752
-- 4038656
-- 4038656
-turns: 986
-wall_time_s: 9468.411
+- 4206592
+- 4202496
+- 4202496
+turns: 1026
+wall_time_s: 9782.877
 agent_files:
 - agent_0.zip
 - agent_1.zip
@@ -37,5 +37,5 @@ versions:
   numpy: 2.4.6
   python: 3.11.7
   machine: AMD EPYC, 2 cores, no native bf16 (fp32 fallback)
-updated: '2026-12-18T12:19:41'
+updated: '2026-12-18T12:50:26'
 format_version: 1

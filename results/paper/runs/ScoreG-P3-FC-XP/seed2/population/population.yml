@@ -19,11 +19,11 @@ n_steps: 32
 turn_timesteps: 4096
 total_timesteps_per_agent: 6000640
 steps_per_agent:
-- 3039232
-- 3039232
-- 3035136
-turns: 741
-wall_time_s: 6951.072
+- 3207168
+- 3207168
+- 3203072
+turns: 782
+wall_time_s: 7268.995
 agent_files:
 - agent_0.zip
 - agent_1.zip
@@ -37,5 +37,5 @@ versions:
   numpy: 2.4.6
   python: 3.11.7
   machine: AMD EPYC, 2 cores, no native bf16 (fp32 fallback)
-updated: '2026-12-18T12:19:41'
+updated: '2026-12-18T12:50:30'
 format_version: 1
