@@ -140,15 +140,23 @@ class Suite:
     def select(self, groups: Sequence[str] = (), only: Sequence[str] = (),
                seeds: Optional[Sequence[int]] = None) -> list[RunSpec]:
         """The runs of the named groups and settings (all settings when neither is given), each
-        with its own seeds or ``seeds``; in file order, without duplicates."""
+        with its own seeds or ``seeds``; in file order, without duplicates. An ``only`` item
+        ``NAME:S[,S...]`` names that setting's seeds itself (``ScoreG-P3-FC-XP:2``)."""
         names: list[str] = []
+        own_seeds: dict[str, list[int]] = {}
         for group in groups:
             if group not in self.groups:
                 raise ValueError(f"unknown group {group!r}; groups: {sorted(self.groups)}")
             names.extend(self.groups[group])
-        for name in only:
+        for item in only:
+            name, colon, seed_text = item.partition(":")
             if name not in self.settings:
                 raise ValueError(f"unknown setting {name!r} (not in {self.path}); settings: {sorted(self.settings)}")
+            if colon:
+                try:
+                    own_seeds.setdefault(name, []).extend(int(s) for s in seed_text.split(","))
+                except ValueError:
+                    raise ValueError(f"bad seeds in {item!r}: write NAME:SEED or NAME:SEED,SEED") from None
             names.append(name)
         if not groups and not only:
             names = list(self.settings)
@@ -156,8 +164,9 @@ class Suite:
         runs = []
         for name, setting in self.settings.items():
             if name in wanted:
-                for seed in (setting.seeds if seeds is None else seeds):
-                    runs.append(RunSpec(setting, int(seed)))
+                chosen = own_seeds.get(name, setting.seeds if seeds is None else seeds)
+                for seed in dict.fromkeys(int(s) for s in chosen):
+                    runs.append(RunSpec(setting, seed))
         return runs
 
 

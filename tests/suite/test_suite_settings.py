@@ -57,6 +57,13 @@ def test_select_by_group_name_and_seeds():
         suite.select(["tabel1"])
     with pytest.raises(ValueError, match="unknown setting 'ScoreG-P4-FC-XP'"):
         suite.select(only=["ScoreG-P4-FC-XP"])
+    # NAME:SEED picks one setting's seeds; the others keep --seeds (or their own)
+    picked = suite.select(only=["TemporalG-P3-FC-XP:0", "ScoreG-P3-FC-XP:2,1,2"], seeds=[7])
+    assert [r.key for r in picked] == [("ScoreG-P3-FC-XP", 2), ("ScoreG-P3-FC-XP", 1), ("TemporalG-P3-FC-XP", 0)]
+    assert [r.key for r in suite.select(only=["ScoreG-P3-FC-XP:1", "ScoreG-P2-FC-XP"], seeds=[7])] == [
+        ("ScoreG-P2-FC-XP", 7), ("ScoreG-P3-FC-XP", 1)]
+    with pytest.raises(ValueError, match="bad seeds in 'ScoreG-P3-FC-XP:one'"):
+        suite.select(only=["ScoreG-P3-FC-XP:one"])
 
 
 def _write(tmp_path, data):
