@@ -12,7 +12,7 @@ from __future__ import annotations
 import json
 import os
 from collections import defaultdict
-from typing import Optional
+from typing import Optional, Sequence
 
 import numpy as np
 
@@ -70,13 +70,18 @@ def _comparison_table(suite: Suite, names: list[str], by_setting: dict, metrics:
     return lines
 
 
-def _beside_paper(suite: Suite, names: list[str], by_setting: dict) -> list[str]:
+#: the metrics of the Table 1 comparison (the others of a Table 1 setting go to the table below it)
+TABLE1_METRICS = ["ls", "cross_sr", "self_sr"]
+
+
+def _beside_paper(suite: Suite, names: list[str], by_setting: dict, shown: Sequence[str] = ()) -> list[str]:
+    """One row per paper number of ``names`` (except those of ``shown`` settings already in Table 1)."""
     lines = ["| setting | metric | ours | paper | paper source |", "|---|---|---|---|---|"]
     for name in names:
         setting = suite.settings[name]
         done = _done(by_setting.get(name, []))
         for metric, value in setting.paper.items():
-            if metric == "source":
+            if metric == "source" or (name in shown and metric in TABLE1_METRICS):
                 continue
             ours = format_cell(mean_std(r.get(metric) for r in done), len(setting.seeds))
             lines.append(f"| `{name}` | {metric} | {ours} | {_paper_cell(value)} | {setting.paper.get('source', '—')} |")
@@ -300,11 +305,12 @@ def build_report(suite: Suite, out: str, specs: Optional[list[RunSpec]] = None) 
     table1 = [n for n in suite.groups.get("table1", ()) if n in suite.settings]
     if table1:
         lines += ["## Table 1: training regimes (paper: Table 1)", ""]
-        lines += _comparison_table(suite, table1, by_setting, ["ls", "cross_sr", "self_sr"]) + [""]
-    others = [n for n in suite.settings if n not in table1 and suite.settings[n].paper]
+        lines += _comparison_table(suite, table1, by_setting, TABLE1_METRICS) + [""]
+    others = [n for n in suite.settings if suite.settings[n].paper
+              and (n not in table1 or set(suite.settings[n].paper) - {"source", *TABLE1_METRICS})]
     if others:
-        lines += ["## Other settings with numbers in the paper", ""]
-        lines += _beside_paper(suite, others, by_setting) + [""]
+        lines += ["## Other numbers of the paper", ""]
+        lines += _beside_paper(suite, others, by_setting, shown=table1) + [""]
     captions = {
         "popsize": ("Population size", "topsim, IC and LS against population size (paper: Fig. comparison, "
                     "panels topsim_vs_pop, ic_vs_pop, ls_vs_pop; the paper gives these as figures only)."),

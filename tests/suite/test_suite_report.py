@@ -19,7 +19,8 @@ def _suite(tmp_path):
         "settings": {
             "ScoreG-P2-FC-XP": {"paper": {"source": "Table 1", "ls": [0.215, 0.002], "cross_sr": [0.987, 0.002]}},
             "ScoreG-P2-FC-XP+SP": {},
-            "ScoreG-P3-FC-XP": {"budget": 500, "paper": {"source": "Table 1", "cross_sr": [0.977, 0.007]}},
+            "ScoreG-P3-FC-XP": {"budget": 500, "paper": {"source": "Table 1", "cross_sr": [0.977, 0.007],
+                                                          "topsim": [0.311, 0.111]}},
             "ScoreG-P3-FC-XP-InvNoCom": {"paper": {"source": "Fig. ablation_all", "cross_sr@split-hard": 0.40}},
         },
         "groups": {"table1": ["ScoreG-P2-FC-XP", "ScoreG-P2-FC-XP+SP", "ScoreG-P3-FC-XP"],
@@ -62,6 +63,9 @@ def test_report_puts_our_numbers_beside_the_papers_and_missing_runs_as_missing(t
     assert "| `ScoreG-P2-FC-XP+SP` | missing | — | missing | — | missing | — | — |" in table1
     assert "| `ScoreG-P3-FC-XP` | 0.500 (1/3) |" in table1
     assert "| `ScoreG-P3-FC-XP-InvNoCom` | cross_sr@split-hard | missing | 0.400 | Fig. ablation_all |" in readme
+    others = readme.split("## Other numbers of the paper")[1].split("##")[0]
+    assert "| `ScoreG-P3-FC-XP` | topsim | 0.200 (1/3) | 0.311 +- 0.111 | Table 1 |" in others  # not in Table 1
+    assert "| `ScoreG-P3-FC-XP` | cross_sr |" not in others and "`ScoreG-P2-FC-XP`" not in others
     assert "![popsize](figures/popsize.png)" in readme and "![curves](figures/curves.png)" in readme
     assert "No finished run yet: missing." in readme.split("## Social networks")[1].split("##")[0]
     for figure in ("popsize.png", "curves.png"):
