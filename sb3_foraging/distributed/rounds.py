@@ -46,6 +46,9 @@ import numpy as np
 import ray
 from stable_baselines3.common.callbacks import CallbackList
 
+from ray.util.placement_group import placement_group, remove_placement_group
+from ray.util.scheduling_strategies import PlacementGroupSchedulingStrategy
+
 from sb3_foraging.distributed.cluster import init_ray
 from sb3_foraging.population.callbacks import PopulationSamplingCallback, RolloutTimingCallback
 from sb3_foraging.population.driver import PopulationCounters
@@ -85,6 +88,15 @@ def start_ray(n_agents: int, cpus_per_agent: float = 1.0) -> bool:
     address = os.environ.get("RAY_ADDRESS") or None
     init_ray(address, None if address else max(os.cpu_count() or 1, math.ceil(n_agents * cpus_per_agent)))
     return True
+
+
+def reserve_cpus(n_agents: int, cpus_per_agent: float = 1.0):
+    """A placement group of one bundle per agent, waited for until Ray holds all of them at once:
+    two populations started together never each hold part of what both need (their actors
+    would wait on each other forever). PACK keeps a population on one node where it fits."""
+    group = placement_group([{"CPU": cpus_per_agent}] * n_agents, strategy="PACK")
+    ray.get(group.ready())
+    return group
 
 
 def _concat(values: list) -> Any:
@@ -283,8 +295,10 @@ class ParallelRoundsDriver(PopulationCounters):
         logger: Any = None,
         verbose: int = 0,
         owns_ray: bool = False,
+        placement_group: Any = None,
     ) -> None:
         self.actors = list(actors)
+        self.placement_group = placement_group
         self.models = list(models)
         n = len(self.models)
         if len(self.actors) != n or n < 2:
@@ -317,21 +331,26 @@ class ParallelRoundsDriver(PopulationCounters):
             raise ValueError(f"turn_timesteps={plan.turn_timesteps!r}: a parallel round is one rollout per agent "
                              f"(n_steps * n_envs = {rollout}); leave turn_timesteps unset")
         owns_ray = start_ray(plan.n_agents, cpus_per_agent)
+        group = None
         try:
             agent_callbacks, turn_callbacks = make_callbacks(plan, extra_turn_callbacks)
             agent_callbacks = agent_callbacks or [[] for _ in range(plan.n_agents)]
-            worker = ray.remote(AgentWorker).options(num_cpus=cpus_per_agent)
-            actors = [worker.remote(plan, i, agent_callbacks[i]) for i in range(plan.n_agents)]
+            group = reserve_cpus(plan.n_agents, cpus_per_agent)
+            worker = ray.remote(AgentWorker)
+            actors = [worker.options(num_cpus=cpus_per_agent, scheduling_strategy=PlacementGroupSchedulingStrategy(
+                group, placement_group_bundle_index=i)).remote(plan, i, agent_callbacks[i]) for i in range(plan.n_agents)]
             zips = ray.get([a.save_bytes.remote() for a in actors])
             models = [plan.algo_class.load(io.BytesIO(z), device=plan.config.device) for z in zips]
         except BaseException:
+            if group is not None:
+                remove_placement_group(group)
             if owns_ray:
                 ray.shutdown()
             raise
         return cls(actors, models, agent_callbacks, turn_callbacks,
                    total_timesteps_per_agent=plan.total_timesteps_per_agent, save_path=plan.log_path,
                    manifest=make_manifest(plan, models), logger=make_population_logger(plan),
-                   verbose=plan.config.verbose, owns_ray=owns_ray)
+                   verbose=plan.config.verbose, owns_ray=owns_ray, placement_group=group)
 
     # ------------------------------------------------------------------ counters (PopulationCounters)
 
@@ -476,6 +495,8 @@ class ParallelRoundsDriver(PopulationCounters):
             pass
         for actor in self.actors:
             ray.kill(actor)
+        if self.placement_group is not None:
+            remove_placement_group(self.placement_group)
         if self.logger is not None:
             self.logger.close()
         if self.owns_ray:

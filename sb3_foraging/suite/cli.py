@@ -185,16 +185,18 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         build_report(suite, out, report_specs)
 
     from sb3_foraging.distributed.cluster import ray_session
-    from sb3_foraging.distributed.suite_tasks import run_tasks
+    from sb3_foraging.distributed.suite_tasks import check_cpus, run_tasks
 
     calls = [((spec, spec.folder(out)), {"hyperparams_file": os.path.abspath(args.conf_file) if args.conf_file else None,
                                           "log": print}) for spec in todo]
+    parallel = {f"{s.setting.name} seed {s.seed}": s.setting.n_agents for s in todo if s.setting.rounds == "parallel"}
     try:
         if todo:
-            with ray_session(args.address, args.num_cpus):
+            with ray_session(args.address, args.num_cpus) as resources:
+                check_cpus(parallel, resources)
                 install_stop_handlers()  # after ray.init, which installs a SIGTERM handler that aborts
                 run_tasks(run_setting, calls, on_done, address=args.address, num_cpus=args.num_cpus,
-                          retries=args.retries)
+                          retries=args.retries, cpus=[0.0 if s.setting.rounds == "parallel" else 1.0 for s in todo])
     except KeyboardInterrupt as exc:
         build_report(suite, out, report_specs)
         print("Stopped; the runs saved their populations. Run the same command again to go on.", flush=True)

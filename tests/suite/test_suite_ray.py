@@ -115,6 +115,24 @@ def test_local_suite_runs_reports_and_keeps_finished_runs(tmp_path):
     assert os.path.getmtime(os.path.join(run, "result.json")) == stamp
 
 
+def test_parallel_rounds_run_inside_the_suite_on_their_own_actors(tmp_path):
+    # a run in parallel rounds reserves one CPU per agent at once (its task asks for none); a
+    # sequential run beside it waits for a free CPU; a run the cluster can never hold is named
+    # before anything starts
+    settings = {"ScoreG-P2-FC-XP": {"rounds": "parallel", "hyperparams": {"n_envs": 8, "n_steps": 16}},
+                "ScoreG-P2-FC-XP+SP": {}}
+    suite, out = _suite(tmp_path, settings, budget=256), str(tmp_path / "out")
+    done = _reproduce("--suite", suite, "--out", out, "--num-cpus", "2")
+    assert done.returncode == 0, done.stdout + done.stderr
+    rows = _rows(out)
+    assert rows[("ScoreG-P2-FC-XP", 0)]["status"] == rows[("ScoreG-P2-FC-XP+SP", 0)]["status"] == "done"
+    assert int(rows[("ScoreG-P2-FC-XP", 0)]["env_steps"]) == 2 * 256
+    too_big = _suite(tmp_path, {"ScoreG-P3-FC-XP": {"rounds": "parallel"}})
+    refused = _reproduce("--suite", too_big, "--out", str(tmp_path / "out3"), "--num-cpus", "2")
+    assert refused.returncode == 2 and "ScoreG-P3-FC-XP seed 0 needs 3 CPUs at once" in refused.stderr, refused.stderr
+    assert "--num-cpus" in refused.stderr and not os.path.exists(tmp_path / "out3" / "runs")
+
+
 def test_a_stopped_suite_goes_on_from_its_checkpoints(tmp_path, start_process):
     # a budget no leg can finish while the test stops it (a loaded CI machine included); the last
     # command shortens it with --budget (the budget is not part of what makes a run the same run)
