@@ -37,6 +37,7 @@ from typing import Any, Callable, Optional
 from sb3_foraging.population.turn_callbacks import EveryNSteps, PopulationEvalCallback, TurnCallback
 from sb3_foraging.suite.settings import RunSpec
 from sb3_foraging.utils.io import atomic_write_text, atomic_write_yaml
+from sb3_foraging.utils.signals import raise_if_stop_requested
 
 __all__ = ["CURVE_FILE", "RESULT_FILE", "STATUS_FILE", "SOLVED_CROSS_SR", "load_result", "read_csv", "read_curve",
            "read_status", "run_setting", "write_status"]
@@ -151,6 +152,18 @@ class _Checkpoint(EveryNSteps):
     def on_turn_end(self, driver) -> bool:
         if self._due(driver):
             self.save()
+        return True
+
+
+class _StopPoll(TurnCallback):
+    """After every agent's turn: a stop requested without a signal (the suite's driver telling its
+    Ray task to stop) raises here, at a safe point, and the run saves as on Ctrl-C."""
+
+    def on_agent_end(self, driver, agent: int) -> None:
+        raise_if_stop_requested()
+
+    def on_turn_end(self, driver) -> bool:
+        raise_if_stop_requested()
         return True
 
 
@@ -288,7 +301,7 @@ def _run_callbacks(driver, spec: RunSpec, recorder: _CurveRecorder, save: Callab
     callbacks = list(driver.turn_callbacks)
     at = next((i for i, cb in enumerate(callbacks) if isinstance(cb, MaxStepsCurriculumCallback)), len(callbacks))
     ours = [recorder.curve, recorder, _Checkpoint(spec.setting.checkpoint_every, save), wall]
-    return [*callbacks[:at], *ours, *callbacks[at:]]
+    return [_StopPoll(), *callbacks[:at], *ours, *callbacks[at:]]
 
 
 def _train(spec: RunSpec, folder: str, curve_path: str, hyperparams_file: Optional[str], device: str,

@@ -28,7 +28,7 @@ import threading
 from typing import Iterator, Optional
 
 __all__ = ["Terminated", "deferred_stop", "install_sigint_handler", "install_stop_handlers", "raise_if_stop_requested",
-           "stop_exit_status", "stop_requested"]
+           "request_stop", "stop_exit_status", "stop_requested"]
 
 #: the signal number of the stop received since the handlers were installed (None: none)
 _requested: Optional[int] = None
@@ -56,6 +56,14 @@ def _raise_stop(signum, frame):  # noqa: ARG001  (signal handler signature)
 def stop_requested() -> Optional[int]:
     """The number of the stop signal received since :func:`install_stop_handlers` (else None)."""
     return _requested
+
+
+def request_stop(signum: Optional[int] = signal.SIGTERM) -> None:
+    """Record a stop as if ``signum`` had arrived, without raising: the work polls
+    :func:`raise_if_stop_requested` at its next safe point (a Ray task told by its driver to
+    stop). ``None`` clears the request (a reused worker process starting its next task)."""
+    global _requested
+    _requested = None if signum is None else int(signum)
 
 
 def raise_if_stop_requested() -> None:
