@@ -195,7 +195,11 @@ def next_run_folder(log_folder: str, algo: str, env_id: str) -> str:
 
 
 def find_run_folder(log_folder: str, algo: str, env_id: str, exp_id: int = 0) -> str:
-    """``<log_folder>/<algo>/<env_id>_<exp_id>`` of an existing run; ``exp_id == 0``: the latest run."""
+    """``<log_folder>/<algo>/<env_id>_<exp_id>`` of an existing run; ``exp_id == 0``: the latest run.
+    A ``log_folder`` that holds a population itself (``population.yml``: a shipped pretrained
+    population, a suite run's ``population/``) is that run."""
+    if os.path.isfile(os.path.join(log_folder, MANIFEST_NAME)):
+        return log_folder
     if exp_id < 0:
         raise ValueError(f"--exp-id must be >= 0, got {exp_id}")
     if exp_id == 0:

@@ -144,3 +144,7 @@ def test_run_folders_follow_the_zoo_numbering(tmp_path):
             find_run_folder(logs, "rppo", "ScoreG-v0", exp_id)
     with pytest.raises(ValueError, match="no run of IndividualG-v0"):
         find_run_folder(logs, "rppo", "IndividualG-v0", 0)
+    shipped = os.path.join(logs, "pretrained", "ScoreG-P3-FC-XP")  # -f naming a population folder itself
+    os.makedirs(shipped)
+    open(os.path.join(shipped, "population.yml"), "w").close()
+    assert find_run_folder(shipped, "rppo", "ScoreG-v0", 0) == shipped
