@@ -37,7 +37,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--algo", default="rppo", choices=["rppo", "ppo_lstm"])
     p.add_argument("--env", default="ScoreG-v0", help=f"environment id, one of {sorted(ENV_IDS)}")
-    p.add_argument("-f", "--folder", default="logs", help="log folder, or a population folder itself (pretrained/ScoreG-P3-FC-XP)")
+    p.add_argument("-f", "--folder", default="logs",
+                   help="log folder, or a population folder itself (pretrained/ScoreG-P3-FC-XP)")
     p.add_argument("--exp-id", type=int, default=0, help="run id (0: latest)")
     p.add_argument("--agents", type=int, nargs=2, default=(0, 1), metavar=("I", "J"),
                    help="agent ids in seat A and seat B")

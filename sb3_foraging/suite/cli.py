@@ -33,7 +33,8 @@ def build_parser():
     p = ArgumentParser(prog="reproduce.py", description=__doc__.split("\n\n")[0])
     p.add_argument("--group", nargs="+", default=[], metavar="GROUP",
                    help="groups of the suite file: table1, popsize, networks, temporal, implicit, ablations")
-    p.add_argument("--only", nargs="+", default=[], metavar="SETTING", help="settings by name, e.g. ScoreG-P3-FC-XP; NAME:SEED[,SEED] picks that setting's seeds")
+    p.add_argument("--only", nargs="+", default=[], metavar="SETTING",
+                   help="settings by name, e.g. ScoreG-P3-FC-XP; NAME:SEED[,SEED] picks that setting's seeds")
     p.add_argument("--seeds", nargs="+", type=int, default=None, help="seeds (default: each setting's, 0 1 2)")
     p.add_argument("--budget", type=float, default=None, help="env steps per agent for every selected run")
     p.add_argument("--address", default=None,

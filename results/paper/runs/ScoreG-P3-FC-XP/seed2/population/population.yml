@@ -19,11 +19,11 @@ n_steps: 32
 turn_timesteps: 4096
 total_timesteps_per_agent: 6000640
 steps_per_agent:
-- 3407872
-- 3407872
-- 3403776
-turns: 831
-wall_time_s: 7749.033
+- 3805184
+- 3805184
+- 3801088
+turns: 928
+wall_time_s: 8658.481
 agent_files:
 - agent_0.zip
 - agent_1.zip
@@ -37,5 +37,5 @@ versions:
   numpy: 2.4.6
   python: 3.11.7
   machine: AMD EPYC, 2 cores, no native bf16 (fp32 fallback)
-updated: '2026-12-18T12:58:30'
+updated: '2026-12-18T13:23:43'
 format_version: 1
