@@ -128,36 +128,16 @@ def watch_run(
     ``ValueError`` on a bad run, pair, option or agents that do not fit the game, before
     anything is played.
     """
-    from sb3_foraging.analysis.evaluation import condition_kwargs
-    from sb3_foraging.analysis.report import check_population_fits, load_population
-    from sb3_foraging.envs.registration import game_name
-    from sb3_foraging.utils.run_folder import find_run_folder, population_folder
-
     out = sys.stdout if out is None else out
-    game = game_name(env_id)
-    for name, value in (("-n", n_timesteps), ("--n-episodes", n_episodes)):
-        if value is not None and int(value) < 1:
-            raise ValueError(f"{name} must be >= 1, got {value}")
-    if n_timesteps is not None and n_episodes is not None:
-        raise ValueError("give -n (timesteps) or --n-episodes, not both")
-    if n_timesteps is None and n_episodes is None:
-        n_episodes = 1
-    run = find_run_folder(log_folder, algo, env_id, exp_id)
-    folder = population_folder(run, best=load_best, checkpoint=load_checkpoint, last_checkpoint=load_last_checkpoint)
-    manifest, models, bank = load_population(folder, device=device)
-    if manifest.env_id != env_id:
-        raise ValueError(f"{folder} holds {manifest.env_id}, not {env_id}")
-    for a in agents:
-        if not 0 <= a < manifest.n_agents:
-            raise ValueError(f"--agents: {a} is not an agent of this population (N={manifest.n_agents})")
-    kwargs = condition_kwargs(game, {**manifest.env_kwargs, **(env_kwargs or {})}, score_split, ablation,
-                              partner_visible)
-    check_population_fits(models, manifest, game, kwargs, folder, agents=agents)
+    n_episodes = _episodes_to_play(n_timesteps, n_episodes)
     if mp4:
         try:
             import imageio_ffmpeg  # noqa: F401
         except ImportError:
             raise ValueError("--mp4 needs the imageio-ffmpeg plugin (pip install imageio-ffmpeg); use --gif") from None
+    folder, manifest, bank, game, kwargs = _load_pair(
+        log_folder, algo, env_id, exp_id, agents, device, env_kwargs, (score_split, ablation, partner_visible),
+        (load_best, load_checkpoint, load_last_checkpoint))
     record = bool(gif or mp4)
     steps = f"{manifest.steps_per_agent} steps per agent"
     print(f"{folder} ({steps}): agents {agents[0]} (A) and {agents[1]} (B), "
@@ -165,14 +145,53 @@ def watch_run(
     summaries, frames = play(bank, game, kwargs, agents, n_episodes, seed, deterministic,
                              render="rgb_array" if record else "ansi", out=out, n_timesteps=n_timesteps)
     if record:
-        import imageio.v2 as imageio
-
-        if gif:
-            imageio.mimsave(gif, frames, duration=1000.0 / fps, loop=0)
-            print(f"wrote {gif} ({len(frames)} frames)", file=out)
-        if mp4:
-            imageio.mimsave(mp4, frames, fps=fps)
-            print(f"wrote {mp4} ({len(frames)} frames)", file=out)
+        _write_recording(frames, gif, mp4, fps, out)
     wins = sum(s["success"] for s in summaries)
     print(f"success {wins}/{len(summaries)}; outcomes: {[s['outcome'] for s in summaries]}", file=out)
     return summaries
+
+
+def _episodes_to_play(n_timesteps: Optional[int], n_episodes: Optional[int]) -> Optional[int]:
+    """``n_episodes`` checked against ``n_timesteps`` (one of them; one episode when neither)."""
+    for name, value in (("-n", n_timesteps), ("--n-episodes", n_episodes)):
+        if value is not None and int(value) < 1:
+            raise ValueError(f"{name} must be >= 1, got {value}")
+    if n_timesteps is not None and n_episodes is not None:
+        raise ValueError("give -n (timesteps) or --n-episodes, not both")
+    return 1 if n_timesteps is None and n_episodes is None else n_episodes
+
+
+def _load_pair(log_folder: str, algo: str, env_id: str, exp_id: int, agents: Sequence[int], device: str,
+               env_kwargs: Optional[dict], condition: tuple, which: tuple):
+    """The population to play (``which``: best / checkpoint / last checkpoint) with its game and
+    the kwargs of the test-time ``condition`` (score split, ablation, partner visible), checked to
+    fit the pair ``agents`` before anything is played."""
+    from sb3_foraging.analysis.evaluation import condition_kwargs
+    from sb3_foraging.analysis.report import check_population_fits, load_population
+    from sb3_foraging.envs.registration import game_name
+    from sb3_foraging.utils.run_folder import find_run_folder, population_folder
+
+    game = game_name(env_id)
+    run = find_run_folder(log_folder, algo, env_id, exp_id)
+    best, checkpoint, last_checkpoint = which
+    folder = population_folder(run, best=best, checkpoint=checkpoint, last_checkpoint=last_checkpoint)
+    manifest, models, bank = load_population(folder, device=device)
+    if manifest.env_id != env_id:
+        raise ValueError(f"{folder} holds {manifest.env_id}, not {env_id}: pass --env {manifest.env_id}")
+    for a in agents:
+        if not 0 <= a < manifest.n_agents:
+            raise ValueError(f"--agents: {a} is not an agent of this population (N={manifest.n_agents})")
+    kwargs = condition_kwargs(game, {**manifest.env_kwargs, **(env_kwargs or {})}, *condition)
+    check_population_fits(models, manifest, game, kwargs, folder, agents=agents)
+    return folder, manifest, bank, game, kwargs
+
+
+def _write_recording(frames: list, gif: Optional[str], mp4: Optional[str], fps: float, out: TextIO) -> None:
+    import imageio.v2 as imageio
+
+    if gif:
+        imageio.mimsave(gif, frames, duration=1000.0 / fps, loop=0)
+        print(f"wrote {gif} ({len(frames)} frames)", file=out)
+    if mp4:
+        imageio.mimsave(mp4, frames, fps=fps)
+        print(f"wrote {mp4} ({len(frames)} frames)", file=out)
