@@ -338,7 +338,7 @@ def _train(spec: RunSpec, folder: str, curve_path: str, hyperparams_file: Option
         driver.learn()
         save()
     except KeyboardInterrupt:
-        save()  # Ctrl-C, SIGTERM or a cancelled Ray task: keep what was trained
+        save()  # Ctrl-C, SIGTERM or the suite's stop: keep what was trained
         raise
     finally:
         driver.close()
@@ -417,7 +417,8 @@ def run_setting(spec: RunSpec, folder: str, *, hyperparams_file: Optional[str] =
     """Train, checkpoint, resume and evaluate one run in ``folder``; returns its runs.csv row.
 
     A finished run (``result.json``) is returned as it is. ``KeyboardInterrupt`` (Ctrl-C, SIGTERM
-    through :func:`~sb3_foraging.utils.signals.install_stop_handlers`, a cancelled Ray task) saves
+    through :func:`~sb3_foraging.utils.signals.install_stop_handlers`, or a stop its Ray task was
+    told of, raised after the next agent's turn by :func:`~sb3_foraging.utils.signals.request_stop`) saves
     the population, marks the run ``stopped`` and propagates; any other error marks it ``failed``
     with the error and propagates. ``quick_evaluation`` overrides the setting's evaluation keys
     (tests, smoke runs); ``evaluate=False`` stops after training (``status`` ``trained``).
