@@ -24,6 +24,8 @@ import sys
 import pytest
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+#: folders of the repository the examples read (the pretrained populations)
+SHIPPED = ("pretrained",)
 DOCS = ["README.md", "docs/optuna.md", "docs/architecture.md"]
 PG_URL = os.environ.get("SB3F_POSTGRES_URL")
 DB_HOST_URL = re.compile(r"postgresql(\+\w+)?://[^\s\"']*@db-host:5432/optuna")
@@ -229,6 +231,9 @@ def test_every_example_runs_as_written(doc, tmp_path, monkeypatch):
 
     monkeypatch.chdir(tmp_path)
     monkeypatch.setenv("MPLBACKEND", "Agg")
+    for shipped in SHIPPED:  # what the repository ships for the examples to read, as in a checkout
+        if os.path.exists(os.path.join(ROOT, shipped)):
+            os.symlink(os.path.join(ROOT, shipped), tmp_path / shipped)
     env, ran, skipped = {}, [], []
     verbosity = optuna.logging.get_verbosity()
     optuna.logging.set_verbosity(optuna.logging.WARNING)  # its handler may hold an earlier test's stderr

@@ -19,11 +19,11 @@ n_steps: 32
 turn_timesteps: 4096
 total_timesteps_per_agent: 6000640
 steps_per_agent:
-- 4804608
-- 4800512
-- 4800512
-turns: 1172
-wall_time_s: 11197.413
+- 6000640
+- 6000640
+- 6000640
+turns: 1465
+wall_time_s: 12705.147
 agent_files:
 - agent_0.zip
 - agent_1.zip
@@ -37,5 +37,5 @@ versions:
   numpy: 2.4.6
   python: 3.11.7
   machine: AMD EPYC, 2 cores, no native bf16 (fp32 fallback)
-updated: '2026-12-18T13:23:59'
+updated: '2026-12-18T13:49:06'
 format_version: 1
