@@ -19,11 +19,11 @@ n_steps: 32
 turn_timesteps: 4096
 total_timesteps_per_agent: 6000640
 steps_per_agent:
-- 5206016
-- 5206016
-- 5201920
-turns: 1270
-wall_time_s: 10409.09
+- 6000640
+- 6000640
+- 6000640
+turns: 1465
+wall_time_s: 11441.599
 agent_files:
 - agent_0.zip
 - agent_1.zip
@@ -37,5 +37,5 @@ versions:
   numpy: 2.4.6
   python: 3.11.7
   machine: AMD EPYC, 2 cores, no native bf16 (fp32 fallback)
-updated: '2026-12-18T13:52:53'
+updated: '2026-12-18T14:10:06'
 format_version: 1
