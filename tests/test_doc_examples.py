@@ -14,18 +14,22 @@ given (``SB3F_POSTGRES_URL``, which ``.ci/run`` sets).
 from __future__ import annotations
 
 import configparser
+import glob
 import importlib.util
 import os
 import re
 import shlex
+import shutil
 import subprocess
 import sys
 
 import pytest
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-#: folders of the repository the examples read (the pretrained populations)
+#: folders of the repository the examples read (the pretrained populations); the curves they plot
+#: (``CURVES``) are copied instead, since other examples write where they lie
 SHIPPED = ("pretrained",)
+CURVES = ("results/**/curve.csv", "benchmarks/results/*.csv")
 DOCS = ["README.md", "docs/optuna.md", "docs/architecture.md"]
 PG_URL = os.environ.get("SB3F_POSTGRES_URL")
 DB_HOST_URL = re.compile(r"postgresql(\+\w+)?://[^\s\"']*@db-host:5432/optuna")
@@ -234,6 +238,11 @@ def test_every_example_runs_as_written(doc, tmp_path, monkeypatch):
     for shipped in SHIPPED:  # what the repository ships for the examples to read, as in a checkout
         if os.path.exists(os.path.join(ROOT, shipped)):
             os.symlink(os.path.join(ROOT, shipped), tmp_path / shipped)
+    for pattern in CURVES:
+        for curve in glob.glob(os.path.join(ROOT, pattern), recursive=True):
+            copy = tmp_path / os.path.relpath(curve, ROOT)
+            copy.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy(curve, copy)
     env, ran, skipped = {}, [], []
     verbosity = optuna.logging.get_verbosity()
     optuna.logging.set_verbosity(optuna.logging.WARNING)  # its handler may hold an earlier test's stderr
