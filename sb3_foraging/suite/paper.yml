@@ -76,12 +76,10 @@ settings:
   # ---------------------------------------------------------------- TemporalG (tab:temporal_order_performance)
   TemporalG-P3-FC-XP:
     budget: 1.7e7
-    # what took ScoreG off its plateau: token exploration, constant learning rate 5e-4, own token;
-    # and a T_max curriculum: without it the population sat at Cross-SR 0 for 3.6e6 env steps
-    # (random pairs succeed in 4e-5 of episodes at T_max 20, 5.5e-4 at 40, 3e-3 at 60);
-    # evaluations use the final T_max 20
-    hyperparams: {message_explore: 1.0, message_explore_steps: 3000000, learning_rate: 5.0e-4,
-                  max_steps_schedule: "60->20@0.1:0.4"}
+    # what took ScoreG off its plateau: token exploration, constant learning rate 5e-4, own token
+    # (Cross-SR 0 for 3.6e6 env steps all the same; a T_max curriculum 60->20 made it worse:
+    # docs/plateau.md, TemporalG)
+    hyperparams: {message_explore: 1.0, message_explore_steps: 3000000, learning_rate: 5.0e-4}
     env_kwargs: {own_message: true}
     conditions:
       - {message_ablation: zero}
