@@ -162,10 +162,6 @@ class _StopPoll(TurnCallback):
     def on_agent_end(self, driver, agent: int) -> None:
         raise_if_stop_requested()
 
-    def on_turn_end(self, driver) -> bool:
-        raise_if_stop_requested()
-        return True
-
 
 class _WallLimit(TurnCallback):
     """Stop once the run's training time (all legs) passes ``max_wall_s``."""
