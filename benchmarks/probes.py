@@ -6,6 +6,8 @@
     python benchmarks/probes.py --probe temporal_leader|temporal_follower [--env TemporalG-v0]
         [--conf-entry TemporalG-v0] [-params ...] [--env-kwargs own_message:True] [--steps 5e5]
     python benchmarks/probes.py --breakdown learner.zip [--conf-entry ScoreG-v0] [--env-kwargs own_message:True]
+    python benchmarks/probes.py --probe follower -optimize --conf-entry ScoreG-v0 --steps 2e6 --n-trials 16
+        [--n-evaluations 4] [--n-startup-trials 5] [--storage study.log] [--study-name NAME]
 
 ``leader``: the partner knows both scores and says who should come (the learner must listen;
 ceiling ~1.0). ``follower``: the partner obeys the learner's first token (the learner must speak
@@ -21,6 +23,12 @@ paper's values) with ``-params`` overrides, as in ``scripts/train.py``; schedule
 run over the probe's ``--steps``. Writes ``<out>/<probe>_<tag>_seed<seed>.csv`` and prints a
 one-line summary (training SR at 1e6 / 3e6 env steps, final MI and stay shares, the argmax SR
 on held-out test scores every ``--eval-every`` env steps, wall time).
+
+``-optimize`` runs an Optuna sweep whose trials are probes (the zoo's flags, as in
+``scripts/train.py``): the space is ``sb3_foraging.tuning.space.SPEAKER_SPACE`` over the YAML
+entry, each trial reports its argmax test SR at ``--n-evaluations`` points (pruned there by the
+median rule) and scores the mean of them; the report (trials CSV, best-hyperparameters block,
+plots) goes to ``<out>/optuna_<probe>_<study name>/``.
 """
 
 from __future__ import annotations
@@ -56,6 +64,9 @@ def main(argv=None) -> dict:
     parser.add_argument("--save", default=None, help="also save the trained learner as an SB3 zip here")
     parser.add_argument("--out", default=os.path.join(HERE, "results", "probes"))
     parser.add_argument("--verbose", type=int, default=1)
+    from sb3_foraging.tuning.cli import add_optimize_args
+
+    add_optimize_args(parser)
     args = parser.parse_args(argv)
     game = "TemporalG" if (args.probe or "").startswith("temporal_") else "ScoreG"
     if args.env is None:
@@ -97,10 +108,12 @@ def main(argv=None) -> dict:
     from sb3_foraging.utils.hyperparams import parse_key_values
 
     entry, where = load_entry(args.env, conf_file=args.conf_file, entry=args.conf_entry)
-    entry.pop("n_timesteps", None)
-    entry["partner_experience"] = False
     overrides = parse_key_values(args.hyperparams, "--hyperparams")
     entry.update(overrides)
+    if args.optimize_hyperparameters:  # the entry as the YAML has it, so the best block pastes back
+        return _optimize(args, entry)
+    entry.pop("n_timesteps", None)
+    entry["partner_experience"] = False
     tag = args.tag or ("_".join(f"{k}-{v}" for k, v in overrides.items()) or "defaults").replace("/", "-")
     csv_path = os.path.join(args.out, f"{args.probe}_{tag}_seed{args.seed}.csv")
     start = time.perf_counter()
@@ -114,6 +127,20 @@ def main(argv=None) -> dict:
                "wall_s": round(time.perf_counter() - start, 1), "csv": os.path.relpath(csv_path)}
     print(json.dumps(summary), flush=True)
     return summary
+
+
+def _optimize(args, entry: dict) -> dict:
+    """The probe sweep: one learner per trial, pruned on its argmax test SR."""
+    from sb3_foraging.population.probe_tuning import make_probe_train_fn
+    from sb3_foraging.tuning.cli import optimize_from_args
+    from sb3_foraging.tuning.space import SPEAKER_SPACE
+
+    name = args.study_name or time.strftime("%Y%m%d-%H%M%S")
+    log_dir = os.path.join(args.out, f"optuna_{args.probe}_{name}")
+    train_fn = make_probe_train_fn(args.probe, steps=int(args.steps), seed=args.seed,
+                                   eval_episodes=args.eval_episodes, log_every=args.log_every)
+    result = optimize_from_args(args, train_fn, base_hyperparams=entry, log_dir=log_dir, space=SPEAKER_SPACE)
+    return {"optimize": True, "log_dir": result.log_dir, "exit_status": result.exit_status}
 
 
 if __name__ == "__main__":

@@ -25,6 +25,7 @@ from sb3_foraging.tuning.objective import (
 from sb3_foraging.tuning.report import best_hyperparams_block, replay_trial, write_report
 from sb3_foraging.tuning.space import (
     DEFAULT_RPPO_SPACE,
+    SPEAKER_SPACE,
     RppoSearchSpace,
     merge_policy_kwargs,
     parse_policy_kwargs,
@@ -41,7 +42,7 @@ from sb3_foraging.tuning.study import (
 )
 
 __all__ = [
-    "DEFAULT_RPPO_SPACE", "OBJECTIVES", "OptimizeResult", "PRUNERS", "RppoSearchSpace",
+    "DEFAULT_RPPO_SPACE", "OBJECTIVES", "OptimizeResult", "PRUNERS", "RppoSearchSpace", "SPEAKER_SPACE",
     "SAMPLERS", "TrainFn", "TrialReporter", "add_optimize_args", "best_hyperparams_block",
     "create_study", "default_study_name", "evaluation_steps", "make_objective", "make_pruner",
     "make_sampler", "make_storage", "merge_policy_kwargs", "optimize_from_args",

@@ -32,6 +32,7 @@ import optuna
 __all__ = [
     "RppoSearchSpace",
     "DEFAULT_RPPO_SPACE",
+    "SPEAKER_SPACE",
     "SAMPLED_POLICY_KWARGS",
     "TURN_KEY",
     "sample_rppo_params",
@@ -66,6 +67,9 @@ class RppoSearchSpace:
     message_ent_coef: tuple[float, float] = (1e-5, 5e-2)
     lstm_hidden_size: tuple[int, ...] = (64, 128, 256)
     turn_rollouts: tuple[int, ...] = (1, 2, 4, 8)
+    #: token-exploration anneal lengths (env steps; 0 turns the exploration off); empty: the
+    #: YAML's ``message_explore`` / ``message_explore_steps`` are kept, nothing is sampled.
+    message_explore_steps: tuple[int, ...] = ()
     #: ``n_envs`` assumed when the YAML entry has none (the zoo's default).
     default_n_envs: int = 1
     extra: Mapping[str, Any] = field(default_factory=dict)
@@ -79,12 +83,33 @@ class RppoSearchSpace:
                      "gamma", "gae_lambda", "lstm_hidden_size", "turn_rollouts"):
             if len(getattr(self, name)) == 0:
                 raise ValueError(f"search space {name} has no choices")
+        if any(isinstance(v, bool) or not isinstance(v, int) or v < 0 for v in self.message_explore_steps):
+            raise ValueError(f"search space message_explore_steps must be ints >= 0, got {self.message_explore_steps}")
         bad = set(self.lr_schedule) - {"constant", "linear"}
         if bad:
             raise ValueError(f"lr_schedule choices must be 'constant'/'linear', got {sorted(bad)}")
 
 
 DEFAULT_RPPO_SPACE = RppoSearchSpace()
+
+#: What sets the speaker's learning speed: the update (learning rate, epochs, minibatches, clip),
+#: the token exploration's anneal and the message entropy bonus. The rest holds the ScoreG-v0
+#: defaults (n_steps 32 over 128 envs, gamma 0.99, lambda 0.95, LSTM 128, action entropy 0.01).
+SPEAKER_SPACE = RppoSearchSpace(
+    learning_rate=(2e-4, 2e-3),
+    lr_schedule=("constant",),
+    n_steps=(32,),
+    n_minibatches=(2, 4, 8),
+    n_epochs=(2, 4, 8),
+    clip_range=(0.1, 0.2, 0.3),
+    gamma=(0.99,),
+    gae_lambda=(0.95,),
+    action_ent_coef=(0.01, 0.01),
+    message_ent_coef=(1e-4, 1e-2),
+    lstm_hidden_size=(128,),
+    turn_rollouts=(1,),
+    message_explore_steps=(0, 250_000, 500_000, 1_000_000),
+)
 
 
 def _r(x: float) -> float:
@@ -147,6 +172,10 @@ def sample_rppo_params(
         "gae_lambda": gae_lambda,
         TURN_KEY: turn_rollouts * rollout,
     }
+    if space.message_explore_steps:
+        explore = int(_categorical(trial, "message_explore_steps", space.message_explore_steps))
+        sampled.update({"message_explore": 1.0, "message_explore_steps": explore} if explore else
+                       {"message_explore": 0.0, "message_explore_steps": None})
     sampled.update(dict(space.extra))
     base.update(sampled)
     base["policy_kwargs"] = merge_policy_kwargs(

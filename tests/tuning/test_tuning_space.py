@@ -126,3 +126,31 @@ def test_fixed_single_choice_and_validation():
         RppoSearchSpace(lr_schedule=("cosine",))
     with pytest.raises(ValueError, match="n_envs"):
         sample_rppo_params(fixed(), {"n_envs": 0})
+
+
+def test_token_exploration_anneal_is_sampled_only_when_the_space_has_it():
+    base = {**BASE, "message_explore": 1.0, "message_explore_steps": 3_000_000}
+    assert sample_rppo_params(fixed(), base)["message_explore_steps"] == 3_000_000  # the default space keeps it
+    space = RppoSearchSpace(message_explore_steps=(0, 500_000))
+    on = sample_rppo_params(fixed(message_explore_steps=500_000), base, space)
+    assert (on["message_explore"], on["message_explore_steps"]) == (1.0, 500_000)
+    off = sample_rppo_params(fixed(message_explore_steps=0), base, space)
+    assert (off["message_explore"], off["message_explore_steps"]) == (0.0, None)
+    with pytest.raises(ValueError, match="message_explore_steps"):
+        RppoSearchSpace(message_explore_steps=(-1,))
+
+
+def test_speaker_space_holds_the_defaults_it_does_not_sweep():
+    from sb3_foraging.tuning.space import SPEAKER_SPACE
+
+    study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=1))
+    for _ in range(10):
+        trial = study.ask()
+        hp = sample_rppo_params(trial, BASE, SPEAKER_SPACE)
+        assert set(trial.params) == {"learning_rate", "lr_schedule", "n_steps", "n_minibatches", "n_epochs",
+                                     "clip_range", "gamma", "gae_lambda", "message_ent_coef",
+                                     "lstm_hidden_size", "turn_rollouts", "message_explore_steps"}
+        assert isinstance(hp["learning_rate"], float) and 2e-4 * 0.999 <= hp["learning_rate"] <= 2e-3 * 1.001
+        assert (hp["n_steps"], hp["gamma"], hp["gae_lambda"]) == (32, 0.99, 0.95)
+        assert hp["batch_size"] in (128 * 32 // 2, 128 * 32 // 4, 128 * 32 // 8)
+        assert parse_policy_kwargs(hp["policy_kwargs"])["action_ent_coef"] == "0.01"
