@@ -136,6 +136,11 @@ def tiny(script, argv):
         argv += ["-n", "1"]
     elif script == "probes.py":
         argv += ["--steps", "256", "--log-every", "128", "--out", "probes", "--verbose", "0"]
+        if "-optimize" in argv:
+            _set(argv, ("--n-trials",), "2")
+            _set(argv, ("--n-evaluations",), "1")
+            _set(argv, ("--n-startup-trials",), "1", add=False)
+            _set(argv, ("--eval-episodes",), "8")
         at = next((k for k, t in enumerate(argv) if t in ("-params", "--hyperparams")), None)
         if at is None:
             argv += ["-params", *TINY_PARAMS]
