@@ -67,6 +67,8 @@ def main(argv=None) -> dict:
     from sb3_foraging.tuning.cli import add_optimize_args
 
     add_optimize_args(parser)
+    parser.add_argument("--enqueue-yaml", action="store_true",
+                        help="with -optimize: trial 0 trains the YAML entry's own values (the baseline)")
     args = parser.parse_args(argv)
     game = "TemporalG" if (args.probe or "").startswith("temporal_") else "ScoreG"
     if args.env is None:
@@ -129,6 +131,23 @@ def main(argv=None) -> dict:
     return summary
 
 
+def _baseline(entry: dict) -> dict:
+    """The YAML entry's own values in ``SPEAKER_SPACE``'s names (trial 0 of ``--enqueue-yaml``); an
+    anneal the space does not offer becomes its longest."""
+    from sb3_foraging.tuning.space import SPEAKER_SPACE, parse_policy_kwargs
+
+    rollout = int(entry["n_envs"]) * int(entry["n_steps"])
+    explore = int(entry.get("message_explore_steps") or 0) if entry.get("message_explore") else 0
+    offered = SPEAKER_SPACE.message_explore_steps
+    message_ent = parse_policy_kwargs(entry.get("policy_kwargs") or "dict()").get("message_ent_coef", "0.002")
+    return {"learning_rate": float(str(entry["learning_rate"]).removeprefix("lin_")), "lr_schedule": "constant",
+            "n_steps": int(entry["n_steps"]), "n_minibatches": rollout // int(entry["batch_size"]),
+            "n_epochs": int(entry["n_epochs"]), "clip_range": float(entry["clip_range"]),
+            "gamma": float(entry["gamma"]), "gae_lambda": float(entry["gae_lambda"]),
+            "message_ent_coef": float(message_ent), "lstm_hidden_size": 128, "turn_rollouts": 1,
+            "message_explore_steps": explore if explore in offered else max(offered)}
+
+
 def _optimize(args, entry: dict) -> dict:
     """The probe sweep: one learner per trial, pruned on its argmax test SR."""
     from sb3_foraging.population.probe_tuning import make_probe_train_fn
@@ -139,7 +158,8 @@ def _optimize(args, entry: dict) -> dict:
     log_dir = os.path.join(args.out, f"optuna_{args.probe}_{name}")
     train_fn = make_probe_train_fn(args.probe, steps=int(args.steps), seed=args.seed,
                                    eval_episodes=args.eval_episodes, log_every=args.log_every)
-    result = optimize_from_args(args, train_fn, base_hyperparams=entry, log_dir=log_dir, space=SPEAKER_SPACE)
+    result = optimize_from_args(args, train_fn, base_hyperparams=entry, log_dir=log_dir, space=SPEAKER_SPACE,
+                                enqueue=[_baseline(entry)] if args.enqueue_yaml else [])
     return {"optimize": True, "log_dir": result.log_dir, "exit_status": result.exit_status}
 
 

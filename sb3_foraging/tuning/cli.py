@@ -13,7 +13,7 @@ import argparse
 import os
 import time
 from dataclasses import dataclass
-from typing import Any, Mapping, Optional
+from typing import Any, Mapping, Optional, Sequence
 
 import optuna
 
@@ -130,7 +130,7 @@ def optimize_from_args(args: argparse.Namespace, train_fn: TrainFn,
                        base_hyperparams: Mapping[str, Any] | None,
                        log_dir: Optional[str] = None,
                        space: RppoSearchSpace = DEFAULT_RPPO_SPACE,
-                       verbose: int = 1) -> OptimizeResult:
+                       verbose: int = 1, enqueue: Sequence[Mapping[str, Any]] = ()) -> OptimizeResult:
     """Run the sweep the flags describe and write the report (also after Ctrl-C or SIGTERM, which
     stop the running trials at their next turn: each saves its population, if it has a folder,
     and is marked FAIL with the stop as its reason; ``exit_status`` is then 130 / 143).
@@ -138,7 +138,8 @@ def optimize_from_args(args: argparse.Namespace, train_fn: TrainFn,
     ``base_hyperparams`` is the env's entry of ``hyperparams/rppo.yml`` as loaded (before
     ``lin_`` / ``policy_kwargs`` preprocessing); ``train_fn(hyperparams, reporter)`` trains one
     trial (see :mod:`sb3_foraging.tuning.objective`). The report goes to ``log_dir``, by default
-    ``<-f>/<algo>/<env>_optuna_<study name>/``.
+    ``<-f>/<algo>/<env>_optuna_<study name>/``. ``enqueue``: parameter sets (the space's names)
+    that a new study tries first, e.g. the YAML's own values as the baseline trial.
     """
     _validate(args)
     algo, env_id = getattr(args, "algo", "rppo"), getattr(args, "env", "ScoreG-v0")
@@ -154,6 +155,9 @@ def optimize_from_args(args: argparse.Namespace, train_fn: TrainFn,
     study = create_study(getattr(args, "storage", None), study_name, getattr(args, "sampler", "tpe"),
                          getattr(args, "pruner", "median"), getattr(args, "n_startup_trials", 10),
                          n_evaluations, getattr(args, "seed", None))
+    if not study.get_trials(deepcopy=False):  # a resumed or shared study already has its baseline
+        for params in enqueue:
+            study.enqueue_trial(dict(params))
     if verbose:
         print(f"Optuna study '{study.study_name}' on {describe_storage(getattr(args, 'storage', None))}: "
               f"sampler {getattr(args, 'sampler', 'tpe')}, pruner {getattr(args, 'pruner', 'median')}, "

@@ -234,6 +234,19 @@ def test_optimize_from_args_then_replay_trial(tmp_path):
     assert len(again.study.trials) == 6
 
 
+def test_enqueued_parameters_are_a_new_studys_first_trial_only(tmp_path):
+    storage = f"sqlite:///{tmp_path}/study.db"
+    args = parse(["-optimize", "--n-trials", "2", "--sampler", "random", "--pruner", "none", "--n-evaluations", "1",
+                  "--storage", storage, "-f", str(tmp_path / "logs"), "--no-optim-plots"])
+    baseline = {"learning_rate": 5e-4, "lr_schedule": "constant", "n_steps": 32, "n_minibatches": 4,
+                "n_epochs": 4, "clip_range": 0.1, "gamma": 0.99, "gae_lambda": 0.95, "action_ent_coef": 0.01,
+                "message_ent_coef": 0.002, "lstm_hidden_size": 128, "turn_rollouts": 1}
+    first = optimize_from_args(args, fake.train, BASE, verbose=0, enqueue=[baseline])
+    assert first.study.trials[0].params == baseline and first.study.trials[1].params != baseline
+    again = optimize_from_args(args, fake.train, BASE, verbose=0, enqueue=[baseline])  # resumed: not again
+    assert [t.params == baseline for t in again.study.trials] == [True, False, False, False]
+
+
 def test_run_study_argument_checks():
     obj = make_objective(BASE, fake.train, 2)
     with pytest.raises(ValueError, match="never stops"):
