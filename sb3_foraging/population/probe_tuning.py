@@ -23,7 +23,7 @@ from typing import Any, Optional
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
-from sb3_foraging.population.probes import PROBES, ProbeCurveCallback, _median, evaluate_probe, make_probe
+from sb3_foraging.population.probes import PROBES, ProbeCurveCallback, evaluate_probe, make_probe, median_score
 
 __all__ = ["ProbeReporterCallback", "make_probe_train_fn"]
 
@@ -64,7 +64,7 @@ def make_probe_train_fn(probe: str = "follower", steps: int = 2_000_000, seed: i
         entry["partner_experience"] = False
         model, vec, game_kwargs = make_probe(probe, entry, seed, int(steps), where=f"trial {reporter.number}")
         curve_path = os.path.join(reporter.log_dir, "curve.csv") if reporter.log_dir else None
-        curve = ProbeCurveCallback(log_every, _median(vec), csv_path=curve_path, verbose=verbose)
+        curve = ProbeCurveCallback(log_every, median_score(vec), csv_path=curve_path, verbose=verbose)
         report = ProbeReporterCallback(reporter, probe, int(steps), eval_episodes, seed + 10_000, game_kwargs)
         model.learn(int(steps), callback=CallbackList([curve, report]))
         if reporter.due(model.num_timesteps, int(steps)):  # a budget the last rollout did not reach

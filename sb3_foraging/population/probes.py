@@ -49,7 +49,7 @@ from sb3_foraging.utils.io import atomic_write_text
 #: every probe name -> scripted partner class
 PROBES = {**SCOREG_PROBES, **TEMPORAL_PROBES}
 
-__all__ = ["PROBES", "probe_game", "ProbeCurveCallback", "ProbeResult", "make_probe", "run_probe", "curve_columns", "evaluate_probe", "probe_env", "play_probe", "breakdown_table"]
+__all__ = ["PROBES", "probe_game", "median_score", "ProbeCurveCallback", "ProbeResult", "make_probe", "run_probe", "curve_columns", "evaluate_probe", "probe_env", "play_probe", "breakdown_table"]
 
 #: the deterministic evaluation's columns (see :func:`evaluate_probe`)
 EVAL_COLUMNS = ("det_sr", "det_mi_first_token_score_bin", "det_stay_share_low_score", "det_stay_share_high_score")
@@ -103,7 +103,7 @@ def _bins(vec: PartnerVecEnv, values: np.ndarray) -> np.ndarray:
     return np.asarray(values) if vec.game_name == "TemporalG" else score_bins(values)
 
 
-def _median(vec: PartnerVecEnv) -> float:
+def median_score(vec: PartnerVecEnv) -> float:
     """Where the halves of the stay shares split: the score set's median, or the middle spawn time."""
     if vec.game_name == "TemporalG":
         return (1 + int(vec.game.spawn_steps)) / 2
@@ -209,7 +209,7 @@ def evaluate_probe(model: Any, probe: str, n_episodes: int = 2048, seed: int = 0
         split = {"score_split": score_split} if probe_game(probe) == "ScoreG" else {}
         vec = probe_env(probe, num_envs, seed, **{**dict(env_kwargs or {}), **split})
     played = play_probe(model, vec, n_episodes, deterministic)
-    stats = first_token_stats(played[:, 0], played[:, 1], played[:, 2], int(vec.game.vocab_size), _median(vec),
+    stats = first_token_stats(played[:, 0], played[:, 1], played[:, 2], int(vec.game.vocab_size), median_score(vec),
                               bins=_bins(vec, played[:, 1]))
     return {f"det_{k}": v for k, v in stats.items()}
 
@@ -348,7 +348,7 @@ def run_probe(probe: str, hyperparams: Mapping[str, Any], seed: int = 0, steps: 
     seeded from ``seed``).
     """
     model, vec, game_kwargs = make_probe(probe, hyperparams, seed, steps, env_kwargs, where)
-    median = _median(vec)
+    median = median_score(vec)
     callback = ProbeCurveCallback(log_every, median, csv_path=csv_path, verbose=verbose, probe=probe,
                                   eval_every=eval_every, eval_episodes=eval_episodes, eval_seed=seed + 10_000,
                                   env_kwargs=game_kwargs)
