@@ -19,11 +19,11 @@ n_steps: 32
 turn_timesteps: 4096
 total_timesteps_per_agent: 8003584
 steps_per_agent:
-- 3395584
-- 3395584
-- 3395584
-turns: 828
-wall_time_s: 4037.8
+- 4603904
+- 4603904
+- 4603904
+turns: 1123
+wall_time_s: 5585.812
 agent_files:
 - agent_0.zip
 - agent_1.zip
@@ -37,5 +37,5 @@ versions:
   numpy: 2.4.6
   python: 3.11.7
   machine: AMD EPYC, 2 cores, no native bf16 (fp32 fallback)
-updated: '2026-12-18T14:58:38'
+updated: '2026-12-18T16:07:59'
 format_version: 1
