@@ -130,7 +130,8 @@ def evaluate_run(
     :param n_episodes: episodes per ordered pair (pair matrix, LS, topsim).
     :param score_split, ablation, partner_visible: the test-time condition
         (:func:`~sb3_foraging.analysis.evaluation.condition_kwargs`).
-    :param language: report LS / topsim (from the messages of the pair matrix).
+    :param language: report LS / topsim (from the messages of the pair matrix); off, as decoding,
+        for a population trained with ``talk=False`` (its constant messages would read LS 1).
     :param decoding: decoding on ``n_train + n_test`` extra episodes per speaker
         (``decoding_seeds`` random splits; t-SNE uses the same episodes); ``decode_agents``
         limits it to the first k speakers (default all, as the paper); ``n_jobs`` speakers are
@@ -142,6 +143,8 @@ def evaluate_run(
     manifest, play = _load_under_condition(folder, device, score_split, ablation, partner_visible, seed,
                                            deterministic, max_batch)
     n, game = play.n_agents, play.game
+    if play.kwargs.get("talk", True) is False:  # a silent game: no messages, so no LS, topsim or decoding
+        language = decoding = False
     do_decode = decoding and game in ev.ATTRIBUTES
     speakers = _speakers(decode_agents, n)
     n_speakers = n if speakers is None else speakers.size

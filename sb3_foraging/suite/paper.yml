@@ -87,13 +87,16 @@ settings:
     paper: {source: "Table S (tab:temporal_order_performance)", ls: [0.336, 0.012], cross_sr: [0.975, 0.003], self_sr: [0.962, 0.006]}
 
   # ---------------------------------------------------------------- implicit communication (Fig. ablation_all)
+  # no language to form, so a shorter budget (a first guess: its curve says whether SR has settled)
   ScoreG-P3-FC-XP-InvNoCom:
     description: "no talk, partner invisible"
+    budget: 2.0e6
     env_kwargs: {talk: false}
     conditions: [{score_split: hard}]
     paper: {source: "Fig. ablation_all (both scores high)", cross_sr@split-hard: 0.40, mean_length_success@split-hard: 5}
   ScoreG-P3-FC-XP-VisNoCom:
     description: "no talk, partner visible"
+    budget: 2.0e6
     env_kwargs: {talk: false, partner_visible: true}
     conditions: [{score_split: hard}]
     paper: {source: "Fig. ablation_all (both scores high)", cross_sr@split-hard: 0.60, mean_length_success@split-hard: 6}

@@ -121,3 +121,12 @@ def test_temporal_report_has_rendezvous_map(tmp_path):
     assert "rendezvous" in data and np.array(data["rendezvous"]["counts"]).shape == (5, 5)
     assert os.path.isfile(os.path.join(folder, "rendezvous.png"))
     assert set(data["decoding"]["mean"]) == {"spawn_time", "row", "col"}
+
+
+def test_a_silent_population_reports_no_language(tmp_path):
+    """Trained with talk=False its messages are constant: LS would read 1, decoding chance; neither is run."""
+    folder = make_run_folder(tmp_path / "logs", n=2, env_kwargs={"talk": False})
+    data = evaluate_run(folder, n_episodes=10, n_train=60, n_test=30, decoding_seeds=(0,), progress=False)
+    assert "language" not in data and "decoding" not in data
+    assert np.array(data["pair_matrix"]["sr_matrix"]).shape == (2, 2)
+    assert data["pair_matrix"]["game_kwargs"]["talk"] is False
