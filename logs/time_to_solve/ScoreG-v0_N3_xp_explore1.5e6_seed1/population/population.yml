@@ -19,11 +19,11 @@ n_steps: 32
 turn_timesteps: 4096
 total_timesteps_per_agent: 8003584
 steps_per_agent:
-- 1871872
-- 1871872
-- 1870976
-turns: 456
-wall_time_s: 2142.617
+- 5402624
+- 5402624
+- 5401728
+turns: 1318
+wall_time_s: 6582.395
 agent_files:
 - agent_0.zip
 - agent_1.zip
@@ -37,5 +37,5 @@ versions:
   numpy: 2.4.6
   python: 3.11.7
   machine: AMD EPYC, 2 cores, no native bf16 (fp32 fallback)
-updated: '2026-12-18T14:58:38'
+updated: '2026-12-18T16:56:11'
 format_version: 1
