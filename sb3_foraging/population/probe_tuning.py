@@ -27,6 +27,7 @@ from sb3_foraging.population.probes import PROBES, ProbeCurveCallback, evaluate_
 
 __all__ = ["ProbeReporterCallback", "make_probe_train_fn"]
 
+
 class ProbeReporterCallback(BaseCallback):
     """At each of the trial's evaluation points, play the argmax learner and report its SR."""
 
@@ -66,9 +67,7 @@ def make_probe_train_fn(probe: str = "follower", steps: int = 2_000_000, seed: i
         curve_path = os.path.join(reporter.log_dir, "curve.csv") if reporter.log_dir else None
         curve = ProbeCurveCallback(log_every, median_score(vec), csv_path=curve_path, verbose=verbose)
         report = ProbeReporterCallback(reporter, probe, int(steps), eval_episodes, seed + 10_000, game_kwargs)
-        model.learn(int(steps), callback=CallbackList([curve, report]))
-        if reporter.due(model.num_timesteps, int(steps)):  # a budget the last rollout did not reach
-            report.report_now()
+        model.learn(int(steps), callback=CallbackList([curve, report]))  # learn stops past the last point
         return float(np.mean([value for _, _, value in reporter.history]))
 
     return train_fn
