@@ -106,7 +106,7 @@ def main(argv=None) -> dict:
 
     torch.set_num_threads(args.threads)
     from sb3_foraging.population.experiment import load_entry
-    from sb3_foraging.population.probes import run_probe
+    from sb3_foraging.population.probes import probe_hyperparams, run_probe
     from sb3_foraging.utils.hyperparams import parse_key_values
 
     entry, where = load_entry(args.env, conf_file=args.conf_file, entry=args.conf_entry)
@@ -114,8 +114,7 @@ def main(argv=None) -> dict:
     entry.update(overrides)
     if args.optimize_hyperparameters:  # the entry as the YAML has it, so the best block pastes back
         return _optimize(args, entry)
-    entry.pop("n_timesteps", None)
-    entry["partner_experience"] = False
+    entry = probe_hyperparams(entry)
     tag = args.tag or ("_".join(f"{k}-{v}" for k, v in overrides.items()) or "defaults").replace("/", "-")
     csv_path = os.path.join(args.out, f"{args.probe}_{tag}_seed{args.seed}.csv")
     start = time.perf_counter()
@@ -132,20 +131,21 @@ def main(argv=None) -> dict:
 
 
 def _baseline(entry: dict) -> dict:
-    """The YAML entry's own values in ``SPEAKER_SPACE``'s names (trial 0 of ``--enqueue-yaml``); an
-    anneal the space does not offer becomes its longest."""
+    """The YAML entry's values of what ``SPEAKER_SPACE`` sweeps (trial 0 of ``--enqueue-yaml``; the
+    space's one-choice values are its own). A ``lin_`` rate enters as its start, an anneal the
+    space does not offer as the space's longest."""
     from sb3_foraging.tuning.space import SPEAKER_SPACE, parse_policy_kwargs
 
-    rollout = int(entry["n_envs"]) * int(entry["n_steps"])
     explore = int(entry.get("message_explore_steps") or 0) if entry.get("message_explore") else 0
     offered = SPEAKER_SPACE.message_explore_steps
-    message_ent = parse_policy_kwargs(entry.get("policy_kwargs") or "dict()").get("message_ent_coef", "0.002")
-    return {"learning_rate": float(str(entry["learning_rate"]).removeprefix("lin_")), "lr_schedule": "constant",
-            "n_steps": int(entry["n_steps"]), "n_minibatches": rollout // int(entry["batch_size"]),
-            "n_epochs": int(entry["n_epochs"]), "clip_range": float(entry["clip_range"]),
-            "gamma": float(entry["gamma"]), "gae_lambda": float(entry["gae_lambda"]),
-            "message_ent_coef": float(message_ent), "lstm_hidden_size": 128, "turn_rollouts": 1,
-            "message_explore_steps": explore if explore in offered else max(offered)}
+    baseline = {"learning_rate": float(str(entry["learning_rate"]).removeprefix("lin_")),
+                "n_minibatches": int(entry["n_envs"]) * int(entry["n_steps"]) // int(entry["batch_size"]),
+                "n_epochs": int(entry["n_epochs"]), "clip_range": float(entry["clip_range"]),
+                "message_explore_steps": explore if explore in offered else max(offered)}
+    message_ent = parse_policy_kwargs(entry.get("policy_kwargs") or "dict()").get("message_ent_coef")
+    if message_ent is not None:  # else the trial samples it
+        baseline["message_ent_coef"] = float(message_ent)
+    return baseline
 
 
 def _optimize(args, entry: dict) -> dict:

@@ -23,7 +23,8 @@ from typing import Any, Optional
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
-from sb3_foraging.population.probes import PROBES, ProbeCurveCallback, evaluate_probe, make_probe, median_score
+from sb3_foraging.population.probes import (PROBES, ProbeCurveCallback, evaluate_probe, make_probe, median_score,
+                                            probe_hyperparams)
 
 __all__ = ["ProbeReporterCallback", "make_probe_train_fn"]
 
@@ -37,14 +38,11 @@ class ProbeReporterCallback(BaseCallback):
         self.reporter, self.probe, self.total = reporter, probe, int(total_timesteps)
         self.eval_episodes, self.eval_seed, self.env_kwargs = int(eval_episodes), int(eval_seed), env_kwargs
 
-    def report_now(self) -> None:
-        result = evaluate_probe(self.model, self.probe, n_episodes=self.eval_episodes, seed=self.eval_seed,
-                                env_kwargs=self.env_kwargs)
-        self.reporter.report(result["det_sr"], self.num_timesteps, self.total)  # may raise TrialPruned
-
     def _on_step(self) -> bool:
         if self.reporter.due(self.num_timesteps, self.total):
-            self.report_now()
+            result = evaluate_probe(self.model, self.probe, n_episodes=self.eval_episodes, seed=self.eval_seed,
+                                    env_kwargs=self.env_kwargs)
+            self.reporter.report(result["det_sr"], self.num_timesteps, self.total)  # may raise TrialPruned
         return True
 
 
@@ -61,9 +59,8 @@ def make_probe_train_fn(probe: str = "follower", steps: int = 2_000_000, seed: i
         raise ValueError(f"steps must be >= 1, got {steps!r}")
 
     def train_fn(hyperparams: dict, reporter: Any) -> Optional[float]:
-        entry = {k: v for k, v in dict(hyperparams).items() if k not in ("n_timesteps", "turn_timesteps")}
-        entry["partner_experience"] = False
-        model, vec, game_kwargs = make_probe(probe, entry, seed, int(steps), where=f"trial {reporter.number}")
+        model, vec, game_kwargs = make_probe(probe, probe_hyperparams(hyperparams), seed, int(steps),
+                                             where=f"trial {reporter.number}")
         curve_path = os.path.join(reporter.log_dir, "curve.csv") if reporter.log_dir else None
         curve = ProbeCurveCallback(log_every, median_score(vec), csv_path=curve_path, verbose=verbose)
         report = ProbeReporterCallback(reporter, probe, int(steps), eval_episodes, seed + 10_000, game_kwargs)

@@ -49,7 +49,7 @@ from sb3_foraging.utils.io import atomic_write_text
 #: every probe name -> scripted partner class
 PROBES = {**SCOREG_PROBES, **TEMPORAL_PROBES}
 
-__all__ = ["PROBES", "probe_game", "median_score", "ProbeCurveCallback", "ProbeResult", "make_probe", "run_probe", "curve_columns", "evaluate_probe", "probe_env", "play_probe", "breakdown_table"]
+__all__ = ["PROBES", "probe_game", "median_score", "probe_hyperparams", "ProbeCurveCallback", "ProbeResult", "make_probe", "run_probe", "curve_columns", "evaluate_probe", "probe_env", "play_probe", "breakdown_table"]
 
 #: the deterministic evaluation's columns (see :func:`evaluate_probe`)
 EVAL_COLUMNS = ("det_sr", "det_mi_first_token_score_bin", "det_stay_share_low_score", "det_stay_share_high_score")
@@ -313,6 +313,13 @@ class ProbeResult:
     model: Any
     csv_path: str | None = None
     summary: dict = field(default_factory=dict)
+
+
+def probe_hyperparams(entry: Mapping[str, Any]) -> dict:
+    """A ``hyperparams/rppo.yml`` entry as a probe trains it: one learner for the probe's own
+    ``steps`` (no ``n_timesteps`` or turns) and no partner experience (its partner is scripted)."""
+    kept = {k: v for k, v in dict(entry).items() if k not in ("n_timesteps", "turn_timesteps")}
+    return {**kept, "partner_experience": False}
 
 
 def make_probe(probe: str, hyperparams: Mapping[str, Any], seed: int, steps: int,

@@ -55,3 +55,15 @@ def test_the_objective_runs_a_probe_trial_and_bad_probes_are_named():
         make_probe_train_fn("talker")
     with pytest.raises(ValueError, match="steps"):
         make_probe_train_fn("follower", steps=0)
+
+
+def test_a_population_entry_becomes_a_probe_entry():
+    from sb3_foraging.population.probes import make_probe, probe_hyperparams
+
+    entry = {**PARAMS, "partner_experience": True}
+    with pytest.raises(ValueError, match="partner_experience"):
+        make_probe("follower", entry, seed=0, steps=64)
+    probe_entry = probe_hyperparams(entry)
+    assert probe_entry["partner_experience"] is False and not {"n_timesteps", "turn_timesteps"} & set(probe_entry)
+    assert entry["partner_experience"] is True  # the caller's entry is left as it was
+    make_probe("follower", probe_entry, seed=0, steps=64)
