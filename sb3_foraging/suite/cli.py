@@ -20,11 +20,11 @@ import time
 from typing import Optional, Sequence
 
 from sb3_foraging.suite.report import build_report
-from sb3_foraging.suite.runner import load_result, read_status, run_setting, write_status
+from sb3_foraging.suite.runner import CURVE_FILE, load_result, read_curve, read_status, run_setting, write_status
 from sb3_foraging.suite.settings import RunSpec, Suite, load_suite
 from sb3_foraging.utils.signals import install_stop_handlers, stop_exit_status
 
-__all__ = ["build_parser", "export_pretrained", "main", "measure_rate", "plan_lines"]
+__all__ = ["build_parser", "export_pretrained", "main", "measure_rate", "plan_lines", "rates_from_runs"]
 
 
 def build_parser():
@@ -98,6 +98,31 @@ def measure_rate(spec: RunSpec, hyperparams_file: Optional[str] = None, seconds_
     return steps / elapsed
 
 
+def rates_from_runs(specs: Sequence[RunSpec], out: str) -> dict:
+    """Env steps per second of one core by env id, from the wall time of this suite's own runs.
+
+    Each run's curve records its population env steps and wall seconds across legs, evaluation
+    and checkpoints included, under whatever else the machine ran: what a planned run will meet.
+    A short measurement now (:func:`measure_rate`) sees one turn per agent, without evaluation or
+    a neighbour; on a 2-core EPYC it read 4.0e3 env steps/s where the ScoreG runs beside each
+    other went at 1.6e3, so it is only the fallback for a game with no run yet.
+    Returns ``{env_id: (rate, n_runs)}``.
+    """
+    totals: dict = {}
+    for spec in specs:
+        curve = read_curve(os.path.join(spec.folder(out), CURVE_FILE))
+        if not curve or not curve[-1].get("wall_s"):
+            continue
+        steps, wall = float(curve[-1]["total_env_steps"]), float(curve[-1]["wall_s"])
+        if steps <= 0 or wall <= 0:
+            continue
+        sums = totals.setdefault(spec.setting.env_id, [0.0, 0.0, 0])
+        sums[0] += steps
+        sums[1] += wall
+        sums[2] += 1
+    return {env: (steps / wall, n) for env, (steps, wall, n) in totals.items()}
+
+
 def _state(spec: RunSpec, out: str) -> tuple[str, int]:
     """(``done`` / ``partial`` / ``failed`` / ``new``, env steps per agent still to train)."""
     folder = spec.folder(out)
@@ -113,8 +138,11 @@ def _state(spec: RunSpec, out: str) -> tuple[str, int]:
     return "new", spec.setting.budget
 
 
-def plan_lines(specs: list[RunSpec], out: str, rates: dict) -> list[str]:
-    """The dry run's listing: one line per run and the estimated core-hours."""
+def plan_lines(specs: list[RunSpec], out: str, rates: dict, sources: Optional[dict] = None) -> list[str]:
+    """The dry run's listing: one line per run and the estimated core-hours.
+
+    ``rates``: env steps/s per core by env id; ``sources``: how each rate was had, for the footer.
+    """
     lines = [f"{'setting':<34} {'seed':>4} {'state':>8} {'steps/agent left':>17} {'core-h':>7}"]
     total = 0.0
     for spec in specs:
@@ -123,10 +151,10 @@ def plan_lines(specs: list[RunSpec], out: str, rates: dict) -> list[str]:
         hours = spec.setting.n_agents * left / rate / 3600 if rate else float("nan")
         total += hours if hours == hours else 0.0
         lines.append(f"{spec.setting.name:<34} {spec.seed:>4} {state:>8} {left:>17.3g} {hours:>7.2f}")
+    sources = sources or {}
     lines.append(f"{len(specs)} runs, ~{total:.1f} core-hours of training at "
-                 + ", ".join(f"{env} {rate:,.0f} env steps/s per core" for env, rate in rates.items())
-                 + " (measured now, one thread; evaluation during training adds ~10 %, the final "
-                   "decoding ~2 min per agent)")
+                 + ", ".join(f"{env} {rate:,.0f} env steps/s per core ({sources.get(env, 'given')})"
+                             for env, rate in rates.items()))
     return lines
 
 
@@ -163,11 +191,17 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         print("\n".join(export_pretrained(specs, out, args.export_pretrained)))
         return 0
     if args.dry_run:
-        rates = {}
+        rates, sources = {}, {}
+        for env, (rate, n) in rates_from_runs(report_specs, out).items():
+            rates[env] = rate
+            sources[env] = f"the wall time of {n} run(s) in {args.out}, evaluation included"
         for spec in specs:
-            if spec.setting.env_id not in rates:
-                rates[spec.setting.env_id] = measure_rate(spec, args.conf_file)
-        print("\n".join(plan_lines(specs, out, rates)))
+            env = spec.setting.env_id
+            if env not in rates:
+                rates[env] = measure_rate(spec, args.conf_file)
+                sources[env] = ("measured now: one turn per agent, one thread, no evaluation; no run of "
+                                "this game yet, and full runs go slower")
+        print("\n".join(plan_lines(specs, out, rates, sources)))
         return 0
     todo = [spec for spec in specs if _state(spec, out)[0] != "done"]
     print(f"{len(specs)} runs selected, {len(specs) - len(todo)} already done, {len(todo)} to run; output {out}",

@@ -6,7 +6,7 @@ import os
 
 import yaml
 
-from sb3_foraging.suite.cli import main, plan_lines
+from sb3_foraging.suite.cli import main, plan_lines, rates_from_runs
 from sb3_foraging.suite.report import build_report, format_cell, mean_std
 from sb3_foraging.suite.settings import load_suite
 
@@ -90,13 +90,34 @@ def test_dry_run_plans_core_hours_from_the_measured_rate(tmp_path, capsys):
     p3 = [line for line in lines if line.startswith("ScoreG-P3-FC-XP ")][0]
     assert p3.split()[2:] == ["new", "500", f"{3 * 500 / 1000 / 3600:.2f}"]
     assert lines[-1].startswith("9 runs, ~")
-    # end to end: the rate is measured on this machine with a short run
+    # end to end: no run of the game yet, so the rate is measured on this machine with a short run
     data = yaml.safe_load(open(path))
     data["defaults"]["hyperparams"] = TINY
     with open(path, "w") as handle:
         yaml.safe_dump(data, handle)
-    assert main(["--suite", path, "--out", out, "--only", "ScoreG-P3-FC-XP", "--seeds", "0", "--budget", "2e6",
+    fresh = str(tmp_path / "fresh")
+    assert main(["--suite", path, "--out", fresh, "--only", "ScoreG-P3-FC-XP", "--seeds", "0", "--budget", "2e6",
                  "--dry-run"]) == 0
     printed = capsys.readouterr().out
     assert "ScoreG-P3-FC-XP" in printed and "2e+06" in printed and "env steps/s per core (measured now" in printed
-    assert not os.path.exists(os.path.join(out, "runs", "ScoreG-P3-FC-XP"))  # a dry run runs nothing
+    assert not os.path.exists(os.path.join(fresh, "runs", "ScoreG-P3-FC-XP"))  # a dry run runs nothing
+
+
+def test_dry_run_takes_the_rate_from_the_suites_own_runs(tmp_path, capsys):
+    suite, path = _suite(tmp_path)
+    out = str(tmp_path / "out")
+    _finished(out, "ScoreG-P2-FC-XP", 0, cross_sr=0.9)  # curve: 1000 env steps in 5 s
+    stopped = os.path.join(out, "runs", "ScoreG-P3-FC-XP", "seed1")
+    os.makedirs(stopped)
+    with open(os.path.join(stopped, "curve.csv"), "w") as handle:  # 3000 env steps in 10 s, across two legs
+        handle.write("turn,steps_per_agent,total_env_steps,wall_s,cross_sr\n0,0,0,0,0\n3,600,1800,6,0.4\n"
+                     "5,1000,3000,10,0.5\n")
+    specs = suite.select()
+    assert rates_from_runs(specs, out) == {"ScoreG-v0": (4000 / 15, 2)}
+    assert rates_from_runs(specs, str(tmp_path / "empty")) == {}
+    assert main(["--suite", path, "--out", out, "--only", "ScoreG-P3-FC-XP", "--seeds", "0", "--dry-run"]) == 0
+    printed = capsys.readouterr().out
+    # 3 agents x 500 env steps left at 4000/15 env steps/s, and no measurement now
+    assert printed.splitlines()[1].split() == ["ScoreG-P3-FC-XP", "0", "new", "500", f"{1500 / (4000 / 15) / 3600:.2f}"]
+    assert "ScoreG-v0 267 env steps/s per core (the wall time of 2 run(s) in" in printed
+    assert "measured now" not in printed
