@@ -19,11 +19,11 @@ n_steps: 32
 turn_timesteps: 4096
 total_timesteps_per_agent: 8003584
 steps_per_agent:
-- 716800
-- 712704
-- 712704
-turns: 174
-wall_time_s: 1061.448
+- 2760704
+- 2756608
+- 2752512
+turns: 672
+wall_time_s: 3248.162
 agent_files:
 - agent_0.zip
 - agent_1.zip
@@ -37,5 +37,5 @@ versions:
   numpy: 2.4.6
   python: 3.11.7
   machine: AMD EPYC, 2 cores, no native bf16 (fp32 fallback)
-updated: '2026-12-18T18:06:43'
+updated: '2026-12-18T19:28:19'
 format_version: 1
