@@ -66,9 +66,19 @@ ScoreG-v0:
 
 TemporalG-v0:
   <<: *paper
-  n_timesteps: !!float 1e7
+  n_timesteps: !!float 1.7e7
   partner_experience: True
   precision: bf16
+  # ScoreG-v0's token exploration, constant learning rate and own token, plus no discount: with
+  # gamma 0.99 a timeout at T_max 20 costs -0.83 and a wrong-order lift around step 9 -0.92, so
+  # the agents learned to never lift and stayed at Cross-SR 0 (also with a T_max curriculum 60->20);
+  # with gamma 1.0 both cost -1, an in-order lift earns its +0.05, and N=3 XP left 0 within 2e6
+  # env steps (docs/plateau.md, TemporalG). Reward-only; the paper's values: TemporalG-v0-paper.
+  gamma: 1.0
+  message_explore: 1.0
+  message_explore_steps: 3000000
+  learning_rate: !!float 5e-4
+  env_kwargs: "dict(own_message=True)"
 
 IndividualG-v0:
   <<: *paper

@@ -76,11 +76,8 @@ settings:
   # ---------------------------------------------------------------- TemporalG (tab:temporal_order_performance)
   TemporalG-P3-FC-XP:
     budget: 1.7e7
-    # what took ScoreG off its plateau: token exploration, constant learning rate 5e-4, own token
-    # (Cross-SR 0 for 3.6e6 env steps all the same; a T_max curriculum 60->20 made it worse:
-    # docs/plateau.md, TemporalG)
-    hyperparams: {message_explore: 1.0, message_explore_steps: 3000000, learning_rate: 5.0e-4}
-    env_kwargs: {own_message: true}
+    # the TemporalG-v0 defaults: ScoreG's token exploration, lr 5e-4 and own token, and gamma 1.0
+    # (with gamma 0.99 the agents stopped lifting and sat at Cross-SR 0: docs/plateau.md, TemporalG)
     conditions:
       - {message_ablation: zero}
       - {message_ablation: noise}
@@ -103,19 +100,16 @@ settings:
   TemporalG-P3-FC-XP-Grid8:
     description: "8x8 TemporalG, fixed duration 6 (Inv-Com)"
     budget: 1.7e7
-    hyperparams: {message_explore: 1.0, message_explore_steps: 3000000, learning_rate: 5.0e-4}
-    env_kwargs: {own_message: true, grid_size: 8, max_steps: 40}
+    env_kwargs: {grid_size: 8, max_steps: 40}
     paper: {source: "Table S (tab:tempg_8x8_ablate), fixed duration 6", cross_sr: [0.980, 0.035], mean_length_success: [23.990, 0.618]}
   TemporalG-P3-FC-XP-Grid8InvNoCom:
     description: "8x8 TemporalG, fixed duration 6, no talk, partner invisible"
     budget: 1.7e7
-    hyperparams: {learning_rate: 5.0e-4}
     env_kwargs: {talk: false, grid_size: 8, max_steps: 40}
     paper: {source: "Table S (tab:tempg_8x8_ablate), fixed duration 6", cross_sr: [0.728, 0.155], mean_length_success: [28.716, 2.341]}
   TemporalG-P3-FC-XP-Grid8VisNoCom:
     description: "8x8 TemporalG, fixed duration 6, no talk, partner visible"
     budget: 1.7e7
-    hyperparams: {learning_rate: 5.0e-4}
     env_kwargs: {talk: false, partner_visible: true, grid_size: 8, max_steps: 40}
     paper: {source: "Table S (tab:tempg_8x8_ablate), fixed duration 6", cross_sr: [0.939, 0.093], mean_length_success: [24.516, 0.307]}
 

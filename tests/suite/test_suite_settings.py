@@ -40,7 +40,9 @@ def test_the_paper_suite_has_its_groups():
     # defaults merge under each setting's own keys, one level deep
     temporal = suite.settings["TemporalG-P3-FC-XP"]
     assert temporal.env_id == "TemporalG-v0" and temporal.budget == 17_000_000
-    assert temporal.evaluation["n_episodes"] == 1000 and temporal.hyperparams["learning_rate"] == 5e-4
+    assert temporal.evaluation["n_episodes"] == 1000 and temporal.evaluation["decoding"] is True
+    grid8 = suite.settings["TemporalG-P3-FC-XP-Grid8VisNoCom"]
+    assert grid8.env_kwargs == {"talk": False, "partner_visible": True, "grid_size": 8, "max_steps": 40}
 
 
 def test_select_by_group_name_and_seeds():
