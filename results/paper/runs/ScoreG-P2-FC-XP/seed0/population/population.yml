@@ -15,10 +15,10 @@ n_steps: 32
 turn_timesteps: 4096
 total_timesteps_per_agent: 8003584
 steps_per_agent:
-- 1605632
-- 1601536
-turns: 391
-wall_time_s: 1176.014
+- 8003584
+- 8003584
+turns: 1954
+wall_time_s: 6093.19
 agent_files:
 - agent_0.zip
 - agent_1.zip
@@ -31,5 +31,5 @@ versions:
   numpy: 2.4.6
   python: 3.11.7
   machine: AMD EPYC, 2 cores, no native bf16 (fp32 fallback)
-updated: '2026-12-18T19:14:31'
+updated: '2026-12-18T20:50:48'
 format_version: 1
