@@ -51,9 +51,11 @@ def test_repository_yaml_has_every_game_and_the_paper_values():
             resolved = resolve_hyperparams(select_entry(data, name), ForagingRPPO, where=name)
             kw = resolved.algo_kwargs
             assert resolved.n_envs == 128 and kw["n_steps"] == 32 and kw["batch_size"] == 1024 and kw["n_epochs"] == 4
-            assert (kw["gamma"], kw["gae_lambda"], kw["clip_range"], kw["clip_range_vf"]) == (0.99, 0.95, 0.1, 0.1)
+            # TemporalG-v0 trains undiscounted: under 0.99 a timeout cost less than a wrong-order lift
+            gamma = 1.0 if name == "TemporalG-v0" else 0.99
+            assert (kw["gamma"], kw["gae_lambda"], kw["clip_range"], kw["clip_range_vf"]) == (gamma, 0.95, 0.1, 0.1)
             assert kw["normalize_advantage"] is True and kw["vf_coef"] == 0.5 and kw["max_grad_norm"] == 0.5
-            if name == "ScoreG-v0":  # the fastest setting found: constant lr and the own-token input
+            if name in ("ScoreG-v0", "TemporalG-v0"):  # the fastest setting found: constant lr, the own token
                 assert kw["learning_rate"] == 5e-4 and resolved.env_kwargs == {"own_message": True}
             else:  # the paper's: linear to 0 over the run, the paper's observation
                 assert isinstance(kw["learning_rate"], LinearSchedule) and kw["learning_rate"](1.0) == 2.5e-4
