@@ -15,10 +15,10 @@ n_steps: 32
 turn_timesteps: 4096
 total_timesteps_per_agent: 8003584
 steps_per_agent:
-- 4751360
-- 4747264
-turns: 1159
-wall_time_s: 3477.314
+- 6287360
+- 6283264
+turns: 1533
+wall_time_s: 4669.934
 agent_files:
 - agent_0.zip
 - agent_1.zip
@@ -31,5 +31,5 @@ versions:
   numpy: 2.4.6
   python: 3.11.7
   machine: AMD EPYC, 2 cores, no native bf16 (fp32 fallback)
-updated: '2026-12-18T20:53:21'
+updated: '2026-12-18T21:37:09'
 format_version: 1
