@@ -111,16 +111,11 @@ def rates_from_runs(specs: Sequence[RunSpec], out: str) -> dict:
     totals: dict = {}
     for spec in specs:
         curve = read_curve(os.path.join(spec.folder(out), CURVE_FILE))
-        if not curve or not curve[-1].get("wall_s"):
-            continue
-        steps, wall = float(curve[-1]["total_env_steps"]), float(curve[-1]["wall_s"])
-        if steps <= 0 or wall <= 0:
-            continue
-        sums = totals.setdefault(spec.setting.env_id, [0.0, 0.0, 0])
-        sums[0] += steps
-        sums[1] += wall
-        sums[2] += 1
-    return {env: (steps / wall, n) for env, (steps, wall, n) in totals.items()}
+        last = curve[-1] if curve else {}
+        steps, wall = float(last.get("total_env_steps") or 0), float(last.get("wall_s") or 0)
+        if steps > 0 and wall > 0:
+            totals.setdefault(spec.setting.env_id, []).append((steps, wall))
+    return {env: (sum(s for s, _ in runs) / sum(w for _, w in runs), len(runs)) for env, runs in totals.items()}
 
 
 def _state(spec: RunSpec, out: str) -> tuple[str, int]:

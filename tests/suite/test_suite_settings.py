@@ -74,6 +74,18 @@ def _write(tmp_path, data):
     return str(path)
 
 
+def test_a_settings_dicts_merge_over_the_defaults_one_level_deep(tmp_path):
+    suite = load_suite(_write(tmp_path, {
+        "defaults": {"budget": 10, "evaluation": {"n_episodes": 1000, "decoding": True},
+                     "env_kwargs": {"own_message": True}},
+        "settings": {"ScoreG-P2-FC-XP": {"evaluation": {"n_episodes": 50}, "env_kwargs": {"talk": False}},
+                     "ScoreG-P3-FC-XP": {}}}))
+    mine, plain = suite.settings["ScoreG-P2-FC-XP"], suite.settings["ScoreG-P3-FC-XP"]
+    assert mine.evaluation == {"n_episodes": 50, "decoding": True}
+    assert mine.env_kwargs == {"own_message": True, "talk": False}
+    assert plain.evaluation == {"n_episodes": 1000, "decoding": True} and plain.budget == 10
+
+
 @pytest.mark.parametrize("data, words", [
     ({"settings": {"ScoreG-P2-FC-XP": {"budjet": 5}}}, "unknown key(s) ['budjet']"),
     ({"defaults": {"budget": 10}, "settings": {"ScoreG-P2-FC-XP": {"seeds": "0 1"}}}, "seeds='0 1'"),
