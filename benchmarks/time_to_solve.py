@@ -14,6 +14,7 @@ seconds, Cross-SR, Self-SR, outcome shares, the machine) is written as CSV to
     python benchmarks/time_to_solve.py [--budget 3e7] [--eval-every 100000] [--seed 0]
         [--conf-entry ScoreG-v0-paper] [-params learning_rate:lin_1e-3] [--threads 1]
         [--max-wall-s 2700]              # also stop after 45 minutes of training
+        [--rounds parallel]              # one population on every core: synchronous rounds on Ray
     python benchmarks/time_to_solve.py ... --max-wall-s 5400      # the same command: goes on
     python benchmarks/time_to_solve.py -i logs/old_population --log-path logs/tts ...
                                          # go on from a population folder of train.py
@@ -51,6 +52,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     parser.add_argument("--device", default="cpu")
+    parser.add_argument("--rounds", default="sequential", choices=["sequential", "parallel"],
+                        help="sequential: the agents take turns in this process; parallel: synchronous rounds, "
+                             "one Ray actor (one CPU) per agent")
     parser.add_argument("--log-path", default=None, help="run folder (default logs/time_to_solve/<run>)")
     parser.add_argument("--out", default=None, help="CSV path of the curve")
     parser.add_argument("--max-wall-s", type=float, default=None,
@@ -76,7 +80,8 @@ def _spec(args):
                       variant=None, seeds=(args.seed,), budget=per_agent, eval_every=args.eval_every,
                       eval_episodes=args.eval_episodes, checkpoint_every=args.eval_every, stop_cross_sr=args.target,
                       hyperparams=parse_key_values(args.hyperparams, "--hyperparams"),
-                      env_kwargs=parse_key_values(args.env_kwargs, "--env-kwargs"), conf_entry=args.conf_entry)
+                      env_kwargs=parse_key_values(args.env_kwargs, "--env-kwargs"), conf_entry=args.conf_entry,
+                      rounds=args.rounds)
     return RunSpec(setting, args.seed)
 
 

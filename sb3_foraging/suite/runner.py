@@ -212,8 +212,6 @@ def _entry(spec: RunSpec, hyperparams_file: Optional[str]) -> tuple[dict, str]:
 
 def _config(spec: RunSpec, folder: str, leg: int, resume: Optional[str], per_agent: int,
             hyperparams_file: Optional[str], device: str):
-    import dataclasses
-
     from sb3_foraging.population.experiment import ExperimentConfig
 
     setting = spec.setting
@@ -221,9 +219,8 @@ def _config(spec: RunSpec, folder: str, leg: int, resume: Optional[str], per_age
     fields = dict(env_id=setting.env_id, hyperparams=entry, hyperparams_source=where,
                   population_size=setting.n_agents, regime=setting.regime, network=setting.network,
                   seed=spec.seed, n_timesteps=per_agent, env_kwargs=dict(setting.env_kwargs), device=device,
-                  verbose=0, log_path=os.path.join(folder, f"leg{leg}"), final_eval=False, trained_agent=resume)
-    if "rounds" in {f.name for f in dataclasses.fields(ExperimentConfig)}:
-        fields["rounds"] = setting.rounds
+                  verbose=0, log_path=os.path.join(folder, f"leg{leg}"), final_eval=False, trained_agent=resume,
+                  rounds=setting.rounds)
     return ExperimentConfig(**fields)
 
 
