@@ -30,7 +30,8 @@ settings:
   # ---------------------------------------------------------------- Table 1 (tab:method_comparison)
   ScoreG-P2-FC-XP:
     budget: 8.0e6
-    paper: {source: "Table 1", ls: [0.215, 0.002], cross_sr: [0.987, 0.002], self_sr: [0.065, 0.054]}
+    # the paper's text reads the same Self-SR as "a drop of 6 %" (0.987 -> ~0.93); its table gives 0.065
+    paper: {source: "Table 1 (its text: Self-SR 'a drop of 6%')", ls: [0.215, 0.002], cross_sr: [0.987, 0.002], self_sr: [0.065, 0.054]}
   ScoreG-P2-FC-XP+SP:
     budget: 8.0e6
     paper: {source: "Table 1", ls: [0.598, 0.010], cross_sr: [0.968, 0.005], self_sr: [0.968, 0.002]}
