@@ -19,11 +19,11 @@ n_steps: 32
 turn_timesteps: 4096
 total_timesteps_per_agent: 16670720
 steps_per_agent:
-- 3190784
-- 3190784
-- 3190784
-turns: 777
-wall_time_s: 3586.189
+- 4616192
+- 4612096
+- 4612096
+turns: 1124
+wall_time_s: 5103.94
 agent_files:
 - agent_0.zip
 - agent_1.zip
@@ -37,5 +37,5 @@ versions:
   numpy: 2.4.6
   python: 3.11.7
   machine: AMD EPYC, 2 cores, no native bf16 (fp32 fallback)
-updated: '2026-12-18T21:37:07'
+updated: '2026-12-22T09:09:47'
 format_version: 1

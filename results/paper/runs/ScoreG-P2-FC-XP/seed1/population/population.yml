@@ -15,10 +15,10 @@ n_steps: 32
 turn_timesteps: 4096
 total_timesteps_per_agent: 8003584
 steps_per_agent:
-- 6287360
-- 6283264
-turns: 1533
-wall_time_s: 4669.934
+- 8003584
+- 8003584
+turns: 1953
+wall_time_s: 6008.555
 agent_files:
 - agent_0.zip
 - agent_1.zip
@@ -31,5 +31,5 @@ versions:
   numpy: 2.4.6
   python: 3.11.7
   machine: AMD EPYC, 2 cores, no native bf16 (fp32 fallback)
-updated: '2026-12-18T21:37:09'
+updated: '2026-12-22T09:08:01'
 format_version: 1
