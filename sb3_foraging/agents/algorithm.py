@@ -99,6 +99,8 @@ class ForagingRPPO(RecurrentPPO):
         **RecurrentPPO.policy_aliases,
         "ForagingLstmPolicy": ForagingLstmPolicy,
     }
+    #: constructor arguments kept under another attribute (what a continued run compares and sets)
+    HYPERPARAMETER_ATTRIBUTES: ClassVar[dict[str, str]] = {"precision": "precision_requested"}
 
     def __init__(
         self,

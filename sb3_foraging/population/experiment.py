@@ -43,6 +43,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import os
+import warnings
 from dataclasses import dataclass, field
 from typing import Any, Iterable, Optional, Union
 
@@ -75,6 +76,7 @@ from sb3_foraging.population.turn_callbacks import (
 from sb3_foraging.population.vec_env import MONITOR_KEYWORDS, PartnerVecEnv
 from sb3_foraging.utils.hyperparams import (
     ResolvedHyperparams,
+    changed_algo_kwargs,
     load_hyperparams_file,
     resolve_hyperparams,
     select_entry,
@@ -504,9 +506,30 @@ def resumed_model(plan: ExperimentPlan, env: Any, i: int) -> Any:
     """
     path = os.path.join(plan.config.trained_agent, plan.resume.agent_files[i])
     model = plan.algo_class.load(path, env=env, device=plan.config.device)
+    algo_kwargs = plan.hyperparams.algo_kwargs
+    changed = changed_algo_kwargs(model, algo_kwargs)
+    if changed:  # the hyperparameters asked for now win over the saved ones, as in rl-zoo
+        warnings.warn("a continued agent takes the hyperparameters asked for now: " + ", ".join(
+            f"{key}={_shown(value)} (saved: {_shown(getattr(model, key))})" for key, value in sorted(changed.items())),
+            stacklevel=2)
+        model = plan.algo_class.load(path, env=env, device=plan.config.device, **copy.deepcopy(changed))
+    saved_policy_kwargs = getattr(model, "policy_kwargs", None)
+    if "policy_kwargs" in algo_kwargs and saved_policy_kwargs is not None and algo_kwargs["policy_kwargs"] != saved_policy_kwargs:
+        warnings.warn(f"policy_kwargs={algo_kwargs['policy_kwargs']!r} differ from the saved "
+                      f"{saved_policy_kwargs!r}: a continued agent keeps the policy it was built with", stacklevel=2)
     model.verbose = _model_verbose(plan)
     model.set_random_seed(derived_seed(plan.seed, "resume", i, plan.turns_done))
     return model
+
+
+def _shown(value: Any) -> str:
+    """A hyperparameter as a person reads it: a schedule by its start and end values."""
+    if callable(value):
+        try:
+            return f"{float(value(1.0)):g}->{float(value(0.0)):g}"
+        except (TypeError, ValueError):
+            return repr(value)
+    return repr(value)
 
 
 def resumed_models(plan: ExperimentPlan, envs: list) -> list:

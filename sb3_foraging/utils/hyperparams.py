@@ -34,6 +34,7 @@ __all__ = [
     "resolve_hyperparams",
     "ResolvedHyperparams",
     "algo_arguments",
+    "changed_algo_kwargs",
     "SCHEDULE_KEYS",
     "SPECIAL_KEYS",
 ]
@@ -360,3 +361,44 @@ def resolve_hyperparams(
         turn_timesteps=turn_timesteps,
         saved=saved,
     )
+
+
+# --------------------------------------------------------------------------- continued runs
+#: progress points (SB3's ``progress_remaining``) at which two schedules must agree to be the same
+_SCHEDULE_POINTS = (1.0, 0.5, 0.0)
+
+
+def _same_value(saved: Any, asked: Any) -> bool:
+    """Whether a loaded model's attribute already holds ``asked``. SB3 turns some numbers into
+    schedules when it builds a model (``clip_range`` 0.2 becomes a constant schedule), so a
+    number and a schedule are the same when they agree at the start, middle and end."""
+    if callable(saved) or callable(asked):
+        def value(v: Any, p: float) -> float:
+            return float(v(p)) if callable(v) else float(v)
+
+        try:
+            return all(value(saved, p) == value(asked, p) for p in _SCHEDULE_POINTS)
+        except (TypeError, ValueError):
+            return False
+    try:
+        return bool(saved == asked)
+    except (TypeError, ValueError):  # arrays and the like: compare what they print
+        return repr(saved) == repr(asked)
+
+
+def changed_algo_kwargs(model: Any, algo_kwargs: Mapping[str, Any]) -> dict[str, Any]:
+    """The model attributes whose value differs from what ``algo_kwargs`` asks, by attribute name.
+
+    A continued run passes these to ``load`` (as rl-zoo passes its hyperparameters), so that
+    ``-params`` and YAML values take effect on a continued agent instead of being dropped. An
+    algorithm that keeps an argument under another attribute names it in
+    ``HYPERPARAMETER_ATTRIBUTES`` (ForagingRPPO: ``precision`` -> ``precision_requested``).
+    ``policy_kwargs`` are left out: they build the network, and SB3's ``load`` refuses others.
+    """
+    aliases = getattr(type(model), "HYPERPARAMETER_ATTRIBUTES", {})
+    changed = {}
+    for key, value in algo_kwargs.items():
+        attribute = aliases.get(key, key)
+        if key != "policy_kwargs" and hasattr(model, attribute) and not _same_value(getattr(model, attribute), value):
+            changed[attribute] = value
+    return changed

@@ -92,6 +92,27 @@ def test_resume_keeps_step_counts_turns_and_schedule(tmp_path):
     del first
 
 
+def test_a_continued_agent_takes_the_hyperparameters_asked_for_now(tmp_path):
+    import warnings
+
+    run_experiment(tiny_config(tmp_path / "a", n_timesteps=ROLLOUT, final_eval=False))
+    same = tiny_config(n_timesteps=2 * ROLLOUT, trained_agent=str(tmp_path / "a"), final_eval=False)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", UserWarning)  # the same values: loaded as saved, nothing said
+        driver, _ = build_driver(same)
+    assert driver.models[0].message_explore == 1.0 and driver.models[0].clip_range(1.0) == pytest.approx(0.1)
+    asked = {"message_explore": 0.25, "clip_range": 0.3, "learning_rate": "lin_1e-3", "n_epochs": 1}
+    other = tiny_config(n_timesteps=2 * ROLLOUT, trained_agent=str(tmp_path / "a"), final_eval=False, hyperparams=asked)
+    with pytest.warns(UserWarning, match=r"message_explore=0.25 \(saved: 1.0\)"):
+        driver, _ = build_driver(other)
+    for model in driver.models:  # what -params asks wins over the zip, as in rl-zoo
+        assert model.message_explore == 0.25 and model.n_epochs == 1
+        assert model.clip_range(0.5) == pytest.approx(0.3) and model.lr_schedule(0.5) == pytest.approx(5e-4)
+        assert model.num_timesteps == ROLLOUT  # still the continued agent
+    driver.learn(max_turns=1)
+    assert driver.models[0].policy.optimizer.param_groups[0]["lr"] < 1e-3
+
+
 def test_learning_rate_follows_the_population_budget_not_the_turn():
     driver, _ = build_driver(tiny_config(n_timesteps=4 * ROLLOUT, hyperparams={"learning_rate": "lin_2.5e-4"}))
     driver.learn(max_turns=1)
