@@ -20,11 +20,11 @@ n_steps: 32
 turn_timesteps: 4096
 total_timesteps_per_agent: 2002944
 steps_per_agent:
-- 1040384
-- 1036288
-- 1032192
-turns: 252
-wall_time_s: 1456.862
+- 2002944
+- 2002944
+- 2002944
+turns: 489
+wall_time_s: 2948.128
 agent_files:
 - agent_0.zip
 - agent_1.zip
@@ -38,5 +38,5 @@ versions:
   numpy: 2.4.6
   python: 3.11.7
   machine: AMD EPYC, 2 cores, no native bf16 (fp32 fallback)
-updated: '2026-12-18T18:54:18'
+updated: '2026-12-22T10:43:28'
 format_version: 1

@@ -1,0 +1,29 @@
+seed: 0
+name: TemporalG-P3-FC-XP
+game: TemporalG
+env_id: TemporalG-v0
+n_agents: 3
+network: fc
+regime: xp
+variant: null
+seeds:
+- 0
+budget: 16666666
+eval_every: 100000
+eval_episodes: 200
+checkpoint_every: 100000
+stop_cross_sr: 0.95
+hyperparams:
+  gamma: 1.0
+  message_explore: 1.0
+  message_explore_steps: 7600000
+  learning_rate: 0.0005
+env_kwargs:
+  own_message: true
+eval_env_kwargs: {}
+conf_entry: null
+rounds: sequential
+evaluation: {}
+conditions: []
+paper: {}
+description: ''
