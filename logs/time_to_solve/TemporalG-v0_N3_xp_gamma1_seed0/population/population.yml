@@ -19,11 +19,11 @@ n_steps: 32
 turn_timesteps: 4096
 total_timesteps_per_agent: 16670720
 steps_per_agent:
-- 4616192
-- 4612096
-- 4612096
-turns: 1124
-wall_time_s: 5103.94
+- 5632000
+- 5623808
+- 5623808
+turns: 1371
+wall_time_s: 6266.924
 agent_files:
 - agent_0.zip
 - agent_1.zip
@@ -37,5 +37,5 @@ versions:
   numpy: 2.4.6
   python: 3.11.7
   machine: AMD EPYC, 2 cores, no native bf16 (fp32 fallback)
-updated: '2026-12-22T09:09:47'
+updated: '2026-12-22T11:20:54'
 format_version: 1
