@@ -96,12 +96,22 @@ def test_sigterm_saves_the_population_and_exits_143(tmp_path, start_process):
     assert min(saved.steps_per_agent) >= 1024  # at least the checkpoint; the stop saved what came after
 
 
-def test_parallel_rounds_train_the_run_on_ray_actors_and_record_it(tmp_path):
+def test_parallel_rounds_train_the_run_on_ray_actors_and_record_it(tmp_path, monkeypatch):
     pytest.importorskip("ray")
     import yaml
 
+    from sb3_foraging.distributed import rounds
+
+    built, original = [], rounds.ParallelRoundsDriver.from_plan.__func__
+
+    def recording(cls, plan, *args, **kwargs):
+        built.append(plan.config.rounds)
+        return original(cls, plan, *args, **kwargs)
+
+    monkeypatch.setattr(rounds.ParallelRoundsDriver, "from_plan", classmethod(recording))
     main, out, run = time_to_solve_main(), str(tmp_path / "curve.csv"), str(tmp_path / "run")
     rows = main(["--budget", "4096", "--rounds", "parallel", "--log-path", run, "--out", out, *TINY])
+    assert built == ["parallel"]  # the run went through the parallel driver, not only its record
     assert [r["total_env_steps"] for r in rows] == [0, 2048, 4096]
     with open(os.path.join(run, "setting.yml")) as f:
         assert yaml.safe_load(f)["rounds"] == "parallel"  # what the wall times ran with

@@ -380,10 +380,7 @@ def _same_value(saved: Any, asked: Any) -> bool:
             return all(value(saved, p) == value(asked, p) for p in _SCHEDULE_POINTS)
         except (TypeError, ValueError):
             return False
-    try:
-        return bool(saved == asked)
-    except (TypeError, ValueError):  # arrays and the like: compare what they print
-        return repr(saved) == repr(asked)
+    return bool(saved == asked)
 
 
 def changed_algo_kwargs(model: Any, algo_kwargs: Mapping[str, Any]) -> dict[str, Any]:
