@@ -8,7 +8,7 @@ until the target Cross-SR, the budget (``--budget``: env steps summed over the p
 ``--max-wall-s`` training seconds. The population is checkpointed at every evaluation in
 ``--log-path`` (default ``logs/time_to_solve/<env>_N<n>_<regime>_seed<s>/``); Ctrl-C or SIGTERM
 saves it too, and the same command run again goes on from there. The curve (env steps, wall
-seconds, Cross-SR, Self-SR, outcome shares, the machine) is written as CSV to
+seconds, Cross-SR, Self-SR, outcome shares, the machine and the rounds mode) is written as CSV to
 ``benchmarks/results/time_to_solve_<env>_N<n>_<regime>_seed<s>.csv`` (or ``--out``).
 
     python benchmarks/time_to_solve.py [--budget 3e7] [--eval-every 100000] [--seed 0]

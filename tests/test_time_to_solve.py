@@ -43,6 +43,7 @@ def test_the_same_command_goes_on_and_the_curve_counts_from_the_start(tmp_path):
     assert walls == sorted(walls) and walls[3] > walls[2]  # training seconds go on from the saved run's
     assert [int(r["turn"]) for r in rows] == sorted(int(r["turn"]) for r in rows)
     assert "cores" in rows[-1]["machine"] and "bf16" in rows[-1]["machine"]  # what the wall times ran on
+    assert {r["rounds"] for r in rows} == {"sequential"}  # and how
     status = json.load(open(os.path.join(run, "status.json")))
     assert status["legs"] == 2 and status["resumed_from_steps_per_agent"] == 2048
 
@@ -113,6 +114,7 @@ def test_parallel_rounds_train_the_run_on_ray_actors_and_record_it(tmp_path, mon
     rows = main(["--budget", "4096", "--rounds", "parallel", "--log-path", run, "--out", out, *TINY])
     assert built == ["parallel"]  # the run went through the parallel driver, not only its record
     assert [r["total_env_steps"] for r in rows] == [0, 2048, 4096]
+    assert {r["rounds"] for r in rows} == {"parallel"}  # every curve row says how its wall time ran
     with open(os.path.join(run, "setting.yml")) as f:
         assert yaml.safe_load(f)["rounds"] == "parallel"  # what the wall times ran with
     from sb3_foraging.utils.run_folder import PopulationManifest

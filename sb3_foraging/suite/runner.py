@@ -118,7 +118,7 @@ def read_csv(path: str, ints: tuple = (), texts: tuple = ()) -> list[dict]:
 
 def read_curve(path: str) -> list[dict]:
     """The rows of a curve CSV (numbers as floats; ``turn`` / steps as ints)."""
-    return read_csv(path, ints=("turn", "steps_per_agent", "total_env_steps"), texts=("machine",))
+    return read_csv(path, ints=("turn", "steps_per_agent", "total_env_steps"), texts=("machine", "rounds"))
 
 
 def _write_curve(path: str, rows: list[dict]) -> None:
@@ -229,12 +229,13 @@ class _CurveRecorder(TurnCallback):
     rows are written with the population, so the curve never runs ahead of the checkpoint."""
 
     def __init__(self, curve: PopulationEvalCallback, diagnostics, earlier: list[dict], path: str,
-                 log: Callable[[str], None], label: str) -> None:
+                 log: Callable[[str], None], label: str, rounds: str = "sequential") -> None:
         from sb3_foraging.utils.machine import machine_description
 
         self.curve, self.diagnostics, self.earlier, self.path = curve, diagnostics, earlier, path
         self.log, self.label = log, label
-        self.machine = machine_description()
+        #: what the wall times ran on and how (sequential turns or parallel rounds), on every row
+        self.machine, self.rounds = machine_description(), rounds
         self.rows: list[dict] = []
         last = earlier[-1] if earlier else {}
         #: seconds spent in these callbacks by the earlier legs (the curve's columns go on from them)
@@ -253,7 +254,7 @@ class _CurveRecorder(TurnCallback):
         history = self.diagnostics.history if self.diagnostics is not None else []
         for row in self.curve.history[len(self.rows):]:
             self.rows.append({**_with_diagnostics(row, history, max_steps), **self._costs(driver),
-                              "machine": self.machine})
+                              "machine": self.machine, "rounds": self.rounds})
             self.log(f"{self.label}: {row['total_env_steps']} env steps, {row['wall_s']:.0f} s, "
                      f"Cross-SR {row['cross_sr']:.3f}, Self-SR {row['self_sr']:.3f}")
         return True
@@ -316,7 +317,7 @@ def _train(spec: RunSpec, folder: str, curve_path: str, hyperparams_file: Option
                                    seed=10_000 + spec.seed, stop_cross_sr=setting.stop_cross_sr, verbose=0,
                                    eval_at_start=not state["earlier"])
     diagnostics = next((cb for cb in driver.turn_callbacks if isinstance(cb, PopulationDiagnosticsCallback)), None)
-    recorder = _CurveRecorder(curve, diagnostics, state["earlier"], curve_path, log, label)
+    recorder = _CurveRecorder(curve, diagnostics, state["earlier"], curve_path, log, label, setting.rounds)
 
     def save() -> None:
         _save_population(driver, folder)
