@@ -19,11 +19,11 @@ n_steps: 32
 turn_timesteps: 4096
 total_timesteps_per_agent: 16670720
 steps_per_agent:
-- 5931008
-- 5926912
-- 5922816
-turns: 1444
-wall_time_s: 6820.023
+- 6029312
+- 6025216
+- 6017024
+turns: 1467
+wall_time_s: 6925.309
 agent_files:
 - agent_0.zip
 - agent_1.zip
@@ -37,5 +37,5 @@ versions:
   numpy: 2.4.6
   python: 3.11.7
   machine: AMD EPYC, 2 cores, no native bf16 (fp32 fallback)
-updated: '2026-12-22T10:47:19'
+updated: '2026-12-22T11:50:37'
 format_version: 1

@@ -15,10 +15,10 @@ n_steps: 32
 turn_timesteps: 4096
 total_timesteps_per_agent: 8003584
 steps_per_agent:
-- 1495040
-- 1495040
-turns: 364
-wall_time_s: 1157.116
+- 7602176
+- 7602176
+turns: 1855
+wall_time_s: 5900.769
 agent_files:
 - agent_0.zip
 - agent_1.zip
@@ -31,5 +31,5 @@ versions:
   numpy: 2.4.6
   python: 3.11.7
   machine: AMD EPYC, 2 cores, no native bf16 (fp32 fallback)
-updated: '2026-12-22T11:20:56'
+updated: '2026-12-22T13:08:02'
 format_version: 1
