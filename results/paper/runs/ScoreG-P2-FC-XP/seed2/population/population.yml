@@ -15,10 +15,10 @@ n_steps: 32
 turn_timesteps: 4096
 total_timesteps_per_agent: 8003584
 steps_per_agent:
-- 7602176
-- 7602176
-turns: 1855
-wall_time_s: 5900.769
+- 8003584
+- 8003584
+turns: 1953
+wall_time_s: 6217.012
 agent_files:
 - agent_0.zip
 - agent_1.zip
@@ -31,5 +31,5 @@ versions:
   numpy: 2.4.6
   python: 3.11.7
   machine: AMD EPYC, 2 cores, no native bf16 (fp32 fallback)
-updated: '2026-12-22T13:08:02'
+updated: '2026-12-22T13:13:18'
 format_version: 1
