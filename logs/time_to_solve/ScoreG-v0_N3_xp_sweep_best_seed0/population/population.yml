@@ -19,11 +19,11 @@ n_steps: 32
 turn_timesteps: 4096
 total_timesteps_per_agent: 8003584
 steps_per_agent:
-- 2760704
-- 2756608
-- 2752512
-turns: 672
-wall_time_s: 3248.162
+- 5984256
+- 5976064
+- 5971968
+turns: 1458
+wall_time_s: 6646.661
 agent_files:
 - agent_0.zip
 - agent_1.zip
@@ -37,5 +37,5 @@ versions:
   numpy: 2.4.6
   python: 3.11.7
   machine: AMD EPYC, 2 cores, no native bf16 (fp32 fallback)
-updated: '2026-12-18T19:28:19'
+updated: '2026-12-22T14:05:02'
 format_version: 1
