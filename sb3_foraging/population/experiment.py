@@ -80,6 +80,7 @@ from sb3_foraging.utils.hyperparams import (
     load_hyperparams_file,
     resolve_hyperparams,
     select_entry,
+    shown_value,
 )
 from sb3_foraging.utils.io import atomic_write_yaml
 from sb3_foraging.utils.run_folder import BEST_FOLDER, PopulationManifest, check_agent_zip
@@ -510,7 +511,7 @@ def resumed_model(plan: ExperimentPlan, env: Any, i: int) -> Any:
     changed = changed_algo_kwargs(model, algo_kwargs)
     if changed:  # the hyperparameters asked for now win over the saved ones, as in rl-zoo
         warnings.warn("a continued agent takes the hyperparameters asked for now: " + ", ".join(
-            f"{key}={_shown(value)} (saved: {_shown(getattr(model, key))})" for key, value in sorted(changed.items())),
+            f"{key}={shown_value(value)} (saved: {shown_value(getattr(model, key))})" for key, value in sorted(changed.items())),
             stacklevel=2)
         model = plan.algo_class.load(path, env=env, device=plan.config.device, **copy.deepcopy(changed))
     saved_policy_kwargs = getattr(model, "policy_kwargs", None)
@@ -520,16 +521,6 @@ def resumed_model(plan: ExperimentPlan, env: Any, i: int) -> Any:
     model.verbose = _model_verbose(plan)
     model.set_random_seed(derived_seed(plan.seed, "resume", i, plan.turns_done))
     return model
-
-
-def _shown(value: Any) -> str:
-    """A hyperparameter as a person reads it: a schedule by its start and end values."""
-    if callable(value):
-        try:
-            return f"{float(value(1.0)):g}->{float(value(0.0)):g}"
-        except (TypeError, ValueError):
-            return repr(value)
-    return repr(value)
 
 
 def resumed_models(plan: ExperimentPlan, envs: list) -> list:

@@ -229,7 +229,7 @@ class _CurveRecorder(TurnCallback):
     rows are written with the population, so the curve never runs ahead of the checkpoint."""
 
     def __init__(self, curve: PopulationEvalCallback, diagnostics, earlier: list[dict], path: str,
-                 log: Callable[[str], None], label: str, rounds: str = "sequential") -> None:
+                 log: Callable[[str], None], label: str, rounds: str) -> None:
         from sb3_foraging.utils.machine import machine_description
 
         self.curve, self.diagnostics, self.earlier, self.path = curve, diagnostics, earlier, path

@@ -35,6 +35,7 @@ __all__ = [
     "ResolvedHyperparams",
     "algo_arguments",
     "changed_algo_kwargs",
+    "shown_value",
     "SCHEDULE_KEYS",
     "SPECIAL_KEYS",
 ]
@@ -368,19 +369,31 @@ def resolve_hyperparams(
 _SCHEDULE_POINTS = (1.0, 0.5, 0.0)
 
 
+def _at(value: Any, progress_remaining: float) -> float:
+    """A number, or a schedule's value at ``progress_remaining``."""
+    return float(value(progress_remaining)) if callable(value) else float(value)
+
+
 def _same_value(saved: Any, asked: Any) -> bool:
     """Whether a loaded model's attribute already holds ``asked``. SB3 turns some numbers into
     schedules when it builds a model (``clip_range`` 0.2 becomes a constant schedule), so a
     number and a schedule are the same when they agree at the start, middle and end."""
     if callable(saved) or callable(asked):
-        def value(v: Any, p: float) -> float:
-            return float(v(p)) if callable(v) else float(v)
-
         try:
-            return all(value(saved, p) == value(asked, p) for p in _SCHEDULE_POINTS)
+            return all(_at(saved, p) == _at(asked, p) for p in _SCHEDULE_POINTS)
         except (TypeError, ValueError):
             return False
     return bool(saved == asked)
+
+
+def shown_value(value: Any) -> str:
+    """A hyperparameter as a person reads it: a schedule by its start and end values."""
+    if callable(value):
+        try:
+            return f"{_at(value, 1.0):g}->{_at(value, 0.0):g}"
+        except (TypeError, ValueError):
+            return repr(value)
+    return repr(value)
 
 
 def changed_algo_kwargs(model: Any, algo_kwargs: Mapping[str, Any]) -> dict[str, Any]:
