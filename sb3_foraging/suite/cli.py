@@ -34,7 +34,8 @@ def build_parser():
     p.add_argument("--group", nargs="+", default=[], metavar="GROUP",
                    help="groups of the suite file: table1, popsize, networks, temporal, implicit, ablations")
     p.add_argument("--only", nargs="+", default=[], metavar="SETTING",
-                   help="settings by name, e.g. ScoreG-P3-FC-XP; NAME:SEED[,SEED] picks that setting's seeds")
+                   help="settings by name, e.g. ScoreG-P3-FC-XP; NAME:SEED[,SEED] picks that setting's seeds "
+                        "(added to the --group runs, not a filter of them)")
     p.add_argument("--seeds", nargs="+", type=int, default=None, help="seeds (default: each setting's, 0 1 2)")
     p.add_argument("--budget", type=float, default=None, help="env steps per agent for every selected run")
     p.add_argument("--address", default=None,
@@ -201,6 +202,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     todo = [spec for spec in specs if _state(spec, out)[0] != "done"]
     print(f"{len(specs)} runs selected, {len(specs) - len(todo)} already done, {len(todo)} to run; output {out}",
           flush=True)
+    if todo:
+        print("to run: " + ", ".join(f"{s.setting.name}:{s.seed}" for s in todo), flush=True)
     failed = []
 
     def on_done(index: int, row, error) -> None:

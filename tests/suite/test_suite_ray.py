@@ -88,6 +88,7 @@ def test_local_suite_runs_reports_and_keeps_finished_runs(tmp_path):
     first = _reproduce("--suite", suite, "--out", out, "--num-cpus", "2", *only)
     assert first.returncode == 1, first.stdout + first.stderr  # one run failed
     assert "FAILED ScoreG-P2-FC-XP+SP seed 0" in first.stdout and "n_stepz" in first.stdout
+    assert "to run: ScoreG-P2-FC-XP:0, ScoreG-P2-FC-XP+SP:0, ScoreG-P3-FC-XP:0" in first.stdout  # file order (sorted by safe_dump)
     rows = _rows(out)
     assert rows[("ScoreG-P2-FC-XP", 0)]["status"] == "done" and rows[("ScoreG-P3-FC-XP", 0)]["status"] == "done"
     p3 = rows[("ScoreG-P3-FC-XP", 0)]
