@@ -315,10 +315,8 @@ class ParallelRoundsDriver(PopulationCounters):
         self.turn = int(manifest.turns) if manifest is not None else 0
         self._reports: list[dict] = ray.get([a.report.remote() for a in self.actors])
         self.owners = [r["partner_experience"] for r in self._reports]
-        self._wall_time_before = float(manifest.wall_time_s) if manifest is not None else 0.0
+        self._init_clock(manifest)
         self.callback_time: dict[str, float] = {}  # seconds per turn-callback class, this process
-        self._wall_start: Optional[float] = None
-        self._wall_accum = 0.0
         self._pending: Optional[list] = None
         self._closed = False
 
@@ -360,12 +358,6 @@ class ParallelRoundsDriver(PopulationCounters):
         return int(self.models[0].n_steps * self.models[0].n_envs)
 
     @property
-    def wall_time(self) -> float:
-        """Seconds spent in :meth:`learn` over this population's life (resumes included)."""
-        running = time.perf_counter() - self._wall_start if self._wall_start is not None else 0.0
-        return self._wall_time_before + self._wall_accum + running
-
-    @property
     def bank_device(self) -> Any:
         return self.models[0].device
 
@@ -404,7 +396,7 @@ class ParallelRoundsDriver(PopulationCounters):
         ray.get([a.begin.remote(self.total_timesteps_per_agent, self.owners) for a in self.actors])
         for cb in self.turn_callbacks:
             cb.init_callback(self)
-        self._wall_start = time.perf_counter()
+        self._start_clock()
         rounds_here = 0
         try:
             while any(s < self.total_timesteps_per_agent for s in self.steps_per_agent):

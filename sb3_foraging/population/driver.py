@@ -104,10 +104,25 @@ class PopulationCounters:
             times[name] = times.get(name, 0.0) + time.perf_counter() - start
         return keep_going
 
+    def _init_clock(self, manifest: Any) -> None:
+        """The wall clock starts from the seconds a resumed manifest had already spent."""
+        self._wall_time_before = float(manifest.wall_time_s) if manifest is not None else 0.0
+        self._wall_start: Optional[float] = None
+        self._wall_accum = 0.0
+
+    def _start_clock(self) -> None:
+        self._wall_start = time.perf_counter()
+
     def _stop_clock(self) -> None:
         if self._wall_start is not None:
             self._wall_accum += time.perf_counter() - self._wall_start
             self._wall_start = None
+
+    @property
+    def wall_time(self) -> float:
+        """Seconds spent in ``learn`` over this population's life (resumes included)."""
+        running = time.perf_counter() - self._wall_start if self._wall_start is not None else 0.0
+        return self._wall_time_before + self._wall_accum + running
 
     def _write_manifest(self, folder: str) -> None:
         """``population.yml`` with the counters as they stand (after the agents' zips)."""
@@ -183,10 +198,8 @@ class TurnDriver(PopulationCounters):
         self.partner_recorders: list[Any] = self._record_partner_experience()
         self.turn = int(manifest.turns) if manifest is not None else 0
         self.learn_time = np.zeros(self.n_agents)
-        self._wall_time_before = float(manifest.wall_time_s) if manifest is not None else 0.0
+        self._init_clock(manifest)
         self.callback_time: dict[str, float] = {}  # seconds per turn-callback class, this process
-        self._wall_start: Optional[float] = None
-        self._wall_accum = 0.0
 
     # ------------------------------------------------------------------ construction steps
     def _attach_envs(self, envs: Optional[Sequence[Any]]) -> list[Any]:
@@ -267,12 +280,6 @@ class TurnDriver(PopulationCounters):
     # ------------------------------------------------------------------ counters (PopulationCounters)
 
     @property
-    def wall_time(self) -> float:
-        """Seconds spent in :meth:`learn` over this population's life (resumes included)."""
-        running = time.perf_counter() - self._wall_start if self._wall_start is not None else 0.0
-        return self._wall_time_before + self._wall_accum + running
-
-    @property
     def bank_device(self) -> Any:
         return getattr(self.bank, "device", "cpu")
 
@@ -316,7 +323,7 @@ class TurnDriver(PopulationCounters):
         self._set_progress_budget(self.total_timesteps_per_agent)
         for cb in self.turn_callbacks:
             cb.init_callback(self)
-        self._wall_start = time.perf_counter()
+        self._start_clock()
         turns_here = 0
         try:
             while any(m.num_timesteps < self.total_timesteps_per_agent for m in self.models):
