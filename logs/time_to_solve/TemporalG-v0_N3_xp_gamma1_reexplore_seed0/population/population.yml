@@ -19,11 +19,11 @@ n_steps: 32
 turn_timesteps: 4096
 total_timesteps_per_agent: 16670720
 steps_per_agent:
-- 8794112
-- 8785920
-- 8777728
-turns: 2141
-wall_time_s: 9861.075
+- 9228288
+- 9220096
+- 9207808
+turns: 2246
+wall_time_s: 10468.301
 agent_files:
 - agent_0.zip
 - agent_1.zip
@@ -37,5 +37,5 @@ versions:
   numpy: 2.4.6
   python: 3.11.7
   machine: AMD EPYC, 2 cores, no native bf16 (fp32 fallback)
-updated: '2026-12-22T14:05:02'
+updated: '2026-12-22T14:55:45'
 format_version: 1
