@@ -147,3 +147,17 @@ def test_evaluate_uses_one_torch_thread_by_default(own_run, tmp_path):
                           "--output", str(tmp_path)]) == 0
     assert torch.get_num_threads() == 1
     assert evaluate.build_parser().parse_args(["x", "--threads", "2"]).num_threads == 2  # the older spelling
+
+
+def test_evaluate_decodes_from_memory_on_request_and_names_a_bad_step(own_run, tmp_path, capsys):
+    _, run = own_run
+    assert evaluate.main([run, "--n-episodes", "2", "--decode-episodes", "30", "20", "--decode-seeds", "1",
+                          "--decode-memory", "3", "--no-plots", "--no-progress", "--output", str(tmp_path)]) == 0
+    report = yaml.safe_load(open(os.path.join(tmp_path, "report.json")))
+    assert report["decoding"]["memory_at"] == 3
+    assert set(report["decoding"]["mean"]["score_bin"]) == {"integer", "embedding", "memory"}
+    capsys.readouterr()
+    with pytest.raises(SystemExit):
+        evaluate.main([run, "--decode-memory", "later"])
+    err = capsys.readouterr().err
+    assert "--decode-memory" in err and "'later'" in err and "rendezvous" in err

@@ -30,6 +30,10 @@ Decoding (:func:`decoding_datasets`): per speaker, ``n_train + n_test`` new epis
 ``episode_offset``), speaker in seat ``e % 2``, partner cycling over the others
 (``partners[(e // 2) % R]``), recording the speaker's tokens and the **receiver's** embeddings of
 what it received; labels are the speaker's item attributes.
+
+TemporalG (:data:`TALK_FROM_RENDEZVOUS`): for LS, topsim and decoding, each chain starts at the
+episode's first step within Chebyshev 1 (the paper: "we begin collecting messages only after their
+first adjacency"); an episode where the agents never meet has an empty chain.
 """
 
 from __future__ import annotations
@@ -45,7 +49,7 @@ from sb3_foraging.analysis import metrics as _metrics
 from sb3_foraging.analysis.rollouts import EpisodeLog, run_episodes
 
 __all__ = [
-    "ATTRIBUTES", "DEFAULT_MAX_BATCH", "PairMatrixResult", "condition_kwargs", "pair_layout",
+    "ATTRIBUTES", "DEFAULT_MAX_BATCH", "TALK_FROM_RENDEZVOUS", "PairMatrixResult", "condition_kwargs", "pair_layout",
     "pair_matrix", "evaluate_population", "item_attributes", "messages_with_reference", "ls_report", "topsim_report",
     "decoding_datasets", "decoding_report", "tsne_inputs", "rendezvous_cells", "language_report",
 ]
@@ -56,6 +60,9 @@ ATTRIBUTES = {
     "ScoreRG": ("score_bin", "row", "col"),
     "TemporalG": ("spawn_time", "row", "col"),
 }
+#: Games whose message chains (LS, topsim, decoding) start at the agents' first adjacency, as the
+#: paper collects TemporalG's: before it, tokens go out of range and never reach the partner.
+TALK_FROM_RENDEZVOUS = ("TemporalG",)
 #: Copies per batched game (2 rows each): bounds memory (~0.5 GB with the paper network).
 DEFAULT_MAX_BATCH = 1 << 15
 
@@ -353,9 +360,9 @@ def messages_with_reference(result: PairMatrixResult, reference: int) -> tuple[n
     if result.log.sent is None:
         raise ValueError("result: the pair matrix was run without record=('messages',)")
     rows = np.stack([result.pair_rows(i, reference) for i in range(result.n_agents)])  # (N, E)
-    seat = result.seat_i[rows]
-    tokens = result.log.sent[rows, seat].astype(np.int64)
-    return tokens, result.log.length[rows].astype(np.int64)
+    window = result.game in TALK_FROM_RENDEZVOUS
+    chains = [result.log.select(r).tokens_sent_by(result.seat_i[r], from_rendezvous=window) for r in rows]
+    return np.stack([c[0] for c in chains]), np.stack([c[1] for c in chains])
 
 
 def ls_report(result: PairMatrixResult, references=None) -> dict:
@@ -404,7 +411,7 @@ def topsim_report(result: PairMatrixResult, n_topsim: int = 1000, references=Non
         rows = pidx * result.n_episodes + e
         seat = result.seat_i[rows]
         sub = result.log.select(rows)
-        tokens, lengths = sub.tokens_sent_by(seat)
+        tokens, lengths = sub.tokens_sent_by(seat, from_rendezvous=result.game in TALK_FROM_RENDEZVOUS)
         attrs = item_attributes(sub.semantics, seat, result.game)
         meanings = np.stack(list(attrs.values()), axis=1)
         entry = {"n": int(n_ep)}
@@ -432,6 +439,7 @@ def decoding_datasets(
     episode_offset: int = 0,
     max_batch: int = DEFAULT_MAX_BATCH,
     progress: Callable[[int], None] | None = None,
+    memory_at=None,
 ) -> dict:
     """Per speaker: its token chains, the receiver's embedding chains and its item's attributes.
 
@@ -439,6 +447,10 @@ def decoding_datasets(
     (default all) and ``partners`` (default: every agent but the speaker; the speaker itself
     when ``n_agents == 1``). Returns ``{speaker: {"tokens" (E, T), "lengths" (E,),
     "embeddings" (E, T, D), "attributes": {name: (E,)}, "partner" (E,), "seat" (E,)}}``.
+    ``memory_at`` (a step index or ``"rendezvous"``, :meth:`EpisodeLog.memory_of`) adds
+    ``"memory" (E, H)``: the speaker's own LSTM state then, so a decoder can tell what the
+    speaker knows from what it says (TemporalG: does it still know its item's spawn time when it
+    meets its partner?).
     """
     if game not in ATTRIBUTES:
         raise ValueError(f"game: no item attributes to decode for {game!r}")
@@ -465,21 +477,25 @@ def decoding_datasets(
             seat0.append(np.where(seat == 0, s, partner))
             seat1.append(np.where(seat == 0, partner, s))
             partner_of.append(partner)
+        record = ("messages", "embeddings") + (("memory",) if memory_at is not None else ())
         log = run_episodes(bank, game, game_kwargs, np.concatenate(seat0), np.concatenate(seat1),
                            np.tile(e + int(episode_offset), chunk.size), seed=seed,
-                           deterministic=deterministic, record=("messages", "embeddings"),
+                           deterministic=deterministic, record=record,
                            max_batch=max_batch, progress=progress)
         for k, s in enumerate(chunk):
             rows = k * n + e
             sub = log.select(rows)
-            tokens, lengths = sub.tokens_sent_by(seat)
+            window = game in TALK_FROM_RENDEZVOUS
+            tokens, lengths = sub.tokens_sent_by(seat, from_rendezvous=window)
             out[int(s)] = {
                 "tokens": tokens, "lengths": lengths,
-                "embeddings": sub.embeddings_of(1 - seat),
+                "embeddings": sub.embeddings_of(1 - seat, from_rendezvous=window),
                 "attributes": item_attributes(sub.semantics, seat, game),
                 "partner": partner_of[k], "seat": seat.copy(),
                 "vocab_size": log.vocab_size, "max_steps": log.max_steps,
             }
+            if memory_at is not None:
+                out[int(s)]["memory"] = sub.memory_of(seat, memory_at)
     return out
 
 
@@ -489,6 +505,8 @@ def _decode_speaker(data: dict, n_train: int, n_test: int, seeds: Sequence[int])
                                             max_len=data["max_steps"]),
         "embedding": _decoding.embedding_features(data["embeddings"], lengths=data["lengths"]),
     }
+    if "memory" in data:
+        feats["memory"] = np.asarray(data["memory"], dtype=np.float64)
     n = feats["integer"].shape[0]
     tr, te = (n_train, n_test) if n_train + n_test <= n else (None, None)
     return {attr: {src: _decoding.decode_attribute(x, labels, n_train=tr, n_test=te, seeds=seeds).to_dict()
@@ -501,8 +519,9 @@ def decoding_report(datasets: dict, n_train: int = 3500, n_test: int = 1500,
                     progress: Callable[[int], None] | None = None) -> dict:
     """Logistic-regression decoding per speaker, attribute and feature source.
 
-    Sources: ``"integer"`` (one-hot tokens the speaker sent) and ``"embedding"`` (the receiver's
-    embeddings of what it received). ``n_jobs > 1`` decodes speakers in parallel processes
+    Sources: ``"integer"`` (one-hot tokens the speaker sent), ``"embedding"`` (the receiver's
+    embeddings of what it received) and, where the datasets hold it, ``"memory"`` (the speaker's
+    own LSTM state: what it knows, against what it says). ``n_jobs > 1`` decodes speakers in parallel processes
     (joblib). Returns ``{"per_agent": {i: {attr: {source: result}}}, "mean": {attr: {source:
     {"accuracy_mean", "accuracy_std", "chance_majority", "chance_uniform", "n_classes"}}}}``
     (results as dicts; the mean and std are over speakers).

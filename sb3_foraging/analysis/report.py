@@ -114,6 +114,7 @@ def evaluate_run(
     n_test: int = 1500,
     decoding_seeds: Sequence[int] = (0, 1, 2),
     decode_agents: Optional[int] = None,
+    decode_memory_at: Optional[Any] = None,
     n_jobs: int = 1,
     n_topsim: int = 1000,
     references: Optional[Sequence[int]] = None,
@@ -136,7 +137,8 @@ def evaluate_run(
         (``decoding_seeds`` random splits; t-SNE uses the same episodes); ``decode_agents``
         limits it to the first k speakers (default all, as the paper); ``n_jobs`` speakers are
         fitted in parallel. Decoding dominates the report's time (~2 min per speaker with 3
-        seeds on 2 cores).
+        seeds on 2 cores). ``decode_memory_at`` (a step index or ``"rendezvous"``) adds the
+        source ``"memory"``: decoders on each speaker's own LSTM state at that step.
     :param output: folder for the files (default: ``folder``).
     """
     t_start = time.perf_counter()
@@ -163,7 +165,7 @@ def evaluate_run(
         lang.update(_language(report, phases, expected, pm, dist, references, n_topsim))
     if do_decode:
         lang.update(_decoding(report, phases, expected, rate, play, speakers, n_train, n_test, decoding_seeds,
-                              n_jobs, tsne_per_agent))
+                              n_jobs, tsne_per_agent, decode_memory_at))
     if lang is not None:
         timing["language_s"] = time.perf_counter() - t0
     if game == "TemporalG":
@@ -281,7 +283,8 @@ def _language(report: dict, phases: Phases, expected: dict, pm: Any, dist: np.nd
 
 
 def _decoding(report: dict, phases: Phases, expected: dict, rate: float, play: "_Play", speakers: Optional[np.ndarray],
-              n_train: int, n_test: int, decoding_seeds: Sequence[int], n_jobs: int, tsne_per_agent: int) -> dict:
+              n_train: int, n_test: int, decoding_seeds: Sequence[int], n_jobs: int, tsne_per_agent: int,
+              memory_at: Optional[Any] = None) -> dict:
     """Each speaker's extra episodes (``rate``: pair-matrix episodes per second, for the estimate),
     the decoders fitted on them, and the t-SNE inputs."""
     n_speakers = play.n_agents if speakers is None else speakers.size
@@ -290,12 +293,14 @@ def _decoding(report: dict, phases: Phases, expected: dict, rate: float, play: "
     datasets = ev.decoding_datasets(play.bank, play.n_agents, play.game, play.kwargs, n_episodes=n_train + n_test,
                                     seed=play.seed, speakers=speakers, deterministic=play.deterministic,
                                     episode_offset=10 ** 7, max_batch=play.max_batch,
-                                    progress=phases.bar(n_decode, "ep"))
+                                    progress=phases.bar(n_decode, "ep"), memory_at=memory_at)
     phases.start("decoding fits", f"({n_speakers} speakers x {len(decoding_seeds)} splits, "
                  f"{max(1, min(int(n_jobs), n_speakers))} at a time)", expected["decoding fits"])
     decoded = ev.decoding_report(datasets, n_train=n_train, n_test=n_test, seeds=decoding_seeds,
                                  n_jobs=n_jobs, progress=phases.bar(n_speakers, "speaker"))
     phases.end()
+    if memory_at is not None:
+        decoded["memory_at"] = memory_at  # where the "memory" source's LSTM states were read
     report["decoding"] = decoded
     return {"decoding": decoded, "tsne": ev.tsne_inputs(datasets, per_agent=tsne_per_agent, seed=play.seed)}
 

@@ -27,7 +27,7 @@ __all__ = ["EpisodeLog", "run_episodes", "start_episodes", "RECORD_OPTIONS", "PA
 #: Padding of token arrays after an episode's end (matches ``analysis.language.PAD``).
 PAD = -1
 #: What :func:`run_episodes` can record besides the always-kept per-episode scalars.
-RECORD_OPTIONS = ("messages", "embeddings", "actions")
+RECORD_OPTIONS = ("messages", "embeddings", "actions", "memory")
 
 
 # ----------------------------------------------------------------------------- the log
@@ -40,7 +40,9 @@ class EpisodeLog:
     read in its observation at step ``t`` (``vocab_size`` = nothing received).
     ``embeddings[e, s, t]`` is seat ``s``'s embedding of what it received at step ``t``
     (zeros after the end). ``actions[e, s, t]`` is seat ``s``'s environment action at step
-    ``t`` (PAD after the end; recorded with ``"actions"``). ``rendezvous_step`` is the first
+    ``t`` (PAD after the end; recorded with ``"actions"``). ``memory[e, s, t]`` is seat ``s``'s
+    recurrent memory after it read step ``t``'s observation: the last LSTM layer's hidden state
+    (zeros after the end; recorded with ``"memory"``, banks of networks only). ``rendezvous_step`` is the first
     step count ``k`` (0 = the initial state) after which the agents stand within Chebyshev
     distance 1, ``-1`` if never; ``rendezvous_cells`` are both agents' cells then. ``semantics`` holds the game's
     :meth:`semantics` arrays at reset (scores, item_cells, seen_item, spawn_times, ...).
@@ -60,6 +62,7 @@ class EpisodeLog:
     received: Optional[np.ndarray] = None
     embeddings: Optional[np.ndarray] = None
     actions: Optional[np.ndarray] = None
+    memory: Optional[np.ndarray] = None
     vocab_size: int = 0
     max_steps: int = 0
     grid_size: int = 0
@@ -107,20 +110,65 @@ class EpisodeLog:
                 out[f.name] = first
         return EpisodeLog(**out)
 
-    def tokens_sent_by(self, seat) -> tuple[np.ndarray, np.ndarray]:
-        """``(tokens (E, T) int64 padded with PAD, lengths (E,))`` sent by ``seat`` (int or (E,))."""
+    def tokens_sent_by(self, seat, from_rendezvous: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """``(tokens (E, T) int64 padded with PAD, lengths (E,))`` sent by ``seat`` (int or (E,)).
+
+        ``from_rendezvous``: each chain starts at the episode's first step within Chebyshev 1
+        (``rendezvous_step``), shifted to the front; an episode where the agents never meet has
+        an empty chain. The paper collects TemporalG's messages this way, since tokens sent out of
+        range never reach the partner.
+        """
         if self.sent is None:
             raise ValueError("this log has no messages: run with record=('messages', ...)")
         seat = np.broadcast_to(np.asarray(seat, dtype=np.int64), (len(self),))
         tokens = self.sent[np.arange(len(self)), seat].astype(np.int64)
-        return tokens, self.length.astype(np.int64)
+        if not from_rendezvous:
+            return tokens, self.length.astype(np.int64)
+        return self._from_rendezvous(tokens, PAD)
 
-    def embeddings_of(self, seat) -> np.ndarray:
-        """``(E, T, D)`` embeddings computed by ``seat`` (int or (E,)) of what it received."""
+    def embeddings_of(self, seat, from_rendezvous: bool = False) -> np.ndarray:
+        """``(E, T, D)`` embeddings computed by ``seat`` (int or (E,)) of what it received
+        (``from_rendezvous``: the window of :meth:`tokens_sent_by`, zeros after it)."""
         if self.embeddings is None:
             raise ValueError("this log has no embeddings: run with record=('embeddings', ...)")
         seat = np.broadcast_to(np.asarray(seat, dtype=np.int64), (len(self),))
-        return self.embeddings[np.arange(len(self)), seat]
+        chains = self.embeddings[np.arange(len(self)), seat]
+        return self._from_rendezvous(chains, 0.0)[0] if from_rendezvous else chains
+
+    def _from_rendezvous(self, chains: np.ndarray, pad) -> tuple[np.ndarray, np.ndarray]:
+        """Steps ``rendezvous_step .. length - 1`` of each ``(E, T, ...)`` chain, moved to the
+        front and padded with ``pad``; and their counts (0 where the agents never met)."""
+        length = self.length.astype(np.int64)
+        start = np.where(self.rendezvous_step >= 0, np.minimum(self.rendezvous_step, length), length)
+        counts = length - start
+        t = np.arange(chains.shape[1])
+        source = np.minimum(start[:, None] + t[None, :], chains.shape[1] - 1)  # (E, T)
+        index = source.reshape(source.shape + (1,) * (chains.ndim - 2))
+        out = np.take_along_axis(chains, np.broadcast_to(index, chains.shape), axis=1).copy()
+        out[t[None, :] >= counts[:, None]] = pad
+        return out, counts
+
+    def memory_of(self, seat, at) -> np.ndarray:
+        """``(E, H)``: ``seat``'s (int or (E,)) memory after reading step ``at`` of each episode.
+
+        ``at`` is a step index (an episode shorter than that gives its last step), or
+        ``"rendezvous"``: the first step the agents stand within Chebyshev 1, when a token can
+        first pass under TemporalG's range (an episode where they never meet gives its last step).
+        """
+        if self.memory is None:
+            raise ValueError("this log has no memory: run with record=('memory', ...)")
+        last = np.maximum(self.length.astype(np.int64) - 1, 0)
+        if isinstance(at, str):
+            if at != "rendezvous":
+                raise ValueError(f"at: expected a step index or 'rendezvous', got {at!r}")
+            step = np.where(self.rendezvous_step >= 0, np.minimum(self.rendezvous_step, last), last)
+        else:
+            if isinstance(at, bool) or int(at) != at or int(at) < 0:
+                raise ValueError(f"at: expected a step index >= 0 or 'rendezvous', got {at!r}")
+            step = np.minimum(int(at), last)
+        e = np.arange(len(self))
+        seat = np.broadcast_to(np.asarray(seat, dtype=np.int64), (len(self),))
+        return self.memory[e, seat, step]
 
 
 # ----------------------------------------------------------------------------- helpers
@@ -154,6 +202,17 @@ def _take_rows(state, rows: np.ndarray):
         index = th.as_tensor(rows, device=state.device, dtype=th.long)
         return state.index_select(1 if state.dim() == 3 else 0, index)
     raise ValueError(f"state: unsupported recurrent state type {type(state).__name__}")
+
+
+def _last_hidden(state) -> np.ndarray:
+    """``(rows, H)``: the last layer's hidden state of a bank's LSTM state ``(h, c)``."""
+    import torch as th
+
+    h = state[0] if isinstance(state, (tuple, list)) and state else None
+    if not isinstance(h, th.Tensor) or h.dim() != 3:
+        raise ValueError("record 'memory' needs a bank of networks with an LSTM state (h, c) of shape "
+                         f"(layers, rows, hidden); got a state of type {type(state).__name__}")
+    return h[-1].detach().float().cpu().numpy()
 
 
 def _check_ids(name: str, ids, n: int | None = None) -> np.ndarray:
@@ -240,7 +299,7 @@ def _run_batch(bank, game, seat0, seat1, episode_ids, seed, deterministic, recor
         out = bank.act(rows, ids, state, starts[: ids.shape[0]], deterministic=deterministic,
                        return_embeddings=records.want_embeddings)
         act_rows, state = np.asarray(out[0], dtype=np.int64).reshape(-1, 2, 2), out[1]
-        records.step(t, active, rows, act_rows, out[2] if records.want_embeddings else None)
+        records.step(t, active, rows, act_rows, out[2] if records.want_embeddings else None, state)
         obs, rewards, terminated, info = game.step(_actions_of_all_copies(act_rows, active, m))
         records.rewards(active, rewards, info)
         records.rendezvous(obs, active, t + 1)
@@ -288,6 +347,7 @@ class _BatchRecords:
         self.max_steps = t_max = int(game.max_steps)
         self.grid_size = int(game.grid_size)
         self.want_embeddings = "embeddings" in record
+        self.want_memory = "memory" in record
         self.success = np.zeros(m, dtype=bool)
         self.outcome = np.zeros(m, dtype=np.int8)
         self.length = np.zeros(m, dtype=np.int64)
@@ -299,6 +359,7 @@ class _BatchRecords:
         self.received = np.full((m, 2, t_max), PAD, dtype=np.int8) if "messages" in record else None
         self.actions = np.full((m, 2, t_max), PAD, dtype=np.int8) if "actions" in record else None
         self.embeddings: Optional[np.ndarray] = None  # (m, 2, t_max, D), allocated once D is known
+        self.memory: Optional[np.ndarray] = None  # (m, 2, t_max, H), allocated once H is known
 
     def rendezvous(self, obs: dict, copies: np.ndarray, k: int) -> None:
         """Mark the copies whose agents stand within Chebyshev distance 1 for the first time after ``k`` steps."""
@@ -310,8 +371,13 @@ class _BatchRecords:
             self.rendezvous_step[sel] = k
             self.rendezvous_cells[sel] = cells[new]
 
-    def step(self, t: int, active: np.ndarray, rows: dict, act_rows: np.ndarray, embeddings) -> None:
-        """What the active copies' seats received, embedded, sent and did at step ``t``."""
+    def step(self, t: int, active: np.ndarray, rows: dict, act_rows: np.ndarray, embeddings, state) -> None:
+        """What the active copies' seats received, embedded, sent, did and remembered at step ``t``."""
+        if self.want_memory:
+            hidden = _last_hidden(state).reshape(active.shape[0], 2, -1)
+            if self.memory is None:
+                self.memory = np.zeros((len(self.success), 2, self.max_steps, hidden.shape[-1]), dtype=np.float32)
+            self.memory[active, :, t] = hidden
         if self.want_embeddings:
             emb = np.asarray(embeddings, dtype=np.float32).reshape(active.shape[0], 2, -1)
             if self.embeddings is None:
@@ -343,6 +409,6 @@ class _BatchRecords:
             success=self.success, outcome=self.outcome, length=self.length, returns=self.returns,
             bumps=self.bumps, rendezvous_step=self.rendezvous_step, rendezvous_cells=self.rendezvous_cells,
             semantics=semantics, sent=self.sent, received=self.received, embeddings=embeddings,
-            actions=self.actions, vocab_size=int(game.vocab_size), max_steps=self.max_steps,
+            actions=self.actions, memory=self.memory, vocab_size=int(game.vocab_size), max_steps=self.max_steps,
             grid_size=self.grid_size,
         )

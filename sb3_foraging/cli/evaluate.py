@@ -4,6 +4,7 @@
     python scripts/evaluate.py logs/rppo/ScoreG-v0_1 --n-episodes 1000 --score-split hard
     python scripts/evaluate.py logs/rppo/ScoreG-v0_1 --ablation zero --no-plots --no-decoding
     python scripts/evaluate.py logs/rppo/TemporalG-v0_2 --partner-visible
+    python scripts/evaluate.py logs/rppo/TemporalG-v0_2 --decode-memory rendezvous --output mem/
     python scripts/evaluate.py logs/rppo/ScoreG-v0_1/best        # the best population of the run
 
 (``sb3f-evaluate`` and ``python -m sb3_foraging.cli.evaluate`` are the same program.) Writes
@@ -33,6 +34,18 @@ def _bool(value: str) -> bool:
     raise argparse.ArgumentTypeError(f"expected a boolean, got {value!r}")
 
 
+def _memory_at(value: str):
+    if value == "rendezvous":
+        return value
+    try:
+        step = int(value)
+    except ValueError:
+        step = -1
+    if step < 0:
+        raise argparse.ArgumentTypeError(f"expected a step index >= 0 or 'rendezvous', got {value!r}")
+    return step
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("folder", help="run folder, e.g. logs/rppo/ScoreG-v0_1 (or its best/, a checkpoint)")
@@ -51,6 +64,10 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--decode-seeds", type=int, default=3, help="random train/test splits for decoding")
     parser.add_argument("--decode-agents", type=int, default=None,
                         help="decode only the first k speakers (default: all; ~2 min per speaker)")
+    parser.add_argument("--decode-memory", type=_memory_at, default=None, metavar="AT",
+                        help="also decode from each speaker's own LSTM state at step AT (an index, or "
+                             "'rendezvous': when the agents first stand within Chebyshev 1): what it "
+                             "knows, beside what it says")
     parser.add_argument("--jobs", type=int, default=1, help="parallel decoding processes")
     parser.add_argument("--stochastic", action="store_true", help="sample actions instead of argmax")
     parser.add_argument("--device", default="cpu")
@@ -80,7 +97,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             plots=not args.no_plots, language=not args.no_language, decoding=not args.no_decoding,
             n_train=args.decode_episodes[0], n_test=args.decode_episodes[1],
             decoding_seeds=tuple(range(args.decode_seeds)), decode_agents=args.decode_agents,
-            n_jobs=args.jobs, deterministic=not args.stochastic,
+            decode_memory_at=args.decode_memory, n_jobs=args.jobs, deterministic=not args.stochastic,
             device=args.device, progress=not args.no_progress, output=args.output,
         )
     except ValueError as exc:

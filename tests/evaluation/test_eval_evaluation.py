@@ -209,3 +209,54 @@ def test_ablation_closed_loop_same_actions_given_same_received():
             assert np.array_equal(run.actions[e, :, :t], base.actions[e, :, :t])
             assert np.array_equal(run.sent[e, :, :t], base.sent[e, :, :t])
         assert run.success.mean() < base.success.mean() == 1.0
+
+
+def test_decoding_from_the_speakers_memory_beside_its_tokens():
+    """``memory_at`` adds the speaker's own LSTM state as a third source. Here (TemporalG,
+    untrained agents) the tokens say nothing, and a memory that holds the spawn time decodes it
+    while the tokens stay at chance: what a speaker knows, apart from what it says."""
+    from eval_helpers import make_models
+    from sb3_foraging.agents import PolicyBank
+
+    bank = PolicyBank(make_models(2, env_id="TemporalG-v0"), seed=0)
+    data = ev.decoding_datasets(bank, 2, "TemporalG", ev.condition_kwargs("TemporalG"), n_episodes=60, seed=1,
+                                memory_at="rendezvous")
+    hidden = bank.initial_state(1)[0].shape[-1]
+    assert data[0]["memory"].shape == (60, hidden) and data[1]["memory"].dtype == np.float32
+    noise = ev.decoding_datasets(RandomAgents(1, seed=0), 1, "TemporalG", ev.condition_kwargs("TemporalG"),
+                                 n_episodes=600, seed=1)[0]
+    spawn = noise["attributes"]["spawn_time"]
+    rng = np.random.default_rng(0)
+    noise["memory"] = np.eye(7)[spawn] + 0.1 * rng.standard_normal((600, 7))
+    rep = ev.decoding_report({0: noise}, n_train=400, n_test=200, seeds=(0,))
+    by_src = rep["per_agent"][0]["spawn_time"]
+    assert set(by_src) == {"integer", "embedding", "memory"}
+    assert by_src["memory"]["accuracy_mean"] > 0.95
+    assert abs(by_src["integer"]["accuracy_mean"] - by_src["integer"]["chance_majority"]) < 0.1
+    with pytest.raises(ValueError, match="bank of networks"):
+        ev.decoding_datasets(RandomAgents(1), 1, "TemporalG", ev.condition_kwargs("TemporalG"), n_episodes=4,
+                             memory_at=6)
+
+
+def test_temporal_chains_start_at_the_first_adjacency_for_ls_topsim_and_decoding():
+    """TemporalG's tokens sent out of range never arrive: the paper collects its messages from the
+    agents' first adjacency on, and so do LS, topsim and decoding here (ScoreG: whole episodes)."""
+    bank = RandomAgents(3, seed=1)
+    pm = ev.pair_matrix(bank, 3, "TemporalG", {}, n_episodes=60, seed=2, record=("messages",))
+    tokens, lengths = ev.messages_with_reference(pm, 0)
+    rows = pm.pair_rows(1, 0)
+    start = np.where(pm.log.rendezvous_step[rows] >= 0, pm.log.rendezvous_step[rows], pm.log.length[rows])
+    assert lengths[1].tolist() == (pm.log.length[rows] - start).tolist()
+    met = pm.log.rendezvous_step[rows] >= 0
+    assert met.any() and (~met).any()  # random walkers meet in some episodes only
+    assert (lengths[1][met] <= pm.log.length[rows][met] - 7).all()  # frozen on opposite rows for 6 steps
+    first = rows[lengths[1] > 0][0]
+    k = pm.log.rendezvous_step[first]
+    assert tokens[1, np.flatnonzero(rows == first)[0], 0] == pm.log.sent[first, pm.seat_i[first], k]
+    assert 0.0 <= ev.ls_report(pm)["population_ls"] <= 1.0
+    data = ev.decoding_datasets(bank, 3, "TemporalG", ev.condition_kwargs("TemporalG"), n_episodes=40, seed=1,
+                                speakers=[0])[0]
+    assert (data["lengths"] < 20).all() and (data["lengths"] >= 0).all()
+    score = ev.pair_matrix(RandomAgents(2, seed=1), 2, "ScoreG", {}, n_episodes=20, seed=2, record=("messages",))
+    _, score_lengths = ev.messages_with_reference(score, 0)
+    assert score_lengths[1].tolist() == score.log.length[score.pair_rows(1, 0)].tolist()

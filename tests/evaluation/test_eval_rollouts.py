@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sb3_foraging.analysis.rollouts import EpisodeLog, run_episodes, start_episodes
+from sb3_foraging.analysis.rollouts import PAD, EpisodeLog, run_episodes, start_episodes
 from sb3_foraging.analysis.scripted import RandomAgents, SignallingAgents
 from sb3_foraging.games import OUTCOME_NONE, make_game
 
@@ -213,3 +213,71 @@ def test_temporal_rendezvous_is_recorded():
     cells = log.rendezvous_cells[met]
     assert (np.abs(cells[:, 0] - cells[:, 1]).max(axis=1) <= 1).all()
     assert (log.rendezvous_cells[~met] == -1).all()
+
+
+def test_memory_is_each_seats_lstm_state_after_each_step():
+    """``record=("memory",)`` keeps the last LSTM layer's h of every seat at every step: at step 0
+    the bank's state after the reset observation, zeros after the end, and with early finishers
+    compacted out each remaining copy keeps its own rows."""
+    from sb3_foraging.agents import PolicyBank
+
+    bank = PolicyBank(make_models(2, seed=3), seed=0)
+    m = 30
+    log = run_episodes(HalfScriptedBank(bank, np.arange(0, m, 2)), "ScoreG", {"max_steps": 10}, np.zeros(m, int),
+                       np.ones(m, int), np.arange(m), seed=2, record=("memory",))
+    hidden = bank.initial_state(1)[0].shape[-1]
+    assert log.memory.shape == (m, 2, 10, hidden)
+    game = make_game("ScoreG", num_envs=m, seed=2, max_steps=10)
+    obs = start_episodes(game, 2, np.arange(m))
+    rows = {k: v.reshape((2 * m,) + v.shape[2:]) for k, v in obs.items()}
+    _, (h, _) = bank.act(rows, np.tile([0, 1], m), bank.initial_state(2 * m), np.ones(2 * m, bool),
+                         deterministic=True)
+    assert np.allclose(log.memory[:, :, 0], h[-1].numpy().reshape(m, 2, -1), atol=1e-6)
+    for e in range(m):
+        assert log.memory[e, :, log.length[e] - 1].any()  # the last step is recorded
+        assert not log.memory[e, :, log.length[e]:].any()  # nothing after the end
+    late = np.arange(1, m, 2)
+    alone = run_episodes(bank, "ScoreG", {"max_steps": 10}, np.zeros(late.size, int), np.ones(late.size, int),
+                         late, seed=2, record=("memory",))
+    assert np.allclose(alone.memory, log.memory[late], atol=1e-6)
+    with pytest.raises(ValueError, match="memory.*bank of networks"):
+        run_episodes(RandomAgents(1), "ScoreG", {}, [0], [0], [0], record=("memory",))
+
+
+def test_memory_of_reads_the_asked_step_or_the_rendezvous():
+    e, t, hdim = 3, 5, 2
+    memory = np.arange(e * 2 * t * hdim, dtype=np.float32).reshape(e, 2, t, hdim)
+    log = EpisodeLog(seat_ids=np.zeros((e, 2), int), episode_ids=np.arange(e), success=np.zeros(e, bool),
+                     outcome=np.zeros(e, np.int8), length=np.array([5, 3, 4]), returns=np.zeros((e, 2)),
+                     bumps=np.zeros((e, 2), int), rendezvous_step=np.array([2, -1, 9]),
+                     rendezvous_cells=np.zeros((e, 2, 2), int), memory=memory)
+    seat = np.array([0, 1, 0])
+    assert np.array_equal(log.memory_of(seat, 1), memory[np.arange(e), seat, [1, 1, 1]])
+    assert np.array_equal(log.memory_of(seat, 4), memory[np.arange(e), seat, [4, 2, 3]])  # past the end: last step
+    # met at step 2; never met: last step; met after the last step: the last step
+    assert np.array_equal(log.memory_of(seat, "rendezvous"), memory[np.arange(e), seat, [2, 2, 3]])
+    for bad in ("later", -1, 1.5):
+        with pytest.raises(ValueError, match="at: expected"):
+            log.memory_of(0, bad)
+    with pytest.raises(ValueError, match="no memory"):
+        log.select([0]).__class__(**{**log.__dict__, "memory": None}).memory_of(0, 0)
+
+
+def test_chains_from_the_rendezvous_start_at_the_first_adjacency():
+    e, t = 3, 6
+    sent = np.array([[[0, 1, 2, 3, 0, 1], [3, 3, 3, 3, 3, 3]],
+                     [[1, 1, 1, PAD, PAD, PAD], [2, 2, 2, PAD, PAD, PAD]],
+                     [[2, 3, 0, 1, 2, PAD], [0, 0, 0, 0, 0, PAD]]], dtype=np.int8)
+    emb = np.arange(e * 2 * t * 2, dtype=np.float32).reshape(e, 2, t, 2)
+    log = EpisodeLog(seat_ids=np.zeros((e, 2), int), episode_ids=np.arange(e), success=np.zeros(e, bool),
+                     outcome=np.zeros(e, np.int8), length=np.array([6, 3, 5]), returns=np.zeros((e, 2)),
+                     bumps=np.zeros((e, 2), int), rendezvous_step=np.array([2, -1, 4]),
+                     rendezvous_cells=np.zeros((e, 2, 2), int), sent=sent, embeddings=emb)
+    tokens, lengths = log.tokens_sent_by(0, from_rendezvous=True)
+    assert lengths.tolist() == [4, 0, 1]  # met at step 2 of 6; never met; met at the last step
+    assert tokens.tolist() == [[2, 3, 0, 1, PAD, PAD], [PAD] * 6, [2, PAD, PAD, PAD, PAD, PAD]]
+    whole, whole_lengths = log.tokens_sent_by(0)
+    assert whole_lengths.tolist() == [6, 3, 5] and whole[0].tolist() == [0, 1, 2, 3, 0, 1]
+    chains = log.embeddings_of(np.array([1, 1, 0]), from_rendezvous=True)
+    assert np.array_equal(chains[0, :4], emb[0, 1, 2:6]) and not chains[0, 4:].any()
+    assert not chains[1].any() and np.array_equal(chains[2, 0], emb[2, 0, 4]) and not chains[2, 1:].any()
