@@ -11,7 +11,9 @@ callbacks that compute them during training are in :mod:`sb3_foraging.population
   item its seat sees (10 bins of 25, :func:`~sb3_foraging.analysis.decoding.score_bins`), in
   TemporalG the spawn time of its item; and between the tokens and the bit "my item is the goal"
   (the higher score; the first to spawn). Pooled, and split into the first token of an episode
-  (``_first``: sent from the first observation only) and later tokens (``_later``). The plug-in
+  (``_first``: sent from the first observation only) and later tokens (``_later``), and the first
+  token of an episode that reaches the partner (``_first_heard``: under TemporalG's range the
+  tokens sent before the agents meet are never delivered, so ``_first`` says little there). The plug-in
   estimate is biased upward by about ``(|tokens|-1)(|bins|-1) / (2 n ln 2)`` bits (~0.005 bits for
   4 tokens x 10 bins over one 4096-step rollout, ~0.04 bits over its ~450 first tokens), so
   ``*_chance`` keys give the same estimate with the attribute shuffled: the level of no information.
@@ -81,7 +83,8 @@ def _mi(x: np.ndarray, y: np.ndarray) -> float:
     return mutual_information(x, y) if x.size >= 2 else NAN
 
 
-def token_information(tokens: np.ndarray, attribute: np.ndarray, goal: np.ndarray, step: np.ndarray) -> dict:
+def token_information(tokens: np.ndarray, attribute: np.ndarray, goal: np.ndarray, step: np.ndarray,
+                      first_heard: Optional[np.ndarray] = None) -> dict:
     """MI (bits) of tokens with the private attribute and the goal bit: pooled, first, later.
 
     All inputs are flat arrays over the same samples; samples with ``attribute < 0`` are left
@@ -90,15 +93,23 @@ def token_information(tokens: np.ndarray, attribute: np.ndarray, goal: np.ndarra
     ``mi_bin`` can be), ``n_tokens``, ``n_first``; ``mi_bin_chance``, ``mi_bin_first_chance``,
     ``mi_goal_chance``, ``mi_goal_first_chance``: the same estimates with the attribute shuffled
     (a fixed permutation), i.e. the plug-in bias at this sample size. NaN where fewer than 2
-    samples qualify.
+    samples qualify. ``first_heard`` (bool, per sample: the first token of its episode that the
+    partner received) adds ``mi_bin_first_heard``, ``mi_goal_first_heard``, their ``_chance``
+    and ``n_first_heard``.
     """
     tokens, attribute, goal, step = (np.asarray(a).reshape(-1) for a in (tokens, attribute, goal, step))
     if not tokens.shape == attribute.shape == goal.shape == step.shape:
         raise ValueError(f"tokens/attribute/goal/step must have the same length, got {tokens.shape}, "
                          f"{attribute.shape}, {goal.shape}, {step.shape}")
     valid = attribute >= 0
+    splits = [("", valid), ("_first", valid & (step == 0)), ("_later", valid & (step > 0))]
+    if first_heard is not None:
+        first_heard = np.asarray(first_heard, dtype=bool).reshape(-1)
+        if first_heard.shape != tokens.shape:
+            raise ValueError(f"first_heard must have the length of tokens {tokens.shape}, got {first_heard.shape}")
+        splits.append(("_first_heard", valid & first_heard))
     out: dict[str, float] = {}
-    for suffix, sel in (("", valid), ("_first", valid & (step == 0)), ("_later", valid & (step > 0))):
+    for suffix, sel in splits:
         out[f"mi_bin{suffix}"] = _mi(tokens[sel], attribute[sel])
         out[f"mi_goal{suffix}"] = _mi(tokens[sel], goal[sel])
         if suffix != "_later":
@@ -109,6 +120,8 @@ def token_information(tokens: np.ndarray, attribute: np.ndarray, goal: np.ndarra
     out["h_bin"] = entropy(attribute[valid]) if valid.any() else NAN
     out["n_tokens"] = int(valid.sum())
     out["n_first"] = int((valid & (step == 0)).sum())
+    if first_heard is not None:
+        out["n_first_heard"] = int((valid & first_heard).sum())
     return out
 
 

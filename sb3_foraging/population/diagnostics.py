@@ -74,9 +74,10 @@ def format_compact(row: dict, attribute: str = "score bin") -> str:
 def format_summary(row: dict, attribute: str = "score bin") -> str:
     """One line: speaker MI, listener sensitivity and outcome shares of a diagnostics row."""
     shares = "/".join(_fmt(row.get(f"share_{k}"), 2) for k in ("success", "wrong_item", "timeout"))
+    heard = f"first heard {_fmt(row.get('mi_bin_first_heard'))}; " if "mi_bin_first_heard" in row else ""
     return (
         f"Language: MI(token; {attribute}) {_fmt(row.get('mi_bin'))} bits (chance {_fmt(row.get('mi_bin_chance'))}; "
-        f"first token {_fmt(row.get('mi_bin_first'))}, chance {_fmt(row.get('mi_bin_first_chance'))}; "
+        f"first token {_fmt(row.get('mi_bin_first'))}, chance {_fmt(row.get('mi_bin_first_chance'))}; {heard}"
         f"H {_fmt(row.get('h_bin'), 2)}), MI(token; mine is goal) {_fmt(row.get('mi_goal'))} "
         f"(first {_fmt(row.get('mi_goal_first'))}); "
         f"listener TV(action) msg->none {_fmt(row.get('sens_action_tv_nothing'))}, "
@@ -147,6 +148,10 @@ class LanguageDiagnosticsCallback(BaseCallback):
             self._capacity = capacity
             self._tokens, self._attr_buf, self._goal_buf, self._step_buf = (
                 np.zeros((capacity, n_envs), dtype=np.int64) for _ in range(4))
+            self._first_heard_buf = np.zeros((capacity, n_envs), dtype=bool)
+        # has a token of this episode reached the partner? Unknown for the episodes the last turn
+        # left running: they give no first-heard token
+        self._heard_before = self._t > 0
         self._row = 0
         self._turn_parts: list[tuple[np.ndarray, ...]] = []
         self._turn_sens: list[dict] = []
@@ -171,6 +176,7 @@ class LanguageDiagnosticsCallback(BaseCallback):
                 self._attr_buf[row] = self._attr
                 self._goal_buf[row] = self._goal
                 self._step_buf[row] = self._t
+                self._first_heard_buf[row] = self._first_heard()
                 self._row = row + 1
             self._t += 1
         dones = self.locals.get("dones")
@@ -183,16 +189,34 @@ class LanguageDiagnosticsCallback(BaseCallback):
                     if code is not None:
                         self._rollout_counts[code] += 1
                 self._t[done_idx] = 0
+                self._heard_before[done_idx] = False
                 self._refresh(done_idx)  # the VecEnv has already reset them and drawn new seats
         self.turn_time_s += time.perf_counter() - start
         return True
 
+    def _first_heard(self) -> np.ndarray:
+        """Per env: is the learner's token of this step the first of its episode to reach the
+        partner? Talk in range is symmetric, so it reached the partner exactly when the learner's
+        next observation holds a token; an episode's last token is never read."""
+        new_obs = self.locals.get("new_obs")
+        dones = self.locals.get("dones")
+        if not isinstance(new_obs, dict) or "message" not in new_obs:
+            return np.zeros(self.vec_env.num_envs, dtype=bool)
+        heard = np.asarray(new_obs["message"]).reshape(self.vec_env.num_envs, -1)[:, 0] < self.vocab_size
+        if dones is not None:
+            heard &= ~np.asarray(dones, dtype=bool)
+        first = heard & ~self._heard_before
+        self._heard_before |= heard
+        return first
+
     def _summary(self, parts: Sequence[tuple[np.ndarray, ...]], sens: Sequence[dict], counts: np.ndarray) -> dict:
         if parts:
             tokens, attribute, goal, step = (np.concatenate([p[i].reshape(-1) for p in parts]) for i in range(4))
+            first_heard = np.concatenate([p[4].reshape(-1) for p in parts])
         else:
             tokens = attribute = goal = step = np.zeros(0, dtype=np.int64)
-        row = token_information(tokens, attribute, goal, step)
+            first_heard = np.zeros(0, dtype=bool)
+        row = token_information(tokens, attribute, goal, step, first_heard=first_heard)
         for key in SENSITIVITY_KEYS:
             values = [s[key] for s in sens if not math.isnan(s[key])]
             row[key] = float(np.mean(values)) if values else NAN
@@ -203,7 +227,7 @@ class LanguageDiagnosticsCallback(BaseCallback):
         start = time.perf_counter()
         rows = self._row
         part = (self._tokens[:rows].copy(), self._attr_buf[:rows].copy(), self._goal_buf[:rows].copy(),
-                self._step_buf[:rows].copy())
+                self._step_buf[:rows].copy(), self._first_heard_buf[:rows].copy())
         sens = (sensitivity_from_buffer(self.model.policy, getattr(self.model, "rollout_buffer", None),
                                         self.vocab_size, self.n_samples, self.rng)
                 if self.n_samples else {**{k: NAN for k in SENSITIVITY_KEYS}, "n_sensitivity": 0})

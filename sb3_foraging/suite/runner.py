@@ -55,7 +55,8 @@ OVERHEAD_COLUMNS = {"eval_s": "PopulationEvalCallback", "diagnostics_s": "Popula
 #: language diagnostics of the last turn before each evaluation, added to the curve's rows
 #: (``share_*`` of training as ``train_share_*``, beside the evaluation's own ``share_*``)
 CURVE_DIAGNOSTICS = ("mi_bin", "mi_bin_first", "mi_bin_chance", "mi_goal", "mi_goal_first", "sens_action_tv_nothing",
-                     "sens_action_tv_token", "sens_message_tv_nothing", "share_success")
+                     "sens_action_tv_token", "sens_message_tv_nothing", "share_success", "mi_bin_first_heard",
+                     "mi_goal_first_heard")
 
 
 # --------------------------------------------------------------------------- small files

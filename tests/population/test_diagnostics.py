@@ -72,6 +72,53 @@ def test_first_and_later_tokens_are_split_and_invalid_samples_dropped():
         token_information(np.zeros(3), np.zeros(4), np.zeros(3), np.zeros(3))
 
 
+def test_the_first_token_that_reaches_the_partner_is_split_out():
+    rng = np.random.default_rng(2)
+    n = 4000
+    bins = rng.integers(0, 4, n)
+    first_heard = rng.random(n) < 0.2
+    tokens = np.where(first_heard, bins, rng.integers(0, 4, n))  # only the first heard token informs
+    info = token_information(tokens, bins, np.zeros(n, int), rng.integers(0, 10, n), first_heard=first_heard)
+    assert info["mi_bin_first_heard"] == pytest.approx(entropy(bins[first_heard]))
+    assert info["mi_bin_first_heard_chance"] < 0.05 and info["n_first_heard"] == int(first_heard.sum())
+    assert "mi_bin_first_heard" not in token_information(tokens, bins, bins, bins)
+    with pytest.raises(ValueError, match="first_heard"):
+        token_information(tokens, bins, bins, bins, first_heard=first_heard[:-1])
+
+
+def test_callback_finds_the_first_token_heard_under_temporal_range():
+    """TemporalG: a speaker whose every token is its spawn time. Tokens pass only within range, so
+    the first heard token of an episode is the one sent on the step before the learner first reads
+    a token; the callback counts one per episode that met, each carrying the spawn time."""
+    n_envs, n_steps = 32, 120
+    vec = PartnerVecEnv("TemporalG", num_envs=n_envs, seed=1, vocab_size=6, bank=FakeBank(2))
+    vec.assign_partners(np.arange(n_envs), np.ones(n_envs, np.int64))
+    model = _StubModel(vec, n_steps)
+    callback = LanguageDiagnosticsCallback(n_samples=0)
+    callback.init_callback(model)
+    vec.reset()
+    callback.on_training_start({}, {})
+    callback.on_rollout_start()
+    rng = np.random.default_rng(0)
+    ar = np.arange(n_envs)
+    heard_before, expected = np.zeros(n_envs, bool), 0
+    for _ in range(n_steps):
+        semantics = vec.game.semantics()
+        spawn = semantics["spawn_times"][ar, semantics["seen_item"][ar, vec.seats]]
+        actions = np.stack([rng.integers(0, 4, n_envs), spawn - 1], axis=1)  # moves only: nobody lifts
+        new_obs, _, dones, infos = vec.step(actions)
+        heard = (new_obs["message"].reshape(n_envs) < 6) & ~dones
+        expected += int((heard & ~heard_before).sum())
+        heard_before = (heard_before | heard) & ~dones
+        callback.update_locals({"actions": actions, "dones": dones, "infos": infos, "new_obs": new_obs})
+        callback.on_step()
+    callback.on_rollout_end()
+    callback.on_training_end()
+    row = callback.last_turn
+    assert 10 < row["n_first_heard"] == expected < row["n_tokens"]
+    assert row["mi_bin_first_heard"] == pytest.approx(row["h_bin"], abs=0.35) and row["mi_bin_first_heard"] > 2.0
+
+
 def test_private_information_of_hand_semantics():
     semantics = {
         "scores": np.array([[30, 200], [5, 250], [0, 0]]),
