@@ -264,7 +264,8 @@ class _RemoteGame:
 
 
 class _RemoteVecEnv:
-    """What :class:`MaxStepsCurriculumCallback` touches of ``driver.vec_envs[i]``: ``game.configure``."""
+    """What a :class:`~sb3_foraging.population.curriculum.GameCurriculumCallback` touches of
+    ``driver.vec_envs[i]``: ``game.configure``."""
 
     def __init__(self, actor: Any) -> None:
         self.game = _RemoteGame(actor)

@@ -46,6 +46,8 @@ class TemporalGame(ForagingGame):
     n_items = 2
     score_channel = False
     _has_spawn = True
+    #: ``comm_range`` too: the range curriculum of :mod:`sb3_foraging.population.curriculum`
+    TRAINING_CONFIGURABLE = ("max_steps", "comm_range")
     DEFAULTS = {
         **ForagingGame.DEFAULTS,
         "max_steps": 20,

@@ -1,4 +1,4 @@
-"""T_max curriculum: the games' ``max_steps`` as a function of training progress.
+"""Game curricula: the games' ``max_steps`` (T_max) or ``comm_range`` as a function of training progress.
 
 The authors' later code trained ScoreG with ``T_max = 30`` (more time to find the partner
 and the items, so a fresh population sees successes more often) and the paper evaluates at 10.
@@ -21,6 +21,11 @@ Syntax (``max_steps_schedule`` in a YAML entry, ``-params max_steps_schedule:...
 Fractions lie in [0, 1] and increase along the string; values are integers >= 1. A change
 applies to the episodes in progress too: an episode already past a new, shorter T_max ends at its
 next step as a timeout (nothing in the observation shows T_max, only the reward's time bonus).
+
+``comm_range_schedule`` (TemporalG; a YAML / ``-params`` key) takes the same syntax for the
+communication range: ``"4->1@0.5"`` lets tokens pass across the whole 5x5 grid for the first half of
+the budget, then only between adjacent agents (the paper's range), where the evaluations run.
+:data:`SCHEDULE_KEYS` names the keys and the game knob each sets.
 """
 
 from __future__ import annotations
@@ -34,10 +39,13 @@ from sb3_foraging.population.turn_callbacks import TurnCallback, emit
 if TYPE_CHECKING:  # pragma: no cover
     from sb3_foraging.population.driver import TurnDriver
 
-__all__ = ["MaxStepsSchedule", "parse_max_steps_schedule", "MaxStepsCurriculumCallback", "SCHEDULE_KEY"]
+__all__ = ["MaxStepsSchedule", "parse_schedule", "parse_max_steps_schedule", "GameCurriculumCallback",
+           "MaxStepsCurriculumCallback", "SCHEDULE_KEY", "SCHEDULE_KEYS"]
 
-#: the hyperparameter / config key that holds the schedule
+#: the hyperparameter / config key that holds the T_max schedule
 SCHEDULE_KEY = "max_steps_schedule"
+#: every schedule key (YAML entry, ``-params``) -> the game keyword it sets at turn boundaries
+SCHEDULE_KEYS = {SCHEDULE_KEY: "max_steps", "comm_range_schedule": "comm_range"}
 
 _NUMBER = r"(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][-+]?\d+)?"
 _CHANGE = re.compile(rf"^\s*(\d+)\s*@\s*({_NUMBER})\s*(?::\s*({_NUMBER}))?\s*$")
@@ -45,7 +53,8 @@ _CHANGE = re.compile(rf"^\s*(\d+)\s*@\s*({_NUMBER})\s*(?::\s*({_NUMBER}))?\s*$")
 
 @dataclass(frozen=True)
 class MaxStepsSchedule:
-    """T_max over training progress: ``initial``, then ``changes`` ``(start, end, value)``.
+    """An integer game knob (T_max, the communication range) over training progress: ``initial``,
+    then ``changes`` ``(start, end, value)``.
 
     A change with ``start == end`` is a step to ``value`` at ``start``; with ``start < end`` the
     value moves linearly from the previous value to ``value`` between the two fractions.
@@ -68,7 +77,7 @@ class MaxStepsSchedule:
 
     @property
     def final(self) -> int:
-        """T_max at the end of training (the evaluation T_max)."""
+        """The value at the end of training (the one evaluations use)."""
         return self.changes[-1][2] if self.changes else self.initial
 
     @property
@@ -77,7 +86,7 @@ class MaxStepsSchedule:
         return (self.initial, *(value for _, _, value in self.changes))
 
     def value(self, progress: float) -> int:
-        """T_max at training progress ``progress`` (clipped to [0, 1])."""
+        """The value at training progress ``progress`` (clipped to [0, 1])."""
         p = min(max(float(progress), 0.0), 1.0)
         current = float(self.initial)
         for start, end, target in self.changes:
@@ -97,18 +106,18 @@ class MaxStepsSchedule:
         return text
 
 
-def _check_value(value: Any, spec: str) -> int:
+def _check_value(value: Any, spec: str, key: str = SCHEDULE_KEY) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-        raise ValueError(f"max_steps_schedule={spec!r}: T_max values must be integers >= 1, got {value!r}")
+        raise ValueError(f"{key}={spec!r}: values must be integers >= 1, got {value!r}")
     return value
 
 
-def _parse_string(spec: str) -> MaxStepsSchedule:
+def _parse_string(spec: str, key: str) -> MaxStepsSchedule:
     parts = spec.split("->")
     head = parts[0].strip()
     if not head.isdigit():
         raise ValueError(
-            f"max_steps_schedule={spec!r}: must start with an integer T_max, e.g. '30->10@0.5' "
+            f"{key}={spec!r}: must start with an integer, e.g. '30->10@0.5' "
             "(value->value@fraction[:end_fraction]...)"
         )
     changes = []
@@ -116,68 +125,79 @@ def _parse_string(spec: str) -> MaxStepsSchedule:
         match = _CHANGE.match(part)
         if match is None:
             raise ValueError(
-                f"max_steps_schedule={spec!r}: cannot read {part!r}; each change is "
+                f"{key}={spec!r}: cannot read {part!r}; each change is "
                 "'->value@fraction' (a step) or '->value@start:end' (a linear ramp), e.g. '30->10@0.5'"
             )
         value, start, end = int(match.group(1)), float(match.group(2)), match.group(3)
         end = start if end is None else float(end)
         if end < start:
-            raise ValueError(f"max_steps_schedule={spec!r}: ramp {part.strip()!r} ends before it starts")
+            raise ValueError(f"{key}={spec!r}: ramp {part.strip()!r} ends before it starts")
         changes.append((start, end, value))
-    return _build(spec, int(head), changes)
+    return _build(spec, int(head), changes, key)
 
 
-def _build(spec: Any, initial: int, changes: list) -> MaxStepsSchedule:
+def _build(spec: Any, initial: int, changes: list, key: str) -> MaxStepsSchedule:
     """The schedule, with validation errors quoting the user's own ``spec``."""
     try:
         return MaxStepsSchedule(initial, tuple(changes))
     except ValueError as exc:
         reason = str(exc).split(": ", 1)[-1]
-        raise ValueError(f"max_steps_schedule={spec!r}: {reason}") from None
+        raise ValueError(f"{key}={spec!r}: {reason}") from None
 
 
-def _parse_pairs(spec: Sequence[Any]) -> MaxStepsSchedule:
+def _parse_pairs(spec: Sequence[Any], key: str) -> MaxStepsSchedule:
     pairs = []
     for item in spec:
         if not isinstance(item, (list, tuple)) or len(item) != 2:
-            raise ValueError(f"max_steps_schedule={spec!r}: a list must hold (fraction, value) pairs, got {item!r}")
+            raise ValueError(f"{key}={spec!r}: a list must hold (fraction, value) pairs, got {item!r}")
         fraction, value = item
         if isinstance(fraction, bool) or not isinstance(fraction, (int, float)):
-            raise ValueError(f"max_steps_schedule={spec!r}: fraction {fraction!r} is not a number")
+            raise ValueError(f"{key}={spec!r}: fraction {fraction!r} is not a number")
         pairs.append((float(fraction), value))
     if not pairs or pairs[0][0] != 0.0:
-        raise ValueError(f"max_steps_schedule={spec!r}: the first (fraction, value) pair must start at fraction 0")
-    return _build(spec, pairs[0][1], [(f, f, v) for f, v in pairs[1:]])
+        raise ValueError(f"{key}={spec!r}: the first (fraction, value) pair must start at fraction 0")
+    return _build(spec, pairs[0][1], [(f, f, v) for f, v in pairs[1:]], key)
 
 
-def parse_max_steps_schedule(spec: Any) -> Optional[MaxStepsSchedule]:
-    """A :class:`MaxStepsSchedule` from the syntax of the module docstring (``None`` -> ``None``)."""
+def parse_schedule(spec: Any, key: str = SCHEDULE_KEY) -> Optional[MaxStepsSchedule]:
+    """A schedule from the syntax of the module docstring (``None`` -> ``None``); errors name ``key``."""
+    if key not in SCHEDULE_KEYS:
+        raise ValueError(f"unknown schedule key {key!r}; schedule keys: {sorted(SCHEDULE_KEYS)}")
     if spec is None or isinstance(spec, MaxStepsSchedule):
         return spec
     if isinstance(spec, bool):
-        raise ValueError(f"max_steps_schedule={spec!r} must be a string such as '30->10@0.5' or (fraction, value) pairs")
+        raise ValueError(f"{key}={spec!r} must be a string such as '30->10@0.5' or (fraction, value) pairs")
     if isinstance(spec, int):
-        return MaxStepsSchedule(_check_value(spec, str(spec)))
+        return MaxStepsSchedule(_check_value(spec, str(spec), key))
     if isinstance(spec, str):
-        return _parse_string(spec)
+        return _parse_string(spec, key)
     if isinstance(spec, (list, tuple)):
-        return _parse_pairs(spec)
-    raise ValueError(f"max_steps_schedule={spec!r} must be a string such as '30->10@0.5' or (fraction, value) pairs")
+        return _parse_pairs(spec, key)
+    raise ValueError(f"{key}={spec!r} must be a string such as '30->10@0.5' or (fraction, value) pairs")
 
 
-class MaxStepsCurriculumCallback(TurnCallback):
-    """Sets every training game's ``max_steps`` from the schedule at each turn boundary.
+def parse_max_steps_schedule(spec: Any) -> Optional[MaxStepsSchedule]:
+    """The T_max schedule of ``spec`` (:func:`parse_schedule` for ``max_steps_schedule``)."""
+    return parse_schedule(spec, SCHEDULE_KEY)
+
+
+class GameCurriculumCallback(TurnCallback):
+    """Sets the game keyword ``knob`` of every training game from the schedule at each turn boundary.
 
     Progress is ``driver.min_steps / driver.total_timesteps_per_agent`` (the same budget the
     learning-rate schedules follow). The value is applied when ``driver.learn`` starts (so a
     resumed run continues where its schedule was) and after every turn, and recorded as
-    ``curriculum/max_steps`` on the driver's population logger; ``current`` holds it.
+    ``curriculum/<knob>`` on the driver's population logger; ``current`` holds it.
     """
 
-    def __init__(self, schedule: Any, verbose: int = 0) -> None:
-        self.schedule = parse_max_steps_schedule(schedule)
+    def __init__(self, schedule: Any, knob: str = "max_steps", verbose: int = 0) -> None:
+        keys = {v: k for k, v in SCHEDULE_KEYS.items()}
+        if knob not in keys:
+            raise ValueError(f"unknown curriculum knob {knob!r}; knobs: {sorted(keys)}")
+        self.knob = knob
+        self.schedule = parse_schedule(schedule, keys[knob])
         if self.schedule is None:
-            raise ValueError("MaxStepsCurriculumCallback needs a schedule, got None")
+            raise ValueError(f"{type(self).__name__} needs a schedule, got None")
         self.verbose = verbose
         self.current: Optional[int] = None
 
@@ -186,12 +206,12 @@ class MaxStepsCurriculumCallback(TurnCallback):
         value = self.schedule.value(driver.min_steps / total)
         if value != self.current:
             for vec in driver.vec_envs:
-                vec.game.configure(max_steps=value)
+                vec.game.configure(**{self.knob: value})
             if self.verbose and self.current is not None:
-                emit(f"Curriculum: T_max {self.current} -> {value} at {driver.min_steps} steps per agent")
+                emit(f"Curriculum: {self.knob} {self.current} -> {value} at {driver.min_steps} steps per agent")
             self.current = value
         if driver.logger is not None:
-            driver.logger.record("curriculum/max_steps", value)
+            driver.logger.record(f"curriculum/{self.knob}", value)
 
     def init_callback(self, driver: "TurnDriver") -> None:
         super().init_callback(driver)
@@ -200,3 +220,10 @@ class MaxStepsCurriculumCallback(TurnCallback):
     def on_turn_end(self, driver: "TurnDriver") -> bool:
         self._apply(driver)
         return True
+
+
+class MaxStepsCurriculumCallback(GameCurriculumCallback):
+    """The T_max curriculum: :class:`GameCurriculumCallback` of ``max_steps``."""
+
+    def __init__(self, schedule: Any, verbose: int = 0) -> None:
+        super().__init__(schedule, "max_steps", verbose)

@@ -35,7 +35,8 @@ Per-turn language diagnostics (``diagnostics=True``, default; :mod:`.diagnostics
 agent's logger (``diag/*`` per rollout) and to the population logger (``diag/*`` per turn). A
 T_max curriculum (``max_steps_schedule``, :mod:`.curriculum`) may be given as a config field or
 as the top-level YAML / ``-params`` key ``max_steps_schedule``; the run's ``max_steps`` (manifest,
-evaluations) is then the schedule's final value, and ``config.yml`` keeps the schedule.
+evaluations) is then the schedule's final value, and ``config.yml`` keeps the schedule. A
+communication-range curriculum (TemporalG) is the key ``comm_range_schedule``, alike.
 """
 
 from __future__ import annotations
@@ -53,9 +54,10 @@ from sb3_foraging.analysis.evaluation import evaluate_population
 from sb3_foraging.envs.registration import game_name
 from sb3_foraging.population.curriculum import (
     SCHEDULE_KEY,
+    SCHEDULE_KEYS,
+    GameCurriculumCallback,
     MaxStepsCurriculumCallback,
-    MaxStepsSchedule,
-    parse_max_steps_schedule,
+    parse_schedule,
 )
 from sb3_foraging.population.diagnostics import (
     LanguageDiagnosticsCallback,
@@ -231,10 +233,11 @@ class ExperimentPlan:
 
     config: ExperimentConfig
     algo_class: type
-    #: the resolved hyperparameters; ``saved`` (``config.yml``) keeps the T_max schedule
+    #: the resolved hyperparameters; ``saved`` (``config.yml``) keeps the curricula's schedules
     hyperparams: ResolvedHyperparams
-    schedule: Optional[MaxStepsSchedule]
-    #: the game kwargs of training and evaluation (``max_steps``: the schedule's final value)
+    #: game keyword (``max_steps``, ``comm_range``) -> its curriculum schedule
+    schedules: dict
+    #: the game kwargs of training and evaluation (a scheduled keyword: its schedule's final value)
     env_kwargs: dict
     #: the run's seed: given, the resumed run's, or drawn
     seed: int
@@ -304,17 +307,19 @@ def _game_defaults(env_id: str) -> dict:
     return dict(getattr(GAMES[game_name(env_id)], "DEFAULTS", {}))
 
 
-def _with_schedule(env_kwargs: dict, schedule: Any) -> dict:
-    """``env_kwargs`` with ``max_steps`` = the schedule's final value (the evaluation T_max)."""
-    if schedule is None:
-        return dict(env_kwargs)
-    given = env_kwargs.get("max_steps")
-    if given is not None and given != schedule.final:
-        raise ValueError(
-            f"max_steps={given!r} conflicts with max_steps_schedule={str(schedule)!r}: evaluations use the "
-            f"schedule's final T_max ({schedule.final}); drop max_steps or end the schedule at {given}"
-        )
-    return {**env_kwargs, "max_steps": schedule.final}
+def _with_schedules(env_kwargs: dict, schedules: dict) -> dict:
+    """``env_kwargs`` with every scheduled keyword at its schedule's final value (what evaluations use)."""
+    out = dict(env_kwargs)
+    keys = {knob: key for key, knob in SCHEDULE_KEYS.items()}
+    for knob, schedule in schedules.items():
+        given = env_kwargs.get(knob)
+        if given is not None and given != schedule.final:
+            raise ValueError(
+                f"{knob}={given!r} conflicts with {keys[knob]}={str(schedule)!r}: evaluations use the "
+                f"schedule's final value ({schedule.final}); drop {knob} or end the schedule at {given}"
+            )
+        out[knob] = schedule.final
+    return out
 
 
 def _json_safe(value: Any) -> Any:
@@ -364,22 +369,30 @@ def _check_fields(cfg: ExperimentConfig) -> None:
         raise ValueError(f"unknown rounds={cfg.rounds!r}; valid: {list(DRIVERS)}")
 
 
-def _split_schedule(cfg: ExperimentConfig) -> tuple[dict, Optional[MaxStepsSchedule]]:
-    """(hyperparameters without ``max_steps_schedule``, the schedule); the config field wins over the key."""
+def _split_schedules(cfg: ExperimentConfig) -> tuple[dict, dict]:
+    """(hyperparameters without the schedule keys, {game keyword: schedule}); the config field
+    ``max_steps_schedule`` wins over the key."""
     hyper = dict(cfg.hyperparams)
-    in_entry = hyper.pop(SCHEDULE_KEY, None)
-    spec = cfg.max_steps_schedule if cfg.max_steps_schedule is not None else in_entry
-    return hyper, parse_max_steps_schedule(spec)
+    schedules = {}
+    for key, knob in SCHEDULE_KEYS.items():
+        spec = hyper.pop(key, None)
+        if key == SCHEDULE_KEY and cfg.max_steps_schedule is not None:
+            spec = cfg.max_steps_schedule
+        schedule = parse_schedule(spec, key)
+        if schedule is not None:
+            schedules[knob] = schedule
+    return hyper, schedules
 
 
-def _check_games(cfg: ExperimentConfig, env_kwargs: dict, schedule: Optional[MaxStepsSchedule],
+def _check_games(cfg: ExperimentConfig, env_kwargs: dict, schedules: dict,
                  resume: Optional[PopulationManifest], algo_class: type, resolved: ResolvedHyperparams) -> None:
-    """Build a game for every T_max the run will use; check the resumed zips (or, for a new
-    population, the policy) against its spaces."""
+    """Build a game for every scheduled value the run will use (a keyword the game lacks fails
+    here); check the resumed zips (or, for a new population, the policy) against its spaces."""
     from sb3_foraging.games import make_game
 
-    for value in (schedule.values if schedule is not None else (None,)):
-        kwargs = env_kwargs if value is None else {**env_kwargs, "max_steps": value}
+    variants = [dict(env_kwargs)] + [{**env_kwargs, knob: value} for knob, schedule in schedules.items()
+                                     for value in schedule.values]
+    for kwargs in variants:
         game = make_game(game_name(cfg.env_id), num_envs=1, seed=0, **kwargs)
     if resume is not None:  # a zip from another vocabulary (or other spaces) fails here, clearly
         from sb3_foraging.agents.algorithm import check_agent_spaces
@@ -429,16 +442,17 @@ def make_plan(cfg: ExperimentConfig) -> ExperimentPlan:
     """Resolve and check everything of ``cfg`` once (``cfg`` is not changed); raises ``ValueError``."""
     _check_fields(cfg)
     algo_class = get_algo_class(cfg.algo)
-    hyper, schedule = _split_schedule(cfg)
+    hyper, schedules = _split_schedules(cfg)
     resolved = resolve_hyperparams(hyper, algo_class, where=cfg.hyperparams_source)
-    if schedule is not None:
-        resolved.saved[SCHEDULE_KEY] = str(schedule)  # config.yml keeps it (a resume reads it back)
+    for key, knob in SCHEDULE_KEYS.items():
+        if knob in schedules:
+            resolved.saved[key] = str(schedules[knob])  # config.yml keeps it (a resume reads it back)
     resume = PopulationManifest.load(cfg.trained_agent) if cfg.trained_agent is not None else None
     if resume is not None and resume.env_id != cfg.env_id:
         raise ValueError(f"trained population {cfg.trained_agent!r} was trained on {resume.env_id}, not {cfg.env_id}")
     base_kwargs = resume.env_kwargs if resume is not None else resolved.env_kwargs
-    env_kwargs = _with_schedule({**base_kwargs, **cfg.env_kwargs}, schedule)
-    _check_games(cfg, env_kwargs, schedule, resume, algo_class, resolved)
+    env_kwargs = _with_schedules({**base_kwargs, **cfg.env_kwargs}, schedules)
+    _check_games(cfg, env_kwargs, schedules, resume, algo_class, resolved)
 
     if cfg.seed is not None:
         seed = int(cfg.seed)
@@ -460,7 +474,7 @@ def make_plan(cfg: ExperimentConfig) -> ExperimentPlan:
     total = _whole_rollouts(int(total), max(resume.steps_per_agent) if resume is not None else 0,
                             _rollout_size(algo_class, resolved))
     return ExperimentPlan(
-        config=cfg, algo_class=algo_class, hyperparams=resolved, schedule=schedule, env_kwargs=env_kwargs,
+        config=cfg, algo_class=algo_class, hyperparams=resolved, schedules=schedules, env_kwargs=env_kwargs,
         seed=seed, eval_seed=derived_seed(seed, "eval") if cfg.eval_seed is None else int(cfg.eval_seed),
         resume=resume, n_agents=n_agents, regime=regime, network=network, edges=frozenset(edges),
         total_timesteps_per_agent=int(total), turn_timesteps=cfg.turn_timesteps or resolved.turn_timesteps,
@@ -590,8 +604,9 @@ def make_callbacks(plan: ExperimentPlan, extra_turn_callbacks: Iterable[TurnCall
     if cfg.save_freq and cfg.save_freq > 0:
         turn_callbacks.append(PopulationCheckpointCallback(cfg.save_freq, os.path.join(cfg.log_path, "checkpoints"),
                                                            verbose=cfg.verbose))
-    if plan.schedule is not None:  # after the diagnostics: its record is the T_max of the next turn's row
-        turn_callbacks.append(MaxStepsCurriculumCallback(plan.schedule, verbose=cfg.verbose))
+    for knob, schedule in plan.schedules.items():  # after the diagnostics: each records the next turn's value
+        turn_callbacks.append(MaxStepsCurriculumCallback(schedule, verbose=cfg.verbose) if knob == "max_steps"
+                              else GameCurriculumCallback(schedule, knob, verbose=cfg.verbose))
     turn_callbacks.extend(extra_turn_callbacks)
     if cfg.progress:
         turn_callbacks.append(PopulationProgressBarCallback())

@@ -290,11 +290,11 @@ def _where_it_stands(spec: RunSpec, folder: str, curve_path: str, max_wall_s: Op
 def _run_callbacks(driver, spec: RunSpec, recorder: _CurveRecorder, save: Callable[[], None],
                    wall: _WallLimit) -> list:
     """The driver's turn callbacks with the curve's evaluation, recorder, checkpoint and wall limit
-    after the diagnostics and before a T_max curriculum (which sets the next turn's T_max)."""
-    from sb3_foraging.population.curriculum import MaxStepsCurriculumCallback
+    after the diagnostics and before a game curriculum (which sets the next turn's T_max or range)."""
+    from sb3_foraging.population.curriculum import GameCurriculumCallback
 
     callbacks = list(driver.turn_callbacks)
-    at = next((i for i, cb in enumerate(callbacks) if isinstance(cb, MaxStepsCurriculumCallback)), len(callbacks))
+    at = next((i for i, cb in enumerate(callbacks) if isinstance(cb, GameCurriculumCallback)), len(callbacks))
     ours = [recorder.curve, recorder, _Checkpoint(spec.setting.checkpoint_every, save), wall]
     return [_StopPoll(), *callbacks[:at], *ours, *callbacks[at:]]
 

@@ -114,3 +114,39 @@ def test_schedule_from_the_yaml_entry_is_saved_and_conflicts_are_errors(tmp_path
         make_plan(dataclasses.replace(tiny_config(max_steps_schedule="5->20@0.5"), env_id="TemporalG-v0",
                                       hyperparams=load_entry("TemporalG-v0")[0]))
     assert MaxStepsSchedule(10).final == 10
+
+
+def test_comm_range_curriculum_lets_tokens_pass_far_then_only_near(tmp_path):
+    """TemporalG ``comm_range_schedule: 4->1@0.5``: the training games' range is 4 for the first
+    half of the budget, then 1; evaluations and the manifest use 1; the saved config keeps the schedule."""
+    entry = load_entry("TemporalG-v0")[0]
+    entry.update(dict(n_envs=8, n_steps=8, batch_size=32, n_epochs=1, comm_range_schedule="4->1@0.5"))
+    cfg = dataclasses.replace(tiny_config(tmp_path, eval_freq=ROLLOUT), env_id="TemporalG-v0", hyperparams=entry)
+    driver, _ = build_driver(cfg)
+    ranges = [cb for cb in driver.turn_callbacks if getattr(cb, "knob", None) == "comm_range"]
+    evaluation = [cb for cb in driver.turn_callbacks if isinstance(cb, PopulationEvalCallback)]
+    assert len(ranges) == 1 and evaluation[0].env_kwargs["comm_range"] == 1
+    assert driver.manifest.env_kwargs["comm_range"] == 1
+    seen = []
+
+    class Probe:
+        def init_callback(self, drv):
+            pass
+
+        def on_turn_end(self, drv):  # after the curriculum: the range of the next turn
+            seen.append([vec.game.comm_range for vec in drv.vec_envs])
+
+        def on_training_end(self, drv):
+            pass
+
+    driver.turn_callbacks.append(Probe())
+    driver.learn(max_turns=4)
+    assert seen == [[4, 4], [1, 1], [1, 1], [1, 1]]
+    driver.close()
+    assert make_plan(cfg).hyperparams.saved["comm_range_schedule"] == "4->1@0.5"  # what config.yml keeps
+    with pytest.raises(ValueError, match="comm_range_schedule"):
+        make_plan(dataclasses.replace(cfg, log_path=None, hyperparams={**entry, "comm_range_schedule": "4->"}))
+    with pytest.raises(ValueError, match="conflicts with comm_range_schedule"):
+        make_plan(dataclasses.replace(cfg, log_path=None, env_kwargs={"comm_range": 2}))
+    with pytest.raises(ValueError, match="comm_range"):  # ScoreG has no range to schedule
+        make_plan(tiny_config(hyperparams={"comm_range_schedule": "4->1@0.5"}))

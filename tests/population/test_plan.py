@@ -31,7 +31,7 @@ def test_the_plan_resolves_the_schedule_seeds_and_budget_without_touching_the_co
     assert isinstance(plan, ExperimentPlan) and cfg == before  # seed, eval_seed, hyperparams untouched
     assert cfg.seed is None and 0 <= plan.seed < 2**31 - 1  # drawn once, in the plan
     assert plan.eval_seed == derived_seed(plan.seed, "eval")
-    assert plan.env_kwargs["max_steps"] == 10 and str(plan.schedule) == "20->10@0.5"
+    assert plan.env_kwargs["max_steps"] == 10 and str(plan.schedules["max_steps"]) == "20->10@0.5"
     assert plan.hyperparams.saved["max_steps_schedule"] == "20->10@0.5"
     assert "max_steps_schedule" not in plan.hyperparams.algo_kwargs
     assert plan.total_timesteps_per_agent == ROLLOUT and plan.resume is None and plan.turns_done == 0
