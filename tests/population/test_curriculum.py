@@ -72,6 +72,22 @@ def test_configure_max_steps_applies_to_episodes_in_progress():
         game.configure(grid_size=6)
 
 
+class _KnobProbe:
+    """A turn callback that appends every training game's ``knob`` to ``seen`` after each turn."""
+
+    def __init__(self, knob, seen):
+        self.knob, self.seen = knob, seen
+
+    def init_callback(self, drv):
+        pass
+
+    def on_turn_end(self, drv):
+        self.seen.append([getattr(vec.game, self.knob) for vec in drv.vec_envs])
+
+    def on_training_end(self, drv):
+        pass
+
+
 def test_curriculum_switches_at_turn_boundaries_and_evaluates_at_the_final_value(tmp_path):
     cfg = tiny_config(tmp_path, max_steps_schedule="30->10@0.5", eval_freq=ROLLOUT)
     driver, _ = build_driver(cfg)
@@ -80,18 +96,7 @@ def test_curriculum_switches_at_turn_boundaries_and_evaluates_at_the_final_value
     assert len(curriculum) == 1 and evaluation[0].env_kwargs["max_steps"] == 10
     assert driver.manifest.env_kwargs["max_steps"] == 10
     seen = []
-
-    class Probe:
-        def init_callback(self, drv):
-            pass
-
-        def on_turn_end(self, drv):  # runs after the curriculum: the T_max of the next turn
-            seen.append([vec.game.max_steps for vec in drv.vec_envs])
-
-        def on_training_end(self, drv):
-            pass
-
-    driver.turn_callbacks.append(Probe())
+    driver.turn_callbacks.append(_KnobProbe("max_steps", seen))  # after the curriculum: the next turn's T_max
     assert all(vec.game.max_steps == 10 for vec in driver.vec_envs)  # before learn: the built value
     driver.learn(max_turns=1)
     assert seen == [[30, 30]]  # progress 1/4 < 0.5
@@ -128,18 +133,7 @@ def test_comm_range_curriculum_lets_tokens_pass_far_then_only_near(tmp_path):
     assert len(ranges) == 1 and evaluation[0].env_kwargs["comm_range"] == 1
     assert driver.manifest.env_kwargs["comm_range"] == 1
     seen = []
-
-    class Probe:
-        def init_callback(self, drv):
-            pass
-
-        def on_turn_end(self, drv):  # after the curriculum: the range of the next turn
-            seen.append([vec.game.comm_range for vec in drv.vec_envs])
-
-        def on_training_end(self, drv):
-            pass
-
-    driver.turn_callbacks.append(Probe())
+    driver.turn_callbacks.append(_KnobProbe("comm_range", seen))  # after the curriculum: the next turn's range
     driver.learn(max_turns=4)
     assert seen == [[4, 4], [1, 1], [1, 1], [1, 1]]
     driver.close()

@@ -91,14 +91,7 @@ def test_callback_finds_the_first_token_heard_under_temporal_range():
     the first heard token of an episode is the one sent on the step before the learner first reads
     a token; the callback counts one per episode that met, each carrying the spawn time."""
     n_envs, n_steps = 32, 120
-    vec = PartnerVecEnv("TemporalG", num_envs=n_envs, seed=1, vocab_size=6, bank=FakeBank(2))
-    vec.assign_partners(np.arange(n_envs), np.ones(n_envs, np.int64))
-    model = _StubModel(vec, n_steps)
-    callback = LanguageDiagnosticsCallback(n_samples=0)
-    callback.init_callback(model)
-    vec.reset()
-    callback.on_training_start({}, {})
-    callback.on_rollout_start()
+    vec, callback = _started_callback("TemporalG", n_envs, n_steps, seed=1, vocab_size=6)
     rng = np.random.default_rng(0)
     ar = np.arange(n_envs)
     heard_before, expected = np.zeros(n_envs, bool), 0
@@ -226,17 +219,23 @@ class _StubModel:
         return self.env
 
 
-def test_callback_follows_episode_semantics_across_resets():
-    """A speaker whose token is the score bin of its seat's item: MI = H(bin) through the callback."""
-    n_envs, n_steps = 16, 40
-    vec = PartnerVecEnv("ScoreG", num_envs=n_envs, seed=0, vocab_size=10, bank=FakeBank(2))
+def _started_callback(game: str, n_envs: int, n_steps: int, seed: int, vocab_size: int):
+    """A reset PartnerVecEnv of ``game`` against a fake partner, and a diagnostics callback on
+    it, inside its first rollout (the caller steps the env and feeds the callback's locals)."""
+    vec = PartnerVecEnv(game, num_envs=n_envs, seed=seed, vocab_size=vocab_size, bank=FakeBank(2))
     vec.assign_partners(np.arange(n_envs), np.ones(n_envs, np.int64))
-    model = _StubModel(vec, n_steps)
     callback = LanguageDiagnosticsCallback(n_samples=0)
-    callback.init_callback(model)
+    callback.init_callback(_StubModel(vec, n_steps))
     vec.reset()
     callback.on_training_start({}, {})
     callback.on_rollout_start()
+    return vec, callback
+
+
+def test_callback_follows_episode_semantics_across_resets():
+    """A speaker whose token is the score bin of its seat's item: MI = H(bin) through the callback."""
+    n_envs, n_steps = 16, 40
+    vec, callback = _started_callback("ScoreG", n_envs, n_steps, seed=0, vocab_size=10)
     rng = np.random.default_rng(0)
     episodes, ar = 0, np.arange(n_envs)
     for _ in range(n_steps):
