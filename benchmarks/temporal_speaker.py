@@ -30,30 +30,24 @@ import sys
 import numpy as np
 
 
-def _one_hot_chain(tokens: np.ndarray, keep: np.ndarray, vocab: int) -> np.ndarray:
-    """``(E, T * (vocab + 1))``: one-hot tokens where ``keep``, the padding value elsewhere."""
-    from sb3_foraging.analysis.rollouts import PAD
-
-    values = np.where(keep & (tokens != PAD), tokens, vocab)
-    return np.eye(vocab + 1)[values].reshape(tokens.shape[0], -1)
-
-
 def windows(log, seat: np.ndarray, freeze_steps: int) -> dict:
     """Feature matrices of the speaker in ``seat`` per window (see the module docstring)."""
+    from sb3_foraging.analysis.decoding import token_features
+
     vocab = int(log.vocab_size)
-    e = np.arange(len(log))
     tokens, length = log.tokens_sent_by(seat)
-    steps = np.arange(tokens.shape[1])[None, :]
-    met = log.rendezvous_step >= 0
-    start = np.where(met, np.minimum(log.rendezvous_step, length), length)[:, None]
-    aligned, _ = log.tokens_sent_by(seat, from_rendezvous=True)
-    at_meeting = np.where(start[:, 0] < length, tokens[e, np.minimum(start[:, 0], tokens.shape[1] - 1)], vocab)
+    width = tokens.shape[1]
+    heard, heard_length = log.tokens_sent_by(seat, from_rendezvous=True)
+    start = length - heard_length  # the first adjacency (the episode's end where the agents never met)
+    first = np.where(heard_length > 0, heard[:, 0], vocab)  # the token sent at the first adjacency
     return {
-        "tokens, whole episode": _one_hot_chain(tokens, steps < length[:, None], vocab),
-        f"tokens, frozen steps (first {freeze_steps})": _one_hot_chain(tokens, steps < freeze_steps, vocab),
-        "tokens, before the first adjacency": _one_hot_chain(tokens, steps < start, vocab),
-        "tokens, from the first adjacency (paper)": _one_hot_chain(aligned, aligned >= 0, vocab),
-        "token at the first adjacency": np.eye(vocab + 1)[at_meeting],
+        "tokens, whole episode": token_features(tokens, vocab, lengths=length, max_len=width),
+        f"tokens, frozen steps (first {freeze_steps})": token_features(
+            tokens, vocab, lengths=np.minimum(length, freeze_steps), max_len=width),
+        "tokens, before the first adjacency": token_features(tokens, vocab, lengths=start, max_len=width),
+        "tokens, from the first adjacency (paper)": token_features(heard, vocab, lengths=heard_length,
+                                                                   max_len=width),
+        "token at the first adjacency": np.eye(vocab + 1)[first],
         "memory at the first adjacency": log.memory_of(seat, "rendezvous").astype(np.float64),
     }
 
