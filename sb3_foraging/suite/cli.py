@@ -20,7 +20,8 @@ import time
 from typing import Optional, Sequence
 
 from sb3_foraging.suite.report import build_report
-from sb3_foraging.suite.runner import CURVE_FILE, load_result, read_curve, read_status, run_setting, write_status
+from sb3_foraging.suite.runner import (CURVE_FILE, load_result, print_line, read_curve, read_status, run_setting,
+                                       write_status)
 from sb3_foraging.suite.settings import RunSpec, Suite, load_suite
 from sb3_foraging.utils.signals import install_stop_handlers, stop_exit_status
 
@@ -221,7 +222,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     from sb3_foraging.distributed.suite_tasks import check_cpus, run_tasks
 
     calls = [((spec, spec.folder(out)), {"hyperparams_file": os.path.abspath(args.conf_file) if args.conf_file else None,
-                                          "log": print}) for spec in todo]
+                                          "log": print_line}) for spec in todo]
     parallel = {f"{s.setting.name} seed {s.seed}": s.setting.n_agents for s in todo if s.setting.rounds == "parallel"}
     try:
         if todo:

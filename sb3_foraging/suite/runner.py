@@ -35,12 +35,13 @@ import traceback
 from typing import Any, Callable, Optional
 
 from sb3_foraging.population.turn_callbacks import EveryNSteps, PopulationEvalCallback, TurnCallback
+from sb3_foraging.suite.code_version import load_package, source_changed
 from sb3_foraging.suite.settings import RunSpec
 from sb3_foraging.utils.io import atomic_write_text, atomic_write_yaml
 from sb3_foraging.utils.signals import raise_if_stop_requested
 
-__all__ = ["CURVE_FILE", "RESULT_FILE", "STATUS_FILE", "SOLVED_CROSS_SR", "load_result", "read_csv", "read_curve",
-           "read_status", "run_setting", "write_status"]
+__all__ = ["CURVE_FILE", "RESULT_FILE", "STATUS_FILE", "SOLVED_CROSS_SR", "load_result", "print_line", "read_csv",
+           "read_curve", "read_status", "run_setting", "write_status"]
 
 POPULATION = "population"
 CURVE_FILE = "curve.csv"
@@ -405,6 +406,13 @@ def _metrics(report: dict, suffix: str = "") -> dict:
     return out
 
 
+def print_line(line: str) -> None:
+    """A run's log line on stdout: the ``log`` a Ray task is handed by reference (Ray's log
+    monitor may swap ``builtins.print`` in the driver at any time, and a swapped builtin does not
+    pickle)."""
+    print(line, flush=True)
+
+
 def run_setting(spec: RunSpec, folder: str, *, hyperparams_file: Optional[str] = None, device: str = "cpu",
                 threads: int = 1, node: Optional[str] = None, max_wall_s: Optional[float] = None,
                 evaluate: bool = True, quick_evaluation: Optional[dict] = None,
@@ -427,18 +435,19 @@ def run_setting(spec: RunSpec, folder: str, *, hyperparams_file: Optional[str] =
     finished = load_result(folder)
     if finished is not None and finished.get("status") == "done":
         return finished
+    code = load_package()  # the whole run, its final evaluation included, uses the source as it is now
     curve_path = curve_path or os.path.join(folder, CURVE_FILE)
     setting = spec.setting
     node = node or socket.gethostname()
     _check_same_run(spec, folder)
     atomic_write_yaml(os.path.join(folder, "setting.yml"), {"seed": spec.seed, **setting.as_dict()})
-    write_status(folder, "running", pid=os.getpid(), node=node, host=socket.gethostname(), error=None)
+    write_status(folder, "running", pid=os.getpid(), node=node, host=socket.gethostname(), error=None, code=code)
     try:
         trained = _train(spec, folder, curve_path, hyperparams_file, device, max_wall_s, log)
         population = trained["population"]
         if population is None:
             raise RuntimeError("nothing to evaluate: no population was saved")
-        row = _row(spec, folder, population, trained["curve"], node)
+        row = {**_row(spec, folder, population, trained["curve"], node), "code": code["source"], "git": code["git"]}
         if trained["why"] == "wall limit" or (trained["why"] == "past the wall limit"):
             write_status(folder, "stopped", error=None, why="wall limit")
             return {**row, "status": "stopped"}
@@ -447,6 +456,9 @@ def run_setting(spec: RunSpec, folder: str, *, hyperparams_file: Optional[str] =
             return {**row, "status": "trained"}
         write_status(folder, "evaluating")
         log(f"{setting.name} seed {spec.seed}: evaluating")
+        if source_changed():
+            log(f"{setting.name} seed {spec.seed}: the package's source changed during the run; it evaluates "
+                f"with the code it loaded at its start (source {code['source']}, git {code['git']})")
         reports = _evaluate(spec, folder, population, quick_evaluation)
         row.update(_metrics(reports[""]))
         for tag, report in reports.items():

@@ -22,7 +22,8 @@ __all__ = ["RUN_COLUMNS", "collect_row", "collect_rows", "read_runs", "write_run
 #: accuracies and the rest follow in the order they first appear
 RUN_COLUMNS = ["setting", "seed", "status", "env_steps", "wall_s", "cross_sr", "self_sr", "ic", "ls", "topsim",
                "node", "game", "n_agents", "network", "regime", "variant", "budget_per_agent", "steps_to_solve",
-               "best_curve_cross_sr", "overhead_share", "mean_length_success", "legs", "machine", "finished", "error", "folder"]
+               "best_curve_cross_sr", "overhead_share", "mean_length_success", "legs", "machine", "code", "git", "finished",
+               "error", "folder"]
 
 
 def collect_row(spec: RunSpec, out: str) -> dict:
