@@ -79,6 +79,13 @@ TemporalG-v0:
   message_explore_steps: 3000000
   learning_rate: !!float 5e-4
   env_kwargs: "dict(own_message=True)"
+  # tokens pass across the whole 5x5 grid (range 4) for each agent's first 37 % of n_timesteps
+  # (6.3e6 env steps), then only between adjacent agents (the paper's range 1, where every
+  # evaluation runs). At range 1 from the start no N=3 XP run went above Cross-SR 0.484 in up to
+  # 9.2e6 per agent: the speakers knew the spawn time but said it only where no partner could hear.
+  # At range 4 seed 0 reached 0.871 at 6.3e6 per agent, and went on at range 1 (docs/plateau.md,
+  # TemporalG).
+  comm_range_schedule: "4->1@0.37"
 
 IndividualG-v0:
   <<: *paper

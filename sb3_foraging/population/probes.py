@@ -42,6 +42,7 @@ from sb3_foraging.analysis.language import mutual_information
 from sb3_foraging.analysis.probe_partners import PROBES as SCOREG_PROBES
 from sb3_foraging.analysis.temporal_probe_partners import TEMPORAL_PROBES
 from sb3_foraging.games.scores import score_set
+from sb3_foraging.population.curriculum import SCHEDULE_KEYS, parse_schedule
 from sb3_foraging.population.vec_env import PartnerVecEnv
 from sb3_foraging.utils.hyperparams import resolve_hyperparams
 from sb3_foraging.utils.io import atomic_write_text
@@ -326,17 +327,24 @@ def make_probe(probe: str, hyperparams: Mapping[str, Any], seed: int, steps: int
                env_kwargs: Mapping[str, Any] | None = None, where: str = "probe hyperparameters",
                verbose: int = 0) -> tuple[Any, PartnerVecEnv, dict]:
     """A ForagingRPPO learner on a PartnerVecEnv whose partner is the scripted ``probe`` partner,
-    and the game kwargs it trains on (the entry's ``env_kwargs`` updated by ``env_kwargs``)."""
+    and the game kwargs it trains on (the entry's ``env_kwargs`` updated by ``env_kwargs``).
+
+    A game curriculum of the entry (``max_steps_schedule``, ``comm_range_schedule``) is the
+    population's, applied at its turn boundaries: the probe plays the schedule's final value,
+    the game the population is evaluated on."""
     from sb3_foraging.agents import ForagingRPPO
 
     probe_game(probe)
     if int(steps) < 1:
         raise ValueError(f"steps must be >= 1, got {steps!r}")
-    resolved = resolve_hyperparams(dict(hyperparams), ForagingRPPO, where=where)
+    hyper = dict(hyperparams)
+    finals = {knob: parse_schedule(hyper.pop(key), key).final for key, knob in SCHEDULE_KEYS.items()
+              if hyper.get(key) is not None}
+    resolved = resolve_hyperparams(hyper, ForagingRPPO, where=where)
     kwargs = dict(resolved.algo_kwargs)
     if kwargs.pop("partner_experience", False):
         raise ValueError("partner_experience needs a population; a probe's partner is scripted (set it False)")
-    game_kwargs = {**resolved.env_kwargs, **dict(env_kwargs or {})}
+    game_kwargs = {**resolved.env_kwargs, **finals, **dict(env_kwargs or {})}
     vec = probe_env(probe, resolved.n_envs, seed, **game_kwargs)
     model = ForagingRPPO(resolved.policy, vec, seed=seed, progress_total_timesteps=int(steps), verbose=verbose,
                          **kwargs)

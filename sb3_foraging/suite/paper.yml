@@ -77,8 +77,9 @@ settings:
   # ---------------------------------------------------------------- TemporalG (tab:temporal_order_performance)
   TemporalG-P3-FC-XP:
     budget: 1.7e7
-    # the TemporalG-v0 defaults: ScoreG's token exploration, lr 5e-4 and own token, and gamma 1.0
-    # (with gamma 0.99 the agents stopped lifting and sat at Cross-SR 0: docs/plateau.md, TemporalG)
+    # the TemporalG-v0 defaults: ScoreG's token exploration, lr 5e-4 and own token, gamma 1.0
+    # (with gamma 0.99 the agents stopped lifting and sat at Cross-SR 0) and range 4 for the first
+    # 37 % of the budget, then the paper's range 1 (docs/plateau.md, TemporalG)
     conditions:
       - {message_ablation: zero}
       - {message_ablation: noise}

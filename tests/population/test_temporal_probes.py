@@ -141,3 +141,22 @@ def test_run_probe_on_temporalg_writes_a_curve(tmp_path):
     shares = [rows[-1][f"first_token_{k}"] for k in range(4)]
     assert np.nansum(shares) == pytest.approx(1.0) or np.isnan(shares).all()
     assert summarise(rows)["det_sr_final"] == rows[-1]["det_sr"]
+
+
+def test_a_probe_plays_the_final_value_of_the_entrys_game_curriculum():
+    # the TemporalG-v0 entry's range curriculum is the population's (turn boundaries); a probe of
+    # one learner plays where the population is evaluated: the schedule's final range
+    from sb3_foraging.population.experiment import load_entry
+    from sb3_foraging.population.probes import make_probe, probe_hyperparams
+
+    entry = {**load_entry("TemporalG-v0")[0], "n_envs": 4, "n_steps": 8, "batch_size": 16}
+    assert entry["comm_range_schedule"] == "4->1@0.37"
+    _, vec, kwargs = make_probe("temporal_leader", probe_hyperparams(entry), seed=0, steps=64)
+    assert kwargs["comm_range"] == 1 and vec.game.comm_range == 1
+    entry["comm_range_schedule"] = "1->3@0.5"
+    _, vec, kwargs = make_probe("temporal_leader", probe_hyperparams(entry), seed=0, steps=64)
+    assert vec.game.comm_range == 3
+    _, vec, _ = make_probe("temporal_leader", probe_hyperparams(entry), seed=0, steps=64, env_kwargs={"comm_range": 2})
+    assert vec.game.comm_range == 2  # the probe's own env_kwargs win
+    with pytest.raises(ValueError, match="comm_range_schedule"):
+        make_probe("temporal_leader", probe_hyperparams({**entry, "comm_range_schedule": "4->"}), seed=0, steps=64)
