@@ -48,7 +48,11 @@ def test_repository_yaml_has_every_game_and_the_paper_values():
     data = load_hyperparams_file(default_hyperparams_file())
     for env_id in ("ScoreG-v0", "TemporalG-v0", "IndividualG-v0", "ScoreRG-v0"):
         for name in (env_id, f"{env_id}-paper"):
-            resolved = resolve_hyperparams(select_entry(data, name), ForagingRPPO, where=name)
+            entry = dict(select_entry(data, name))
+            # TemporalG-v0 talks across the grid before the paper's range 1 (a population's game
+            # curriculum, applied at turn boundaries: not a ForagingRPPO hyperparameter)
+            assert entry.pop("comm_range_schedule", None) == ("4->1@0.37" if name == "TemporalG-v0" else None)
+            resolved = resolve_hyperparams(entry, ForagingRPPO, where=name)
             kw = resolved.algo_kwargs
             assert resolved.n_envs == 128 and kw["n_steps"] == 32 and kw["batch_size"] == 1024 and kw["n_epochs"] == 4
             # TemporalG-v0 trains undiscounted: under 0.99 a timeout cost less than a wrong-order lift
