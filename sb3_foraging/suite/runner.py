@@ -6,7 +6,8 @@ calls it in-process. It uses no Ray.
 
 Run folder (``<out>/runs/<setting>/seed<k>/``)::
 
-    setting.yml          the setting and seed, as run
+    setting.yml          the setting and seed, as run, and the hyperparameter entry it started with
+                         (later legs go on with it, even after rppo.yml changed)
     status.json          running / stopped / failed / done, with pid, node, legs, error
     population/          the latest population (agent_<i>.zip + population.yml): the resume point,
                          replaced as a whole (written to population.new/, then renamed)
@@ -203,21 +204,42 @@ def _resume_point(folder: str) -> Optional[str]:
     return None
 
 
-def _entry(spec: RunSpec, hyperparams_file: Optional[str]) -> tuple[dict, str]:
+def _saved_setting(folder: str) -> dict:
+    path = os.path.join(folder, "setting.yml")
+    if not os.path.isfile(path):
+        return {}
+    import yaml
+
+    with open(path, encoding="utf-8") as handle:
+        return yaml.safe_load(handle) or {}
+
+
+def _started_entry(spec: RunSpec, folder: str, hyperparams_file: Optional[str],
+                   log: Callable[[str], None]) -> tuple[dict, str]:
+    """The hyperparameter entry the run started with, before the setting's overrides: a later leg
+    goes on with it (``setting.yml`` keeps it) even where ``rppo.yml``'s defaults have changed
+    since, and says which keys did; the first leg takes the file's entry as it is now."""
     from sb3_foraging.population.experiment import load_entry
 
     setting = spec.setting
-    entry, where = load_entry(setting.env_id, hyperparams_file, setting.conf_entry)
-    entry.update(setting.hyperparams)
-    return entry, where
+    current, where = load_entry(setting.env_id, hyperparams_file, setting.conf_entry)
+    saved = _saved_setting(folder).get("entry")
+    if saved is None:
+        return current, where
+    changed = sorted(k for k in set(saved) | set(current) if saved.get(k) != current.get(k))
+    if changed:
+        log(f"{setting.name} seed {spec.seed}: {where} has changed since this run started ("
+            + ", ".join(f"{k}: {saved.get(k)!r} -> {current.get(k)!r}" for k in changed)
+            + "); the run goes on with the entry it started with (setting.yml)")
+    return dict(saved), f"{os.path.join(folder, 'setting.yml')} (the entry of {where} when the run started)"
 
 
 def _config(spec: RunSpec, folder: str, leg: int, resume: Optional[str], per_agent: int,
-            hyperparams_file: Optional[str], device: str):
+            started: tuple[dict, str], device: str):
     from sb3_foraging.population.experiment import ExperimentConfig
 
     setting = spec.setting
-    entry, where = _entry(spec, hyperparams_file)
+    entry, where = {**started[0], **setting.hyperparams}, started[1]
     fields = dict(env_id=setting.env_id, hyperparams=entry, hyperparams_source=where,
                   population_size=setting.n_agents, regime=setting.regime, network=setting.network,
                   seed=spec.seed, n_timesteps=per_agent, env_kwargs=dict(setting.env_kwargs), device=device,
@@ -300,7 +322,7 @@ def _run_callbacks(driver, spec: RunSpec, recorder: _CurveRecorder, save: Callab
     return [_StopPoll(), *callbacks[:at], *ours, *callbacks[at:]]
 
 
-def _train(spec: RunSpec, folder: str, curve_path: str, hyperparams_file: Optional[str], device: str,
+def _train(spec: RunSpec, folder: str, curve_path: str, started: tuple[dict, str], device: str,
            max_wall_s: Optional[float], log: Callable[[str], None]) -> dict:
     """Train (or go on training) the run's population; returns what happened."""
     from sb3_foraging.population.diagnostics import PopulationDiagnosticsCallback
@@ -313,7 +335,7 @@ def _train(spec: RunSpec, folder: str, curve_path: str, hyperparams_file: Option
     per_agent = setting.budget - state["done_steps"]
     leg = int((read_status(folder) or {}).get("legs", 0)) + 1
     write_status(folder, "running", legs=leg, resumed_from_steps_per_agent=state["done_steps"])
-    driver, _ = build_driver(_config(spec, folder, leg, state["resume"], per_agent, hyperparams_file, device))
+    driver, _ = build_driver(_config(spec, folder, leg, state["resume"], per_agent, started, device))
     curve = PopulationEvalCallback(setting.eval_every, setting.env_id,
                                    {**driver.manifest.env_kwargs, **setting.eval_env_kwargs}, setting.eval_episodes,
                                    seed=10_000 + spec.seed, stop_cross_sr=setting.stop_cross_sr, verbose=0,
@@ -349,13 +371,7 @@ SAME_RUN_KEYS = ("name", "seed", "env_id", "n_agents", "network", "regime", "hyp
 
 def _check_same_run(spec: RunSpec, folder: str) -> None:
     """A folder holds one run: going on with other settings is an error naming both values."""
-    path = os.path.join(folder, "setting.yml")
-    if not os.path.isfile(path):
-        return
-    import yaml
-
-    with open(path, encoding="utf-8") as handle:
-        saved = yaml.safe_load(handle) or {}
+    saved = _saved_setting(folder)
     asked = {"seed": spec.seed, **spec.setting.as_dict()}
     for key in SAME_RUN_KEYS:
         if key in saved and saved[key] != asked[key]:
@@ -440,10 +456,11 @@ def run_setting(spec: RunSpec, folder: str, *, hyperparams_file: Optional[str] =
     setting = spec.setting
     node = node or socket.gethostname()
     _check_same_run(spec, folder)
-    atomic_write_yaml(os.path.join(folder, "setting.yml"), {"seed": spec.seed, **setting.as_dict()})
+    started = _started_entry(spec, folder, hyperparams_file, log)
+    atomic_write_yaml(os.path.join(folder, "setting.yml"), {"seed": spec.seed, **setting.as_dict(), "entry": started[0]})
     write_status(folder, "running", pid=os.getpid(), node=node, host=socket.gethostname(), error=None, code=code)
     try:
-        trained = _train(spec, folder, curve_path, hyperparams_file, device, max_wall_s, log)
+        trained = _train(spec, folder, curve_path, started, device, max_wall_s, log)
         population = trained["population"]
         if population is None:
             raise RuntimeError("nothing to evaluate: no population was saved")
