@@ -20,11 +20,11 @@ n_steps: 32
 turn_timesteps: 4096
 total_timesteps_per_agent: 16670720
 steps_per_agent:
-- 12271616
-- 12267520
-- 12263424
-turns: 2993
-wall_time_s: 14932.964
+- 13315584
+- 13307904
+- 13303808
+turns: 3247
+wall_time_s: 16108.009
 agent_files:
 - agent_0.zip
 - agent_1.zip
@@ -38,5 +38,5 @@ versions:
   numpy: 2.4.6
   python: 3.11.7
   machine: AMD EPYC, 2 cores, no native bf16 (fp32 fallback)
-updated: '2026-12-23T15:42:35'
+updated: '2026-12-23T16:22:58'
 format_version: 1

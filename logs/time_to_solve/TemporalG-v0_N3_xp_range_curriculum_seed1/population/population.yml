@@ -20,11 +20,11 @@ n_steps: 32
 turn_timesteps: 4096
 total_timesteps_per_agent: 16670720
 steps_per_agent:
-- 5869568
-- 5869568
-- 5865472
-turns: 1432
-wall_time_s: 6873.444
+- 6922240
+- 6922240
+- 6914048
+turns: 1688
+wall_time_s: 8048.5
 agent_files:
 - agent_0.zip
 - agent_1.zip
@@ -38,5 +38,5 @@ versions:
   numpy: 2.4.6
   python: 3.11.7
   machine: AMD EPYC, 2 cores, no native bf16 (fp32 fallback)
-updated: '2026-12-23T15:42:35'
+updated: '2026-12-23T16:22:58'
 format_version: 1
