@@ -20,11 +20,11 @@ n_steps: 32
 turn_timesteps: 4096
 total_timesteps_per_agent: 2002944
 steps_per_agent:
-- 557056
-- 557056
-- 557056
-turns: 135
-wall_time_s: 888.004
+- 2002944
+- 2002944
+- 2002944
+turns: 488
+wall_time_s: 3583.292
 agent_files:
 - agent_0.zip
 - agent_1.zip
@@ -38,5 +38,5 @@ versions:
   numpy: 2.4.6
   python: 3.11.7
   machine: AMD EPYC, 2 cores, no native bf16 (fp32 fallback)
-updated: '2026-12-22T15:11:07'
+updated: '2026-12-23T17:35:04'
 format_version: 1
