@@ -74,7 +74,7 @@ def condition_kwargs(game: str, game_kwargs: dict | None = None, score_split: st
     """Game kwargs of a test-time condition: ``game_kwargs`` updated with the given knobs.
 
     ``score_split`` (``"train"``, ``"test"``, ``"hard"``) applies to games with scores and is
-    ignored by the others; ``message_ablation`` (``None``, ``"zero"``, ``"noise"``) and
+    ignored by the others; ``message_ablation`` (``None``, ``"zero"``, ``"noise"``, ``"silence"``) and
     ``partner_visible`` (``None`` = keep) apply to every game. Values are validated here.
     """
     from sb3_foraging.games import GAMES
@@ -89,8 +89,11 @@ def condition_kwargs(game: str, game_kwargs: dict | None = None, score_split: st
         score_set(score_split)
         kw["score_split"] = score_split
     if message_ablation is not None:
-        if message_ablation not in ("zero", "noise", "none"):
-            raise ValueError(f"message_ablation must be None, 'zero' or 'noise', got {message_ablation!r}")
+        from sb3_foraging.games.validation import ABLATIONS
+
+        valid = [a for a in ABLATIONS if a is not None]
+        if message_ablation not in (*valid, "none"):
+            raise ValueError(f"message_ablation must be None or one of {valid}, got {message_ablation!r}")
         kw["message_ablation"] = None if message_ablation == "none" else message_ablation
     if partner_visible is not None:
         if not isinstance(partner_visible, (bool, np.bool_)):

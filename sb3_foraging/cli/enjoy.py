@@ -53,7 +53,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--load-last-checkpoint", action="store_true", help="load the run's last checkpoint")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--score-split", default="test", choices=["train", "test", "hard"])
-    p.add_argument("--ablation", default=None, choices=["zero", "noise"])
+    p.add_argument("--ablation", default=None, choices=["zero", "noise", "silence"])
     p.add_argument("--partner-visible", action="store_true", default=None)
     p.add_argument("--env-kwargs", nargs="+", default=None, metavar="KEY:VALUE",
                    help="override game kwargs, e.g. max_steps:20")

@@ -4,6 +4,7 @@
     python scripts/evaluate.py logs/rppo/ScoreG-v0_1 --n-episodes 1000 --score-split hard
     python scripts/evaluate.py logs/rppo/ScoreG-v0_1 --ablation zero --no-plots --no-decoding
     python scripts/evaluate.py logs/rppo/TemporalG-v0_2 --partner-visible
+    python scripts/evaluate.py logs/rppo/TemporalG-v0_2 --ablation silence --no-decoding   # no token arrives
     python scripts/evaluate.py logs/rppo/TemporalG-v0_2 --decode-memory rendezvous --output mem/
     python scripts/evaluate.py logs/rppo/ScoreG-v0_1/best        # the best population of the run
 
@@ -52,7 +53,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--n-episodes", type=int, default=1000, help="episodes per ordered pair")
     parser.add_argument("--score-split", default="test", choices=["train", "test", "hard"],
                         help="score set (games with scores)")
-    parser.add_argument("--ablation", default=None, choices=["zero", "noise"], help="test-time message ablation")
+    parser.add_argument("--ablation", default=None, choices=["zero", "noise", "silence"],
+                        help="test-time message ablation: zero / noise replace the tokens that arrive; "
+                             "silence delivers none (the arrival of a token is gone too)")
     parser.add_argument("--partner-visible", nargs="?", const=True, default=None, type=_bool,
                         help="show the partner in the observation (default: as trained)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the evaluation initial states")

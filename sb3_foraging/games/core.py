@@ -16,7 +16,10 @@ Conventions (binding for every game, see the spec "Common to all games"):
   cell. A pick-up never moves its agent, and is tested against the start-of-step cells.
 - The token sent at step ``t`` is read at ``t + 1``. The value ``vocab_size`` means *nothing
   received*: at reset, with ``talk=False``, from the non-sender in one-way talk, or out of
-  ``comm_range``. Ablations (``zero``/``noise``) replace only tokens actually delivered.
+  ``comm_range``. Ablations ``zero``/``noise`` replace only tokens actually delivered (a token
+  still arrives, so its arrival still tells that the partner is in range); ``silence`` delivers
+  nothing at all, which takes away the arrival too: the difference between the two measures what
+  the content of the tokens is worth beyond their presence.
 - Occupancy codes, scaled by 1/4: empty 0, item 0.25, wall/outside 0.5, self 0.75, partner 1.0
   (partner only when ``partner_visible``; otherwise its cell reads as empty).
 - Stepping a finished copy is a documented no-op: its state is unchanged, its reward is 0,
@@ -459,6 +462,8 @@ class ForagingGame(StateMixin):
         comm_range = getattr(self, "comm_range", None)
         if comm_range is not None:
             ok &= (self.geom.cheb(self.apos[:, 0], self.apos[:, 1]) <= comm_range)[:, None]
+        if self.message_ablation == "silence":
+            ok = np.zeros_like(ok)
         if self.message_ablation == "zero":
             recv = np.zeros_like(tok)
         elif self.message_ablation == "noise":

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 DIRECTIONS = ("both", "one_way")
-ABLATIONS = (None, "zero", "noise")
+ABLATIONS = (None, "zero", "noise", "silence")
 
 
 def check_int(name: str, value, low: int | None = None, high: int | None = None) -> int:

@@ -80,9 +80,12 @@ settings:
     # the TemporalG-v0 defaults: ScoreG's token exploration, lr 5e-4 and own token, gamma 1.0
     # (with gamma 0.99 the agents stopped lifting and sat at Cross-SR 0) and range 4 for the first
     # 37 % of the budget, then the paper's range 1 (docs/plateau.md, TemporalG)
+    # silence: no token arrives at all, so zero -> silence is what a token's arrival is worth (the
+    # partner is next to me) and as-trained -> zero what its content is worth
     conditions:
       - {message_ablation: zero}
       - {message_ablation: noise}
+      - {message_ablation: silence}
     paper: {source: "Table S (tab:temporal_order_performance)", ls: [0.336, 0.012], cross_sr: [0.975, 0.003], self_sr: [0.962, 0.006]}
 
   # ---------------------------------------------------------------- implicit communication (Fig. ablation_all)

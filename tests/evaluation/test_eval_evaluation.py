@@ -161,7 +161,8 @@ def test_condition_kwargs():
     assert "score_split" not in ev.condition_kwargs("TemporalG", None, "test")
     with pytest.raises(ValueError, match="score_split"):
         ev.condition_kwargs("ScoreG", None, "easy")
-    with pytest.raises(ValueError, match="message_ablation"):
+    assert ev.condition_kwargs("TemporalG", None, "test", "silence") == {"message_ablation": "silence"}
+    with pytest.raises(ValueError, match="message_ablation.*'loud'"):
         ev.condition_kwargs("ScoreG", None, "test", "loud")
     with pytest.raises(ValueError, match="game"):
         ev.condition_kwargs("ChessG", None)
@@ -169,12 +170,12 @@ def test_condition_kwargs():
 
 def test_ablations_change_only_what_is_delivered():
     """Open loop (replayed actions): every outcome is identical, only the received tokens change:
-    ``zero`` delivers token 0 wherever a token arrives, ``noise`` uniform tokens."""
+    ``zero`` delivers token 0 wherever a token arrives, ``noise`` uniform tokens, ``silence`` none."""
     m = 400
     table = random_table(m, seed=4)
     base = run_episodes(ReplayAgents(table), "ScoreG", {}, np.zeros(m, int), np.zeros(m, int), np.arange(m),
                         seed=6, record=("messages", "actions"))
-    for ablation in ("zero", "noise"):
+    for ablation in ("zero", "noise", "silence"):
         abl = run_episodes(ReplayAgents(table), "ScoreG", {"message_ablation": ablation}, np.zeros(m, int),
                            np.zeros(m, int), np.arange(m), seed=6, record=("messages", "actions"))
         for key in base.semantics:
@@ -182,6 +183,9 @@ def test_ablations_change_only_what_is_delivered():
         for name in ("success", "outcome", "length", "returns", "bumps", "rendezvous_step", "sent", "actions"):
             assert np.array_equal(getattr(base, name), getattr(abl, name)), (ablation, name)
         got = (base.received >= 0) & (base.received < 4)  # a token arrived (PAD = after the end)
+        if ablation == "silence":  # nothing arrives, where a token did and where none did
+            assert got.any() and (abl.received[base.received >= 0] == 4).all()
+            continue
         assert np.array_equal((abl.received >= 0) & (abl.received < 4), got)
         if ablation == "zero":
             assert (abl.received[got] == 0).all()
@@ -198,9 +202,9 @@ def test_ablation_closed_loop_same_actions_given_same_received():
     kw = {"max_steps": 20}
     runs = {a: run_episodes(SignallingAgents(2), "ScoreG", {**kw, "message_ablation": a}, np.zeros(m, int),
                             np.ones(m, int), np.arange(m), seed=2, record=("messages", "actions"))
-            for a in (None, "zero", "noise")}
+            for a in (None, "zero", "noise", "silence")}
     base = runs[None]
-    for a in ("zero", "noise"):
+    for a in ("zero", "noise", "silence"):
         run = runs[a]
         differ = (run.received != base.received).any(axis=1)  # (m, T)
         first = np.where(differ.any(axis=1), differ.argmax(axis=1), 20)

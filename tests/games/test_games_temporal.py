@@ -86,6 +86,21 @@ def test_comm_range_after_the_move():
     assert obs["message"].tolist() == [[2, 1]]
 
 
+def test_zero_keeps_the_arrival_silence_removes_it():
+    # adjacent after the move: "zero" still delivers (token 0), "silence" delivers nothing;
+    # out of range both read "nothing received", as without an ablation
+    for ablation, adjacent in (("zero", [[0, 0]]), ("silence", [[4, 4]]), (None, [[0, 3]])):
+        g = game([[2, 0], [2, 3]], t=6, message_ablation=ablation)
+        obs, *_ = g.step(acts([[RIGHT, UP]], [[1, 2]]))  # distance 2
+        assert obs["message"].tolist() == [[4, 4]], ablation
+        obs, *_ = g.step(acts([[RIGHT, DOWN]], [[3, 0]]))  # adjacent
+        assert obs["message"].tolist() == adjacent, ablation
+    g = game([[2, 0], [2, 4]], comm_range=None, message_ablation="silence")
+    for _ in range(3):
+        obs, *_ = g.step(acts([[UP, UP]], [[1, 2]]))
+        assert obs["message"].tolist() == [[4, 4]]
+
+
 def test_order_rule_wrong_order_fails():
     g = game([[2, 1], [2, 3]], spawn=(2, 5), t=6)  # item 0 spawned first
     g.step(acts([[DOWN, DOWN]]))  # next to item 1 at (3,2)
