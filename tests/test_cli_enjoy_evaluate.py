@@ -161,3 +161,20 @@ def test_evaluate_decodes_from_memory_on_request_and_names_a_bad_step(own_run, t
         evaluate.main([run, "--decode-memory", "later"])
     err = capsys.readouterr().err
     assert "--decode-memory" in err and "'later'" in err and "rendezvous" in err
+
+
+def test_evaluate_overrides_game_kwargs_into_its_own_report(own_run, tmp_path, capsys):
+    _, run = own_run
+    assert evaluate.main([run, "--n-episodes", "4", "--env-kwargs", "max_steps:3", "--no-decoding", "--no-plots",
+                          "--no-language", "--no-progress", "--output", str(tmp_path)]) == 0
+    assert not os.path.exists(os.path.join(tmp_path, "report.json"))  # the default condition's file is untouched
+    report = yaml.safe_load(open(os.path.join(tmp_path, "report_max_steps-3.json")))
+    assert report["game_kwargs"]["max_steps"] == 3 and report["game_kwargs"]["own_message"] is True
+    assert report["condition"]["env_kwargs"] == {"max_steps": 3}
+    lengths = report["pair_matrix"]["episodes"]["all"]
+    assert lengths["mean_length"] <= 3
+    capsys.readouterr()
+    assert evaluate.main([run, "--env-kwargs", "max_stepz:3", "--no-progress", "--output", str(tmp_path)]) == 2
+    assert "max_stepz" in one_error_line(capsys)
+    assert evaluate.main([run, "--env-kwargs", "vocab_size:8", "--no-progress", "--output", str(tmp_path)]) == 2
+    assert "vocab" in one_error_line(capsys)

@@ -51,8 +51,11 @@ def to_jsonable(obj: Any) -> Any:
 
 
 def condition_tag(score_split: Optional[str] = "test", ablation: Optional[str] = None,
-                  partner_visible: Optional[bool] = None) -> str:
-    """File-name suffix of a test-time condition; ``""`` for the default (test scores, as trained)."""
+                  partner_visible: Optional[bool] = None, env_kwargs: Optional[dict] = None) -> str:
+    """File-name suffix of a test-time condition; ``""`` for the default (test scores, as trained).
+
+    ``env_kwargs`` (game kwargs overridden at test time) add ``<key>-<value>`` parts, sorted by key.
+    """
     parts = []
     if ablation not in (None, "none"):
         parts.append(f"ablation-{ablation}")
@@ -60,6 +63,8 @@ def condition_tag(score_split: Optional[str] = "test", ablation: Optional[str] =
         parts.append(f"split-{score_split}")
     if partner_visible is not None:
         parts.append(f"visible-{int(bool(partner_visible))}")
+    for key, value in sorted((env_kwargs or {}).items()):
+        parts.append(f"{key}-" + "".join(ch for ch in str(value) if ch.isalnum() or ch in ".-"))
     return "" if not parts else "_" + "_".join(parts)
 
 
@@ -106,6 +111,7 @@ def evaluate_run(
     score_split: Optional[str] = "test",
     ablation: Optional[str] = None,
     partner_visible: Optional[bool] = None,
+    env_kwargs: Optional[dict] = None,
     seed: int = 0,
     plots: bool = True,
     language: bool = True,
@@ -131,6 +137,8 @@ def evaluate_run(
     :param n_episodes: episodes per ordered pair (pair matrix, LS, topsim).
     :param score_split, ablation, partner_visible: the test-time condition
         (:func:`~sb3_foraging.analysis.evaluation.condition_kwargs`).
+    :param env_kwargs: game kwargs that override the run's own at test time (e.g.
+        ``{"comm_range": 4}``); checked by the game, and part of the files' condition tag.
     :param language: report LS / topsim (from the messages of the pair matrix); off, as decoding,
         for a population trained with ``talk=False`` (its constant messages would read LS 1).
     :param decoding: decoding on ``n_train + n_test`` extra episodes per speaker
@@ -142,8 +150,8 @@ def evaluate_run(
     :param output: folder for the files (default: ``folder``).
     """
     t_start = time.perf_counter()
-    manifest, play = _load_under_condition(folder, device, score_split, ablation, partner_visible, seed,
-                                           deterministic, max_batch)
+    manifest, play = _load_under_condition(folder, device, score_split, ablation, partner_visible, env_kwargs,
+                                           seed, deterministic, max_batch)
     n, game = play.n_agents, play.game
     if play.kwargs.get("talk", True) is False:  # a silent game: no messages, so no LS, topsim or decoding
         language = decoding = False
@@ -159,6 +167,7 @@ def evaluate_run(
     pm, timing = _pair_matrix(phases, expected, play, int(n_episodes))
     rate = n * n * int(n_episodes) / max(timing["pair_matrix_s"], 1e-9)  # refines the estimate of what follows
     report = _report_head(folder, manifest, play, pm)
+    report["condition"]["env_kwargs"] = dict(env_kwargs or {})
     dist = _social_distance(report, manifest, pm)
     lang, t0 = ({} if (language or do_decode) else None), time.perf_counter()
     if language:
@@ -171,7 +180,7 @@ def evaluate_run(
     if game == "TemporalG":
         report["rendezvous"] = _rendezvous(pm)
 
-    tag = condition_tag(score_split, ablation, partner_visible)
+    tag = condition_tag(score_split, ablation, partner_visible, env_kwargs)
     out_dir = os.fspath(output) if output is not None else os.fspath(folder)
     plot_files = []
     if plots:
@@ -200,12 +209,13 @@ class _Play(NamedTuple):
 
 
 def _load_under_condition(folder: str, device: str, score_split: Optional[str], ablation: Optional[str],
-                          partner_visible: Optional[bool], seed: int, deterministic: bool,
-                          max_batch: int) -> tuple[Any, "_Play"]:
+                          partner_visible: Optional[bool], env_kwargs: Optional[dict], seed: int,
+                          deterministic: bool, max_batch: int) -> tuple[Any, "_Play"]:
     """The run's manifest and how to play its agents under the test-time condition (checked to fit)."""
     manifest, models, bank = load_population(folder, device=device)
     game = game_name(manifest.env_id)
-    kwargs = ev.condition_kwargs(game, manifest.env_kwargs, score_split, ablation, partner_visible)
+    kwargs = ev.condition_kwargs(game, {**manifest.env_kwargs, **(env_kwargs or {})}, score_split, ablation,
+                                 partner_visible)
     check_population_fits(models, manifest, game, kwargs, folder)
     return manifest, _Play(bank, manifest.n_agents, game, kwargs, seed, deterministic, max_batch)
 

@@ -5,6 +5,7 @@
     python scripts/evaluate.py logs/rppo/ScoreG-v0_1 --ablation zero --no-plots --no-decoding
     python scripts/evaluate.py logs/rppo/TemporalG-v0_2 --partner-visible
     python scripts/evaluate.py logs/rppo/TemporalG-v0_2 --ablation silence --no-decoding   # no token arrives
+    python scripts/evaluate.py logs/rppo/TemporalG-v0_2 --env-kwargs comm_range:4 --no-decoding
     python scripts/evaluate.py logs/rppo/TemporalG-v0_2 --decode-memory rendezvous --output mem/
     python scripts/evaluate.py logs/rppo/ScoreG-v0_1/best        # the best population of the run
 
@@ -58,6 +59,9 @@ def build_parser() -> argparse.ArgumentParser:
                              "silence delivers none (the arrival of a token is gone too)")
     parser.add_argument("--partner-visible", nargs="?", const=True, default=None, type=_bool,
                         help="show the partner in the observation (default: as trained)")
+    parser.add_argument("--env-kwargs", nargs="+", default=None, metavar="KEY:VALUE",
+                        help="override the run's game kwargs at test time, e.g. comm_range:4 "
+                             "(the report files get a matching suffix)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the evaluation initial states")
     parser.add_argument("--no-plots", action="store_true", help="write report.json only")
     parser.add_argument("--no-language", action="store_true", help="skip LS / topsim")
@@ -92,11 +96,13 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         parser.error(f"--decode-episodes must be two counts >= 1, got {list(args.decode_episodes)}")
     set_num_threads(args.num_threads, parser)
     from sb3_foraging.analysis.report import evaluate_run, summary_lines
+    from sb3_foraging.utils.hyperparams import parse_key_values
 
     try:
         report = evaluate_run(
             args.folder, n_episodes=args.n_episodes, score_split=args.score_split,
-            ablation=args.ablation, partner_visible=args.partner_visible, seed=args.seed,
+            ablation=args.ablation, partner_visible=args.partner_visible,
+            env_kwargs=parse_key_values(args.env_kwargs, "--env-kwargs"), seed=args.seed,
             plots=not args.no_plots, language=not args.no_language, decoding=not args.no_decoding,
             n_train=args.decode_episodes[0], n_test=args.decode_episodes[1],
             decoding_seeds=tuple(range(args.decode_seeds)), decode_agents=args.decode_agents,

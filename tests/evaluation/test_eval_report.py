@@ -40,6 +40,9 @@ def test_to_jsonable_and_tags():
     assert out == {"1": [None, 1.5], "b": 3, "c": [None, True]}
     assert condition_tag() == ""
     assert condition_tag("hard", "zero", True) == "_ablation-zero_split-hard_visible-1"
+    assert condition_tag("test", "silence", None, {"max_steps": 40, "comm_range": 4}) == \
+        "_ablation-silence_comm_range-4_max_steps-40"
+    assert condition_tag(env_kwargs={"direction": "one way!"}) == "_direction-oneway"
 
 
 def test_evaluate_run_writes_report_and_plots(score_run, tmp_path):
@@ -52,7 +55,8 @@ def test_evaluate_run_writes_report_and_plots(score_run, tmp_path):
     assert np.array(pm["sr_matrix"]).shape == (3, 3)
     assert pm["game_kwargs"]["score_split"] == "test"
     assert pm["episodes"]["all"]["episodes"] == 9 * 20
-    assert data["condition"] == {"score_split": "test", "message_ablation": None, "partner_visible": False}
+    assert data["condition"] == {"score_split": "test", "message_ablation": None, "partner_visible": False,
+                                 "env_kwargs": {}}
     assert np.array(data["language"]["ls_matrix"]).shape == (3, 3)
     assert set(data["language"]["topsim"]["per_agent"]) == {"0", "1", "2"}
     assert set(data["decoding"]["mean"]) == {"score_bin", "row", "col"}
