@@ -88,6 +88,27 @@ def _beside_paper(suite: Suite, names: list[str], by_setting: dict, shown: Seque
     return lines
 
 
+def _ablations_table(suite: Suite, by_setting: dict) -> list[str]:
+    """Cross-SR as trained and under each test-time message ablation, for the settings that ask for
+    one: the drop under ``zero`` / ``noise`` is what the tokens' content is worth, the further drop
+    under ``silence`` what their arrival alone is worth. Empty when no setting has an ablation."""
+    names = [n for n, s in suite.settings.items() if any("message_ablation" in c for c in s.conditions)]
+    kinds = [k for k in ("zero", "noise", "silence")
+             if any(c.get("message_ablation") == k for n in names for c in suite.settings[n].conditions)]
+    if not names:
+        return []
+    lines = ["| setting | as trained | " + " | ".join(kinds) + " |", "|---|---|" + "---|" * len(kinds)]
+    for name in names:
+        setting = suite.settings[name]
+        asked = {c.get("message_ablation") for c in setting.conditions}
+        done = _done(by_setting.get(name, []))
+        cells = [format_cell(mean_std(r.get("cross_sr") for r in done), len(setting.seeds))]
+        cells += [format_cell(mean_std(r.get(f"cross_sr@ablation-{k}") for r in done), len(setting.seeds))
+                  if k in asked else "—" for k in kinds]
+        lines.append(f"| `{name}` | " + " | ".join(cells) + " |")
+    return lines
+
+
 def _runs_table(rows: list[dict]) -> list[str]:
     lines = ["| setting | seed | status | env steps | wall s | Cross-SR | Self-SR | IC | LS | topsim | "
              "best Cross-SR during training | node |",
@@ -311,6 +332,13 @@ def build_report(suite: Suite, out: str, specs: Optional[list[RunSpec]] = None) 
     if others:
         lines += ["## Other numbers of the paper", ""]
         lines += _beside_paper(suite, others, by_setting, shown=table1) + [""]
+    ablations = _ablations_table(suite, by_setting)
+    if ablations:
+        lines += ["## Message ablations", "",
+                  "Cross-SR with the received tokens replaced at test time: `zero` (every token that arrives is "
+                  "token 0) and `noise` (a uniform token) keep *that* a token arrives and take away what it says; "
+                  "`silence` delivers none, which in TemporalG also hides that the partner is in range (paper: "
+                  "Fig. ablation_all for zero and noise; silence is ours).", ""] + ablations + [""]
     captions = {
         "popsize": ("Population size", "topsim, IC and LS against population size (paper: Fig. comparison, "
                     "panels topsim_vs_pop, ic_vs_pop, ls_vs_pop; the paper gives these as figures only)."),

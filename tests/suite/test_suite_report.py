@@ -81,6 +81,30 @@ def test_report_puts_our_numbers_beside_the_papers_and_missing_runs_as_missing(t
                                                          "cross_sr", "self_sr", "ic", "ls", "topsim", "node"]
 
 
+def test_ablations_table_reads_each_condition_and_leaves_the_unasked_out(tmp_path):
+    data = {
+        "defaults": {"seeds": [0, 1], "budget": 1000},
+        "settings": {
+            "ScoreG-P3-FC-XP": {"conditions": [{"message_ablation": "zero"}, {"message_ablation": "noise"}]},
+            "TemporalG-P3-FC-XP": {"conditions": [{"message_ablation": "zero"}, {"message_ablation": "silence"}]},
+            "ScoreG-P2-FC-XP": {"conditions": [{"score_split": "hard"}]},
+        },
+    }
+    path = tmp_path / "suite.yml"
+    path.write_text(yaml.safe_dump(data), encoding="utf-8")
+    suite, out = load_suite(str(path)), str(tmp_path / "out")
+    _finished(out, "TemporalG-P3-FC-XP", 0, cross_sr=0.86, **{"cross_sr@ablation-zero": 0.85,
+                                                             "cross_sr@ablation-silence": 0.43})
+    _finished(out, "TemporalG-P3-FC-XP", 1, cross_sr=0.84, **{"cross_sr@ablation-zero": 0.83,
+                                                             "cross_sr@ablation-silence": 0.45})
+    readme = open(build_report(suite, out), encoding="utf-8").read()
+    table = readme.split("## Message ablations")[1].split("##")[0]
+    assert "| setting | as trained | zero | noise | silence |" in table
+    assert "| `TemporalG-P3-FC-XP` | 0.850 +- 0.010 (2/2) | 0.840 +- 0.010 (2/2) | — | 0.440 +- 0.010 (2/2) |" in table
+    assert "| `ScoreG-P3-FC-XP` | missing | missing | missing | — |" in table
+    assert "ScoreG-P2-FC-XP" not in table  # no ablation asked
+
+
 def test_dry_run_plans_core_hours_from_the_measured_rate(tmp_path, capsys):
     suite, path = _suite(tmp_path)
     out = str(tmp_path / "out")
