@@ -167,3 +167,22 @@ def episode_stats(success, length, bumps=None) -> dict:
             raise ValueError(f"bumps: expected {ok.size} episodes like success, got {b.size}")
         out.update(bumps=_mean(b), bumps_success=_mean(b[ok]), bumps_failure=_mean(b[~ok]))
     return out
+
+
+def outcomes_by_group(groups, outcomes) -> dict:
+    """Outcome shares (:func:`outcome_shares`) and episode count per value of ``groups (E,)``.
+
+    Why: a success rate hides *which* episodes fail. In TemporalG, grouped by the gap between
+    the two spawn steps, it shows whether a population resolves close spawn times (what only an
+    exchange of the spawn times at the meeting can do) or only far ones (what the timing of the
+    agents' moves can carry). Keys are the group values as ints, in increasing order.
+    """
+    groups = np.asarray(groups).reshape(-1)
+    codes = _final_outcomes(outcomes)
+    if groups.size != codes.size:
+        raise ValueError(f"groups: expected {codes.size} episodes like outcomes, got {groups.size}")
+    out = {}
+    for value in np.unique(groups):
+        mask = groups == value
+        out[int(value)] = {"episodes": int(mask.sum()), **outcome_shares(codes[mask])}
+    return out

@@ -316,13 +316,19 @@ def _decoding(report: dict, phases: Phases, expected: dict, rate: float, play: "
 
 
 def _rendezvous(pm: Any) -> dict:
-    """TemporalG: where and when the agents first stand within Chebyshev 1 (cross-play pairs when N > 1)."""
+    """TemporalG: where and when the agents first stand within Chebyshev 1 (cross-play pairs when N > 1),
+    and the outcomes by the gap between the two spawn steps (``by_spawn_gap``)."""
+    from sb3_foraging.analysis.metrics import outcomes_by_group
     from sb3_foraging.analysis.plots import rendezvous_counts
 
     cross = np.flatnonzero(pm.agent_i != pm.agent_j) if pm.n_agents > 1 else None
     cells = ev.rendezvous_cells(pm.log, cross)
     steps = pm.log.rendezvous_step if cross is None else pm.log.rendezvous_step[cross]
+    gap = np.abs(np.diff(pm.log.semantics["spawn_times"], axis=1)).reshape(-1)
+    by_gap = outcomes_by_group(gap if cross is None else gap[cross],
+                               pm.log.outcome if cross is None else pm.log.outcome[cross])
     return {"counts": rendezvous_counts(cells, pm.log.grid_size),
+            "by_spawn_gap": by_gap,
             "met_share": float(np.mean(steps >= 0)),
             "mean_step": float(np.mean(steps[steps >= 0])) if (steps >= 0).any() else float("nan"),
             "episodes": "cross-play pairs" if cross is not None else "self-play",
@@ -412,6 +418,10 @@ def summary_lines(report: dict) -> list[str]:
         for attr, by_src in report["decoding"]["mean"].items():
             out.append(f"decode {attr}: " + "  ".join(
                 f"{src} {_fmt(r['accuracy_mean'])} (chance {_fmt(r['chance_majority'])})" for src, r in by_src.items()))
+    by_gap = (report.get("rendezvous") or {}).get("by_spawn_gap")
+    if by_gap:
+        out.append("SR by spawn gap: " + "  ".join(f"{gap}: {_fmt(row['correct'])} ({row['episodes']})"
+                                                  for gap, row in by_gap.items()))
     out.append(f"wrote {report['report_path']}" + (f" and {len(report['plots'])} plots" if report["plots"] else ""))
     return out
 

@@ -140,3 +140,19 @@ def test_outcome_shares_of_counts_is_the_one_definition():
     assert set(empty) == set(outcome_shares(codes)) and all(np.isnan(v) for v in empty.values())
     with pytest.raises(ValueError, match="counts"):
         outcome_shares_of_counts([1, 2])
+
+
+def test_outcomes_by_group_on_a_hand_made_case():
+    from sb3_foraging.analysis.metrics import outcomes_by_group
+
+    # codes: 1 success, 3 wrong order, 4 timeout; gaps 1 (3 episodes), 3 (1), 2 (2)
+    gaps = [1, 1, 3, 2, 1, 2]
+    codes = [1, 3, 1, 4, 4, 1]
+    out = outcomes_by_group(gaps, codes)
+    assert list(out) == [1, 2, 3]
+    assert out[1]["episodes"] == 3 and out[1]["correct"] == pytest.approx(1 / 3)
+    assert out[1]["wrong"] == pytest.approx(1 / 3) and out[1]["no_pickup"] == pytest.approx(1 / 3)
+    assert out[2] == {**outcome_shares([4, 1]), "episodes": 2}
+    assert out[3]["correct"] == 1.0
+    with pytest.raises(ValueError, match="groups"):
+        outcomes_by_group([1, 2], codes)

@@ -8,8 +8,9 @@ import json
 import os
 
 import numpy as np
+import pytest
 
-from sb3_foraging.analysis.report import condition_tag, evaluate_run, load_population, to_jsonable
+from sb3_foraging.analysis.report import condition_tag, evaluate_run, load_population, summary_lines, to_jsonable
 from sb3_foraging.utils.run_folder import find_run_folder
 
 from eval_helpers import make_run_folder
@@ -124,6 +125,11 @@ def test_temporal_report_has_rendezvous_map(tmp_path):
                         progress=False)
     assert "rendezvous" in data and np.array(data["rendezvous"]["counts"]).shape == (5, 5)
     assert os.path.isfile(os.path.join(folder, "rendezvous.png"))
+    by_gap = data["rendezvous"]["by_spawn_gap"]  # cross-play episodes by |spawn step 0 - spawn step 1| (JSON keys)
+    assert set(by_gap) <= {"1", "2", "3", "4", "5"} and sum(r["episodes"] for r in by_gap.values()) == 2 * 30
+    correct = sum(r["correct"] * r["episodes"] for r in by_gap.values()) / 60
+    assert correct == pytest.approx(data["pair_matrix"]["cross_sr"])
+    assert any(line.startswith("SR by spawn gap: ") for line in summary_lines(data))
     assert set(data["decoding"]["mean"]) == {"spawn_time", "row", "col"}
 
 
