@@ -175,6 +175,23 @@ def default_suite_file() -> str:
     return os.path.join(os.path.dirname(os.path.abspath(__file__)), "paper.yml")
 
 
+def _check_condition_values(label: str, cond: dict) -> None:
+    """A condition's values, checked when the suite loads: a typo must not wait for the end of a
+    run of hours, where its final evaluation would fail."""
+    from sb3_foraging.games.scores import SCORE_SPLITS
+    from sb3_foraging.games.validation import ABLATIONS
+
+    ablation = cond.get("message_ablation")
+    if ablation not in ABLATIONS:
+        raise ValueError(f"{label}: message_ablation={ablation!r} is not one of {[a for a in ABLATIONS if a]}")
+    split = cond.get("score_split", "test")
+    if split not in SCORE_SPLITS:
+        raise ValueError(f"{label}: score_split={split!r} is not one of {list(SCORE_SPLITS)}")
+    visible = cond.get("partner_visible")
+    if visible is not None and not isinstance(visible, bool):
+        raise ValueError(f"{label}: partner_visible={visible!r} must be true or false")
+
+
 def _check_keys(where: str, data: dict, allowed: Iterable[str]) -> None:
     unknown = sorted(set(data) - set(allowed))
     if unknown:
@@ -220,6 +237,7 @@ def _make_setting(name: str, entry: dict, defaults: dict, games: dict, where: st
         if not isinstance(cond, dict) or not cond:
             raise ValueError(f"{label}: condition {cond!r} must be a non-empty mapping")
         _check_keys(f"{label} condition {cond}", cond, CONDITION_KEYS)
+        _check_condition_values(f"{label} condition {cond}", cond)
     stop = merged.get("stop_cross_sr")
     if stop is not None and (isinstance(stop, bool) or not isinstance(stop, (int, float)) or not 0 < stop <= 1):
         raise ValueError(f"{label}: stop_cross_sr={stop!r} must be a number in (0, 1] or null")
