@@ -4,19 +4,31 @@ parallel rounds), and where a process runs."""
 from __future__ import annotations
 
 import contextlib
+import os
 from typing import Any, Iterator, Optional
 
 __all__ = ["init_ray", "node_label", "ray_session"]
 
 
+#: Ray's environment flag for the niceness its workers add to the driver's (Ray's default: 15)
+WORKER_NICENESS = "RAY_worker_niceness"
+
+
 def init_ray(address: Optional[str] = None, num_cpus: Optional[int] = None) -> dict:
-    """Start Ray here (``address=None``) or join a cluster; returns the cluster's resources."""
+    """Start Ray here (``address=None``) or join a cluster; returns the cluster's resources.
+
+    A Ray started here runs its workers at the driver's own priority (``RAY_worker_niceness=0``
+    unless the environment sets it): they do the training, and at Ray's default niceness of 15
+    any other process on the machine would take their CPU, so a run's wall time would depend on
+    its neighbours. A cluster keeps the setting its ``ray start`` was given.
+    """
     import ray
 
     if not ray.is_initialized():
         kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": True,
                                   "ignore_reinit_error": True}
         if address is None:
+            os.environ.setdefault(WORKER_NICENESS, "0")
             kwargs["num_cpus"] = num_cpus
         else:
             if num_cpus is not None:

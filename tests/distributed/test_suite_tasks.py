@@ -67,3 +67,23 @@ def test_a_stopped_driver_waits_for_its_tasks_to_save(tmp_path, start_process):
     assert (tmp_path / "first.saved").read_text() == "Terminated"  # the driver's SIGTERM, passed on
     assert not (tmp_path / "queued.started").exists()  # cancelled in the queue: never ran
     assert time.time() - start < 60, output  # nothing waited for the task that never started
+
+
+def test_a_local_ray_runs_its_workers_at_the_drivers_priority(tmp_path):
+    """Ray's workers would add a niceness of 15 and lose their CPU to any neighbour; a Ray started
+    by the package keeps them at the driver's (here 3), unless the environment says otherwise."""
+    script = textwrap.dedent('''
+        import os, ray
+        from sb3_foraging.distributed.cluster import ray_session
+        os.nice(3)
+        with ray_session(None, 1):
+            print("niceness", ray.get(ray.remote(lambda: os.nice(0)).remote()))
+    ''')
+    base = os.nice(0)
+    if base + 3 >= 19:
+        pytest.skip(f"this process runs at niceness {base}: Ray's default and ours would both read 19")
+    env = {k: v for k, v in ENV.items() if k != "RAY_worker_niceness"}
+    out = subprocess.run([sys.executable, "-c", script], cwd=ROOT, env=env, capture_output=True, text=True,
+                         timeout=240)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert f"niceness {base + 3}" in out.stdout, out.stdout
