@@ -4,6 +4,7 @@
     python scripts/plot.py logs/rppo/ScoreG-v0_1
     python scripts/plot.py logs/rppo/ScoreG-v0_1 logs/rppo/ScoreG-v0_2 --out seeds.png --x total
     python scripts/plot.py benchmarks/results/time_to_solve_ScoreG-v0_N3_xp_defaults_lr5e-4_seed0.csv
+    python scripts/plot.py RUN [RUN ...] --crossings 0.55 0.8 0.95   # also print when each run first got there
 
 A RUN is a run folder (evaluations.csv, population.progress.csv, agent_<i>.progress.csv) or a
 curve CSV (time-to-solve and plateau curves in benchmarks/results/, a run's curve.csv). Panels:
@@ -38,6 +39,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--labels", nargs="+", default=None, help="legend names, one per RUN")
     parser.add_argument("--title", default=None, help="figure title")
     parser.add_argument("--dpi", type=int, default=100)
+    parser.add_argument("--crossings", nargs="+", type=float, default=None, metavar="SR",
+                        help="also print a table: env steps per agent (and of the population) at which each "
+                             "run's Cross-SR first reached each value")
     return parser
 
 
@@ -48,7 +52,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         parser.error(f"--labels: {len(args.labels)} names for {len(args.runs)} runs")
     if args.dpi < 10:
         parser.error(f"--dpi must be >= 10, got {args.dpi}")
-    from sb3_foraging.analysis.curves import CURVES_PNG, load_curves, plot_curves
+    from sb3_foraging.analysis.curves import CURVES_PNG, crossings_table, load_curves, plot_curves
 
     out = args.out
     if out is None:
@@ -62,6 +66,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         print(f"plot.py: error: {exc}", file=sys.stderr)
         return 2
     print(f"wrote {path} ({', '.join(r.name for r in runs)})")
+    if args.crossings:
+        print(crossings_table(runs, args.crossings))
     return 0
 
 

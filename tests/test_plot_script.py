@@ -68,6 +68,10 @@ def test_overlay_and_errors(run, tmp_path, capsys):
     assert "(ScoreG-v0_1, time_to_solve_ScoreG-v0_N3_xp_defaults_lr5e-4_seed0)" in capsys.readouterr().out
     assert plot.main([folder, TTS_N3, "--out", str(out), "--labels", "tiny", "N3"]) == 0
     assert "(tiny, N3)" in capsys.readouterr().out
+    assert plot.main([TTS_N3, "--out", str(out), "--crossings", "0.55", "0.95"]) == 0
+    table = capsys.readouterr().out.splitlines()
+    assert table[1] == "| run | cross_sr 0.55 | cross_sr 0.95 |"
+    assert table[3].startswith("| time_to_solve_ScoreG-v0_N3_xp_defaults_lr5e-4_seed0 | ")
     assert plot.main([str(tmp_path / "missing")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "missing' is neither a run folder" in err[0]

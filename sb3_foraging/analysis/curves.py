@@ -50,6 +50,8 @@ __all__ = [
     "load_curves",
     "plot_curves",
     "write_run_curves",
+    "first_crossings",
+    "crossings_table",
 ]
 
 #: file name of the learning-curve figure in a run folder
@@ -224,13 +226,17 @@ def _agent_index(path: str) -> int:
 def load_curves(path: str, name: Optional[str] = None) -> RunCurves:
     """The learning curves of a run folder or of one flat curve CSV (see the module docstring).
 
-    :param name: legend label (default: the folder's name, or the CSV's file name without ``.csv``).
+    :param name: legend label (default: the folder's name, or the CSV's file name without ``.csv``;
+        a run folder's own ``curve.csv`` is named by its two folders, e.g. ``ScoreG-P2-FC-XP/seed0``).
     """
     path = os.fspath(path)
     if os.path.isfile(path):
         base = os.path.basename(path)
-        curves = RunCurves(name or (base[: -len(".csv")] if base.endswith(".csv") else base), source=path,
-                           game=_game_of(base))
+        default = base[: -len(".csv")] if base.endswith(".csv") else base
+        if base in _FLAT_FILES:  # the suite's runs/<setting>/seed<k>/curve.csv: the file name says nothing
+            parent = os.path.dirname(os.path.abspath(path))
+            default = f"{os.path.basename(os.path.dirname(parent))}/{os.path.basename(parent)}"
+        curves = RunCurves(name or default, source=path, game=_game_of(default if base in _FLAT_FILES else base))
         if base.endswith("progress.csv"):
             raise ValueError(f"curve file {path!r}: pass the run folder that holds it, not the SB3 progress file")
         _load_flat(path, curves)
@@ -420,3 +426,41 @@ def write_run_curves(folder: str, out_dir: Optional[str] = None) -> Optional[str
         return None
     title = f"{curves.name}" + (f" (N={curves.n_agents})" if curves.n_agents else "")
     return plot_curves([curves], os.path.join(os.fspath(out_dir or folder), CURVES_PNG), title=title)
+
+
+def first_crossings(run: RunCurves, thresholds: Sequence[float], key: str = "eval/cross_sr") -> dict:
+    """``{threshold: (steps per agent, population env steps) or None}``: the first point of the
+    population's ``key`` curve at or above each threshold (``None``: never reached).
+
+    Why: how long a plateau lasts and when the language pays off are read off such crossings
+    (Cross-SR 0.55: the population has left the no-information level; 0.95: solved), and a
+    table of them compares runs of different lengths without reading curves by eye.
+    """
+    series = run.population.get(key)
+    out = {}
+    for threshold in thresholds:
+        hit = None if series is None else np.flatnonzero(np.asarray(series.values) >= float(threshold))
+        out[float(threshold)] = None if hit is None or hit.size == 0 else (
+            float(series.steps[hit[0]]), float(series.total[hit[0]]))
+    return out
+
+
+def crossings_table(runs: Sequence[RunCurves], thresholds: Sequence[float], key: str = "eval/cross_sr") -> str:
+    """A markdown table of :func:`first_crossings`: one row per run, ``per agent (population)``
+    env steps in each cell, ``not reached (best b at s)`` where the curve never got there."""
+    label = key.split("/", 1)[-1]
+    head = "| run | " + " | ".join(f"{label} {t:g}" for t in thresholds) + " |"
+    lines = [head, "|---|" + "---|" * len(thresholds)]
+    for run in runs:
+        cells = []
+        series = run.population.get(key)
+        for threshold, hit in first_crossings(run, thresholds, key).items():
+            if hit is not None:
+                cells.append(f"{hit[0]:.3g} ({hit[1]:.3g})")
+            elif series is None or len(series.values) == 0:
+                cells.append("no curve")
+            else:
+                best = int(np.argmax(series.values))
+                cells.append(f"not reached (best {series.values[best]:.3f} at {series.steps[best]:.3g})")
+        lines.append(f"| {run.name} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)

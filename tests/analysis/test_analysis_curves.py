@@ -66,9 +66,9 @@ def run_folder(tmp_path):
 
 
 def test_flat_curve_columns_steps_and_missing_values(tmp_path):
-    path = _write_flat(tmp_path / "curve.csv", [_flat_row(0, 0.0), _flat_row(100, 0.5, ic=""), _flat_row(200, 0.9, ic=1.0)])
+    path = _write_flat(tmp_path / "tts.csv", [_flat_row(0, 0.0), _flat_row(100, 0.5, ic=""), _flat_row(200, 0.9, ic=1.0)])
     run = curves.load_curves(path)
-    assert run.name == "curve" and run.n_agents == 3  # N from total_env_steps / steps_per_agent
+    assert run.name == "tts" and run.n_agents == 3  # N from total_env_steps / steps_per_agent
     cross = run.population["eval/cross_sr"]
     np.testing.assert_array_equal(cross.steps, [0, 100, 200])
     np.testing.assert_array_equal(cross.total, [0, 300, 600])
@@ -185,3 +185,23 @@ def test_write_run_curves_never_fails_an_evaluation(tmp_path, run_folder):
         warnings.simplefilter("always")
         assert curves.write_run_curves(str(run_folder)) is None
     assert len(caught) == 1 and "steps_per_agent" in str(caught[0].message)
+
+
+def test_first_crossings_and_their_table_on_a_hand_made_curve(tmp_path):
+    path = _write_flat(tmp_path / "curve.csv", [_flat_row(0, 0.1), _flat_row(100, 0.56), _flat_row(200, 0.5),
+                                                _flat_row(300, 0.96)])
+    run = curves.load_curves(path, name="hand")
+    hits = curves.first_crossings(run, [0.55, 0.95, 0.99])
+    assert hits == {0.55: (100.0, 300.0), 0.95: (300.0, 900.0), 0.99: None}  # the first point at or above
+    table = curves.crossings_table([run], [0.55, 0.99]).splitlines()
+    assert table[0] == "| run | cross_sr 0.55 | cross_sr 0.99 |"
+    assert table[2] == "| hand | 100 (300) | not reached (best 0.960 at 300) |"
+    assert "no curve" in curves.crossings_table([run], [0.5], key="eval/nothing")
+
+
+def test_a_suite_runs_curve_csv_is_named_by_its_setting_and_seed(tmp_path):
+    folder = tmp_path / "runs" / "TemporalG-P3-FC-XP" / "seed1"
+    folder.mkdir(parents=True)
+    run = curves.load_curves(_write_flat(folder / "curve.csv", [_flat_row(0, 0.1), _flat_row(100, 0.5)]))
+    assert run.name == "TemporalG-P3-FC-XP/seed1" and run.game == "TemporalG"
+    assert curves.load_curves(str(folder / "curve.csv"), name="mine").name == "mine"
