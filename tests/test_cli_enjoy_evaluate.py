@@ -178,3 +178,11 @@ def test_evaluate_overrides_game_kwargs_into_its_own_report(own_run, tmp_path, c
     assert "max_stepz" in one_error_line(capsys)
     assert evaluate.main([run, "--env-kwargs", "vocab_size:8", "--no-progress", "--output", str(tmp_path)]) == 2
     assert "vocab" in one_error_line(capsys)
+    # a condition of its own goes through its flag (one condition, one file name); the batch's
+    # construction is the evaluation's
+    for given, words in (("score_split:hard", "--score-split"), ("message_ablation:zero", "--ablation"),
+                         ("partner_visible:True", "--partner-visible"), ("seed:1", "set by the evaluation"),
+                         ("num_envs:4", "set by the evaluation")):
+        assert evaluate.main([run, "--env-kwargs", given, "--no-progress", "--output", str(tmp_path)]) == 2
+        err = one_error_line(capsys)
+        assert words in err and given.split(":")[0] in err, err

@@ -71,7 +71,8 @@ def test_overlay_and_errors(run, tmp_path, capsys):
     assert plot.main([TTS_N3, "--out", str(out), "--crossings", "0.55", "0.95"]) == 0
     table = capsys.readouterr().out.splitlines()
     assert table[1] == "| run | cross_sr 0.55 | cross_sr 0.95 |"
-    assert table[3].startswith("| time_to_solve_ScoreG-v0_N3_xp_defaults_lr5e-4_seed0 | ")
+    # the committed N=3 curve: Cross-SR 0.55 first at 4.1e6 per agent, 0.95 at 5.5e6 (docs/plateau.md)
+    assert table[3] == "| time_to_solve_ScoreG-v0_N3_xp_defaults_lr5e-4_seed0 | 4.1e+06 (1.23e+07) | 5.5e+06 (1.65e+07) |"
     assert plot.main([str(tmp_path / "missing")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "missing' is neither a run folder" in err[0]

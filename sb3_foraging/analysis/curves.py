@@ -223,20 +223,27 @@ def _agent_index(path: str) -> int:
     return int(re.search(r"agent_(\d+)\.progress\.csv$", path).group(1))
 
 
+def _folder_name(folder: str) -> str:
+    """A run folder's label: its name, with its setting in front for a suite run (``.../seed<k>``)."""
+    folder = os.path.abspath(folder)
+    base = os.path.basename(folder)
+    return f"{os.path.basename(os.path.dirname(folder))}/{base}" if re.fullmatch(r"seed\d+", base) else base
+
+
 def load_curves(path: str, name: Optional[str] = None) -> RunCurves:
     """The learning curves of a run folder or of one flat curve CSV (see the module docstring).
 
     :param name: legend label (default: the folder's name, or the CSV's file name without ``.csv``;
-        a run folder's own ``curve.csv`` is named by its two folders, e.g. ``ScoreG-P2-FC-XP/seed0``).
+        a ``curve.csv`` by the folder that holds it, and a suite run's folder ``<setting>/seed<k>``
+        by both, e.g. ``ScoreG-P2-FC-XP/seed0``).
     """
     path = os.fspath(path)
     if os.path.isfile(path):
         base = os.path.basename(path)
         default = base[: -len(".csv")] if base.endswith(".csv") else base
-        if base in _FLAT_FILES:  # the suite's runs/<setting>/seed<k>/curve.csv: the file name says nothing
-            parent = os.path.dirname(os.path.abspath(path))
-            default = f"{os.path.basename(os.path.dirname(parent))}/{os.path.basename(parent)}"
-        curves = RunCurves(name or default, source=path, game=_game_of(default if base in _FLAT_FILES else base))
+        if base == "curve.csv":  # a run folder's own curve: the file name says nothing, its folder does
+            default = _folder_name(os.path.dirname(os.path.abspath(path)))
+        curves = RunCurves(name or default, source=path, game=_game_of(default if base == "curve.csv" else base))
         if base.endswith("progress.csv"):
             raise ValueError(f"curve file {path!r}: pass the run folder that holds it, not the SB3 progress file")
         _load_flat(path, curves)
@@ -246,8 +253,7 @@ def load_curves(path: str, name: Optional[str] = None) -> RunCurves:
         agent_files = sorted(glob.glob(os.path.join(folder, "agent_*.progress.csv")), key=_agent_index)
         if n_agents is None and agent_files:
             n_agents = len(agent_files)
-        curves = RunCurves(name or os.path.basename(os.path.abspath(folder)), source=folder,
-                           n_agents=n_agents, game=game)
+        curves = RunCurves(name or _folder_name(folder), source=folder, n_agents=n_agents, game=game)
         for flat in _FLAT_FILES:
             if os.path.isfile(os.path.join(folder, flat)):
                 _load_flat(os.path.join(folder, flat), curves)
@@ -438,7 +444,7 @@ def first_crossings(run: RunCurves, thresholds: Sequence[float], key: str = "eva
     """
     series = run.population.get(key)
     out = {}
-    for threshold in thresholds:
+    for threshold in dict.fromkeys(float(t) for t in thresholds):  # each value once, in order
         hit = None if series is None else np.flatnonzero(np.asarray(series.values) >= float(threshold))
         out[float(threshold)] = None if hit is None or hit.size == 0 else (
             float(series.steps[hit[0]]), float(series.total[hit[0]]))
@@ -449,6 +455,7 @@ def crossings_table(runs: Sequence[RunCurves], thresholds: Sequence[float], key:
     """A markdown table of :func:`first_crossings`: one row per run, ``per agent (population)``
     env steps in each cell, ``not reached (best b at s)`` where the curve never got there."""
     label = key.split("/", 1)[-1]
+    thresholds = list(dict.fromkeys(float(t) for t in thresholds))
     head = "| run | " + " | ".join(f"{label} {t:g}" for t in thresholds) + " |"
     lines = [head, "|---|" + "---|" * len(thresholds)]
     for run in runs:
@@ -456,7 +463,7 @@ def crossings_table(runs: Sequence[RunCurves], thresholds: Sequence[float], key:
         series = run.population.get(key)
         for threshold, hit in first_crossings(run, thresholds, key).items():
             if hit is not None:
-                cells.append(f"{hit[0]:.3g} ({hit[1]:.3g})")
+                cells.append(f"{hit[0]:.3g}" + (f" ({hit[1]:.3g})" if np.isfinite(hit[1]) else ""))
             elif series is None or len(series.values) == 0:
                 cells.append("no curve")
             else:

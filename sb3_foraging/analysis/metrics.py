@@ -178,6 +178,10 @@ def outcomes_by_group(groups, outcomes) -> dict:
     agents' moves can carry). Keys are the group values as ints, in increasing order.
     """
     groups = np.asarray(groups).reshape(-1)
+    if groups.size and not np.issubdtype(groups.dtype, np.integer):
+        if not np.issubdtype(groups.dtype, np.number) or not np.all(groups == np.round(groups)):
+            raise ValueError(f"groups: expected integer values, got {groups[:5].tolist()}...")
+        groups = groups.astype(np.int64)
     codes = _final_outcomes(outcomes)
     if groups.size != codes.size:
         raise ValueError(f"groups: expected {codes.size} episodes like outcomes, got {groups.size}")

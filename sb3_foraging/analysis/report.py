@@ -21,6 +21,7 @@ import math
 import os
 import time
 from typing import Any, NamedTuple, Optional, Sequence
+from urllib.parse import quote
 
 import numpy as np
 
@@ -29,6 +30,7 @@ from sb3_foraging.analysis.progress import Phases, estimate_seconds, format_seco
 from sb3_foraging.envs.registration import game_name
 
 __all__ = ["load_population", "check_population_fits", "evaluate_run", "summary_lines", "condition_tag",
+           "check_env_kwargs",
            "to_jsonable"]
 
 
@@ -64,8 +66,29 @@ def condition_tag(score_split: Optional[str] = "test", ablation: Optional[str] =
     if partner_visible is not None:
         parts.append(f"visible-{int(bool(partner_visible))}")
     for key, value in sorted((env_kwargs or {}).items()):
-        parts.append(f"{key}-" + "".join(ch for ch in str(value) if ch.isalnum() or ch in ".-"))
+        parts.append(f"{key}-{quote(str(value), safe='.-')}")  # percent-encoded: two values, two names
     return "" if not parts else "_" + "_".join(parts)
+
+
+#: game keywords ``env_kwargs`` may not override: the condition's own arguments, and the batch's
+#: construction (the evaluation sets those itself)
+CONDITION_ARGUMENTS = {"score_split": "score_split", "message_ablation": "ablation",
+                       "partner_visible": "partner_visible"}
+NOT_OVERRIDABLE = ("num_envs", "seed", "copy_offset")
+
+
+def check_env_kwargs(env_kwargs: Optional[dict]) -> dict:
+    """``env_kwargs`` of a test-time condition, refusing the keys that have their own argument
+    (one condition, one file name) and those the evaluation sets itself."""
+    env_kwargs = dict(env_kwargs or {})
+    for key, argument in CONDITION_ARGUMENTS.items():
+        if key in env_kwargs:
+            raise ValueError(f"env_kwargs: {key}={env_kwargs[key]!r} is a condition of its own: "
+                             f"pass {argument}= (--{argument.replace('_', '-')} on the command line)")
+    for key in NOT_OVERRIDABLE:
+        if key in env_kwargs:
+            raise ValueError(f"env_kwargs: {key}={env_kwargs[key]!r} is set by the evaluation, not a game rule")
+    return env_kwargs
 
 
 def load_population(folder: str, device: str = "cpu"):
@@ -138,7 +161,8 @@ def evaluate_run(
     :param score_split, ablation, partner_visible: the test-time condition
         (:func:`~sb3_foraging.analysis.evaluation.condition_kwargs`).
     :param env_kwargs: game kwargs that override the run's own at test time (e.g.
-        ``{"comm_range": 4}``); checked by the game, and part of the files' condition tag.
+        ``{"comm_range": 4}``); checked by the game, and part of the files' condition tag. The
+        condition's own keys (score split, ablation, visible partner) go through their arguments.
     :param language: report LS / topsim (from the messages of the pair matrix); off, as decoding,
         for a population trained with ``talk=False`` (its constant messages would read LS 1).
     :param decoding: decoding on ``n_train + n_test`` extra episodes per speaker
@@ -150,6 +174,7 @@ def evaluate_run(
     :param output: folder for the files (default: ``folder``).
     """
     t_start = time.perf_counter()
+    env_kwargs = check_env_kwargs(env_kwargs)
     manifest, play = _load_under_condition(folder, device, score_split, ablation, partner_visible, env_kwargs,
                                            seed, deterministic, max_batch)
     n, game = play.n_agents, play.game

@@ -18,8 +18,8 @@ Conventions (binding for every game, see the spec "Common to all games"):
   received*: at reset, with ``talk=False``, from the non-sender in one-way talk, or out of
   ``comm_range``. Ablations ``zero``/``noise`` replace only tokens actually delivered (a token
   still arrives, so its arrival still tells that the partner is in range); ``silence`` delivers
-  nothing at all, which takes away the arrival too: the difference between the two measures what
-  the content of the tokens is worth beyond their presence.
+  nothing at all, which takes away the arrival too. As trained against ``zero``: what the tokens'
+  content is worth; ``zero`` against ``silence``: what their arrival alone is worth.
 - Occupancy codes, scaled by 1/4: empty 0, item 0.25, wall/outside 0.5, self 0.75, partner 1.0
   (partner only when ``partner_visible``; otherwise its cell reads as empty).
 - Stepping a finished copy is a documented no-op: its state is unchanged, its reward is 0,

@@ -92,19 +92,23 @@ def _ablations_table(suite: Suite, by_setting: dict) -> list[str]:
     """Cross-SR as trained and under each test-time message ablation, for the settings that ask for
     one: the drop under ``zero`` / ``noise`` is what the tokens' content is worth, the further drop
     under ``silence`` what their arrival alone is worth. Empty when no setting has an ablation."""
-    names = [n for n, s in suite.settings.items() if any("message_ablation" in c for c in s.conditions)]
-    kinds = [k for k in ("zero", "noise", "silence")
-             if any(c.get("message_ablation") == k for n in names for c in suite.settings[n].conditions)]
+    from sb3_foraging.analysis.report import condition_tag
+
+    def pure(setting):  # the ablations evaluated alone, on the default test scores
+        return {c["message_ablation"] for c in setting.conditions if set(c) == {"message_ablation"}}
+
+    names = [n for n, s in suite.settings.items() if pure(s)]
+    kinds = [k for k in ("zero", "noise", "silence") if any(k in pure(suite.settings[n]) for n in names)]
     if not names:
         return []
     lines = ["| setting | as trained | " + " | ".join(kinds) + " |", "|---|---|" + "---|" * len(kinds)]
     for name in names:
         setting = suite.settings[name]
-        asked = {c.get("message_ablation") for c in setting.conditions}
+        asked = pure(setting)
         done = _done(by_setting.get(name, []))
         cells = [format_cell(mean_std(r.get("cross_sr") for r in done), len(setting.seeds))]
-        cells += [format_cell(mean_std(r.get(f"cross_sr@ablation-{k}") for r in done), len(setting.seeds))
-                  if k in asked else "—" for k in kinds]
+        cells += [format_cell(mean_std(r.get("cross_sr@" + condition_tag(ablation=k).lstrip("_")) for r in done),
+                              len(setting.seeds)) if k in asked else "—" for k in kinds]
         lines.append(f"| `{name}` | " + " | ".join(cells) + " |")
     return lines
 

@@ -182,7 +182,7 @@ def _check_condition_values(label: str, cond: dict) -> None:
     from sb3_foraging.games.validation import ABLATIONS
 
     ablation = cond.get("message_ablation")
-    if ablation not in ABLATIONS:
+    if ablation not in (*ABLATIONS, "none"):
         raise ValueError(f"{label}: message_ablation={ablation!r} is not one of {[a for a in ABLATIONS if a]}")
     split = cond.get("score_split", "test")
     if split not in SCORE_SPLITS:

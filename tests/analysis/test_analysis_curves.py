@@ -197,6 +197,10 @@ def test_first_crossings_and_their_table_on_a_hand_made_curve(tmp_path):
     assert table[0] == "| run | cross_sr 0.55 | cross_sr 0.99 |"
     assert table[2] == "| hand | 100 (300) | not reached (best 0.960 at 300) |"
     assert "no curve" in curves.crossings_table([run], [0.5], key="eval/nothing")
+    twice = curves.crossings_table([run], [0.55, 0.55]).splitlines()  # a repeated value: one column
+    assert twice[0] == "| run | cross_sr 0.55 |" and twice[2] == "| hand | 100 (300) |"
+    run.population["eval/cross_sr"].total[:] = np.nan  # no population count known: per agent only
+    assert curves.crossings_table([run], [0.55]).splitlines()[2] == "| hand | 100 |"
 
 
 def test_a_suite_runs_curve_csv_is_named_by_its_setting_and_seed(tmp_path):
@@ -205,3 +209,7 @@ def test_a_suite_runs_curve_csv_is_named_by_its_setting_and_seed(tmp_path):
     run = curves.load_curves(_write_flat(folder / "curve.csv", [_flat_row(0, 0.1), _flat_row(100, 0.5)]))
     assert run.name == "TemporalG-P3-FC-XP/seed1" and run.game == "TemporalG"
     assert curves.load_curves(str(folder / "curve.csv"), name="mine").name == "mine"
+    assert curves.load_curves(str(folder)).name == "TemporalG-P3-FC-XP/seed1"  # the folder reads the same
+    other = tmp_path / "tts"
+    other.mkdir()
+    assert curves.load_curves(_write_flat(other / "curve.csv", [_flat_row(0, 0.1)])).name == "tts"

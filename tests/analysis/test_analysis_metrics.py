@@ -156,3 +156,6 @@ def test_outcomes_by_group_on_a_hand_made_case():
     assert out[3]["correct"] == 1.0
     with pytest.raises(ValueError, match="groups"):
         outcomes_by_group([1, 2], codes)
+    with pytest.raises(ValueError, match="integer"):
+        outcomes_by_group([0.5, 1.5, 1, 1, 1, 1], codes)
+    assert outcomes_by_group(np.array(gaps, dtype=float), codes) == out

@@ -10,6 +10,7 @@ import os
 import numpy as np
 import pytest
 
+from sb3_foraging.analysis import evaluation as ev
 from sb3_foraging.analysis.report import condition_tag, evaluate_run, load_population, summary_lines, to_jsonable
 from sb3_foraging.utils.run_folder import find_run_folder
 
@@ -43,7 +44,8 @@ def test_to_jsonable_and_tags():
     assert condition_tag("hard", "zero", True) == "_ablation-zero_split-hard_visible-1"
     assert condition_tag("test", "silence", None, {"max_steps": 40, "comm_range": 4}) == \
         "_ablation-silence_comm_range-4_max_steps-40"
-    assert condition_tag(env_kwargs={"direction": "one way!"}) == "_direction-oneway"
+    assert condition_tag(env_kwargs={"direction": "one way"}) != condition_tag(env_kwargs={"direction": "oneway"})
+    assert condition_tag(env_kwargs={"comm_range_schedule": "4->1@0.5"}) == "_comm_range_schedule-4-%3E1%400.5"
 
 
 def test_evaluate_run_writes_report_and_plots(score_run, tmp_path):
@@ -129,6 +131,16 @@ def test_temporal_report_has_rendezvous_map(tmp_path):
     assert set(by_gap) <= {"1", "2", "3", "4", "5"} and sum(r["episodes"] for r in by_gap.values()) == 2 * 30
     correct = sum(r["correct"] * r["episodes"] for r in by_gap.values()) / 60
     assert correct == pytest.approx(data["pair_matrix"]["cross_sr"])
+    # the same episodes played here: the gap is |spawn step of item 0 - of item 1|, cross-play only
+    manifest, _, bank = load_population(folder)
+    pm = ev.pair_matrix(bank, 2, "TemporalG", data["game_kwargs"], n_episodes=30, seed=0, score_split=None)
+    cross = pm.agent_i != pm.agent_j
+    spawn = pm.log.semantics["spawn_times"][cross]
+    gap = np.abs(spawn[:, 0] - spawn[:, 1])
+    for value, row in by_gap.items():
+        mine = gap == int(value)
+        assert row["episodes"] == mine.sum()
+        assert row["correct"] == pytest.approx(pm.log.success[cross][mine].mean())
     assert any(line.startswith("SR by spawn gap: ") for line in summary_lines(data))
     assert set(data["decoding"]["mean"]) == {"spawn_time", "row", "col"}
 

@@ -87,7 +87,7 @@ def test_ablations_table_reads_each_condition_and_leaves_the_unasked_out(tmp_pat
         "settings": {
             "ScoreG-P3-FC-XP": {"conditions": [{"message_ablation": "zero"}, {"message_ablation": "noise"}]},
             "TemporalG-P3-FC-XP": {"conditions": [{"message_ablation": "zero"}, {"message_ablation": "silence"}]},
-            "ScoreG-P2-FC-XP": {"conditions": [{"score_split": "hard"}]},
+            "ScoreG-P2-FC-XP": {"conditions": [{"score_split": "hard"}, {"message_ablation": "zero", "score_split": "hard"}]},
         },
     }
     path = tmp_path / "suite.yml"
@@ -102,7 +102,7 @@ def test_ablations_table_reads_each_condition_and_leaves_the_unasked_out(tmp_pat
     assert "| setting | as trained | zero | noise | silence |" in table
     assert "| `TemporalG-P3-FC-XP` | 0.850 +- 0.010 (2/2) | 0.840 +- 0.010 (2/2) | — | 0.440 +- 0.010 (2/2) |" in table
     assert "| `ScoreG-P3-FC-XP` | missing | missing | missing | — |" in table
-    assert "ScoreG-P2-FC-XP" not in table  # no ablation asked
+    assert "ScoreG-P2-FC-XP" not in table  # no ablation alone on the test scores: not in this table
 
 
 def test_dry_run_plans_core_hours_from_the_measured_rate(tmp_path, capsys):
