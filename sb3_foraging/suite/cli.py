@@ -20,7 +20,8 @@ import time
 from typing import Optional, Sequence
 
 from sb3_foraging.suite.report import build_report
-from sb3_foraging.suite.runner import (CURVE_FILE, load_result, print_line, read_curve, read_status, run_setting,
+from sb3_foraging.suite.runner import (CURVE_FILE, budget_raised, load_result, print_line, read_curve, read_status,
+                                       run_setting, trained_steps,
                                        write_status)
 from sb3_foraging.suite.settings import RunSpec, Suite, load_suite
 from sb3_foraging.utils.signals import install_stop_handlers, stop_exit_status
@@ -123,13 +124,10 @@ def rates_from_runs(specs: Sequence[RunSpec], out: str) -> dict:
 def _state(spec: RunSpec, out: str) -> tuple[str, int]:
     """(``done`` / ``partial`` / ``failed`` / ``new``, env steps per agent still to train)."""
     folder = spec.folder(out)
+    steps = trained_steps(folder)
     if (load_result(folder) or {}).get("status") == "done":
-        return "done", 0
-    manifest = os.path.join(folder, "population", "population.yml")
-    if os.path.isfile(manifest):
-        from sb3_foraging.utils.run_folder import PopulationManifest
-
-        steps = int(max(PopulationManifest.load(os.path.dirname(manifest)).steps_per_agent))
+        return ("partial", spec.setting.budget - steps) if budget_raised(spec, folder) else ("done", 0)
+    if steps is not None:
         status = (read_status(folder) or {}).get("status", "partial")
         return ("failed" if status == "failed" else "partial"), max(0, spec.setting.budget - steps)
     return "new", spec.setting.budget

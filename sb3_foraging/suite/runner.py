@@ -95,6 +95,31 @@ def load_result(folder: str) -> Optional[dict]:
     return _read_json(os.path.join(folder, RESULT_FILE))
 
 
+def trained_steps(folder: str) -> Optional[int]:
+    """Env steps per agent of the run's saved population (the most of any agent), ``None`` if none."""
+    from sb3_foraging.utils.run_folder import PopulationManifest
+
+    resume = _resume_point(folder)
+    return None if resume is None else int(max(PopulationManifest.load(resume).steps_per_agent))
+
+
+def budget_raised(spec: "RunSpec", folder: str) -> bool:
+    """A finished run whose setting now asks for more env steps per agent than it trained: it goes
+    on from its population (as ``-i`` does for ``train.py``) instead of counting as done."""
+    steps = trained_steps(folder)
+    return steps is not None and spec.setting.budget > steps
+
+
+def _set_aside_result(folder: str, log: Callable[[str], None], name: str) -> None:
+    """Keep the earlier result beside the run (``result_<steps>.json``) while it trains on, so that
+    the run reads as unfinished until its new result is written, and nothing is lost."""
+    steps = trained_steps(folder)
+    kept = os.path.join(folder, f"result_{steps}.json")
+    os.replace(os.path.join(folder, RESULT_FILE), kept)
+    log(f"{name}: budget raised past the {steps} env steps per agent it finished with; going on "
+        f"(the earlier result is kept as {os.path.basename(kept)})")
+
+
 def read_csv(path: str, ints: tuple = (), texts: tuple = ()) -> list[dict]:
     """The rows of a CSV with numbers parsed: ``ints`` columns as ints, ``texts`` kept as text, the
     rest as floats where they parse; an empty cell is ``None`` (missing, never zero)."""
@@ -450,7 +475,9 @@ def run_setting(spec: RunSpec, folder: str, *, hyperparams_file: Optional[str] =
     os.makedirs(folder, exist_ok=True)
     finished = load_result(folder)
     if finished is not None and finished.get("status") == "done":
-        return finished
+        if not budget_raised(spec, folder):
+            return finished
+        _set_aside_result(folder, log, f"{spec.setting.name} seed {spec.seed}")
     code = load_package()  # the whole run, its final evaluation included, uses the source as it is now
     curve_path = curve_path or os.path.join(folder, CURVE_FILE)
     setting = spec.setting

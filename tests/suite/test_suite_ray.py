@@ -114,6 +114,14 @@ def test_local_suite_runs_reports_and_keeps_finished_runs(tmp_path):
     assert again.returncode == 0, again.stdout + again.stderr
     assert "2 already done, 0 to run" in again.stdout
     assert os.path.getmtime(os.path.join(run, "result.json")) == stamp
+    # a raised budget: the finished run goes on from its population and is evaluated again; its
+    # earlier result stays beside it
+    longer = _reproduce("--suite", suite, "--out", out, "--num-cpus", "1", "--only", "ScoreG-P3-FC-XP",
+                        "--budget", "320")
+    assert longer.returncode == 0, longer.stdout + longer.stderr
+    assert "to run: ScoreG-P3-FC-XP:0" in longer.stdout and "budget raised past the 256" in longer.stdout
+    assert int(_rows(out)[("ScoreG-P3-FC-XP", 0)]["env_steps"]) == 3 * 320
+    assert _json(os.path.join(run, "result_256.json"))["env_steps"] == 3 * 256
 
 
 def test_parallel_rounds_run_inside_the_suite_on_their_own_actors(tmp_path):
