@@ -122,15 +122,29 @@ def rates_from_runs(specs: Sequence[RunSpec], out: str) -> dict:
 
 
 def _state(spec: RunSpec, out: str) -> tuple[str, int]:
-    """(``done`` / ``partial`` / ``failed`` / ``new``, env steps per agent still to train)."""
+    """(``done`` / ``partial`` / ``failed`` / ``new`` / ``stale``, env steps per agent still to train).
+
+    ``stale``: finished below the budget asked now, without a population to go on from; it is
+    left as it is (a finished run is never redone) and named, see :func:`stale_lines`."""
     folder = spec.folder(out)
     steps = trained_steps(folder)
-    if (load_result(folder) or {}).get("status") == "done":
-        return ("partial", spec.setting.budget - steps) if budget_raised(spec, folder) else ("done", 0)
+    result = load_result(folder) or {}
+    if result.get("status") == "done":
+        if budget_raised(spec, folder):
+            return "partial", spec.setting.budget - steps
+        per_agent = (result.get("env_steps") or 0) / max(int(result.get("n_agents") or spec.setting.n_agents), 1)
+        return ("stale", 0) if steps is None and per_agent < spec.setting.budget else ("done", 0)
     if steps is not None:
         status = (read_status(folder) or {}).get("status", "partial")
         return ("failed" if status == "failed" else "partial"), max(0, spec.setting.budget - steps)
     return "new", spec.setting.budget
+
+
+def stale_lines(specs: list[RunSpec], out: str) -> list[str]:
+    """One line per finished run whose budget was raised but that has no population to go on from."""
+    return [f"note: {s.setting.name} seed {s.seed} finished below its budget of {s.setting.budget:.3g} env steps "
+            f"per agent and its population is not there to go on from: it is kept as it is; move "
+            f"{s.folder(out)} away to train it again" for s in specs if _state(s, out)[0] == "stale"]
 
 
 def plan_lines(specs: list[RunSpec], out: str, rates: dict, sources: Optional[dict] = None) -> list[str]:
@@ -196,13 +210,15 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                 rates[env] = measure_rate(spec, args.conf_file)
                 sources[env] = ("measured now: one turn per agent, one thread, no evaluation; no run of "
                                 "this game yet, and full runs go slower")
-        print("\n".join(plan_lines(specs, out, rates, sources)))
+        print("\n".join(plan_lines(specs, out, rates, sources) + stale_lines(specs, out)))
         return 0
-    todo = [spec for spec in specs if _state(spec, out)[0] != "done"]
+    todo = [spec for spec in specs if _state(spec, out)[0] not in ("done", "stale")]
     print(f"{len(specs)} runs selected, {len(specs) - len(todo)} already done, {len(todo)} to run; output {out}",
           flush=True)
     if todo:
         print("to run: " + ", ".join(f"{s.setting.name}:{s.seed}" for s in todo), flush=True)
+    for line in stale_lines(specs, out):
+        print(line, flush=True)
     failed = []
 
     def on_done(index: int, row, error) -> None:

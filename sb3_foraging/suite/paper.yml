@@ -89,7 +89,10 @@ settings:
     paper: {source: "Table S (tab:temporal_order_performance)", ls: [0.336, 0.012], cross_sr: [0.975, 0.003], self_sr: [0.962, 0.006]}
 
   # ---------------------------------------------------------------- implicit communication (Fig. ablation_all)
-  # no language to form, so a shorter budget (a first guess: its curve says whether SR has settled)
+  # Inv-NoCom has no channel at all, so the guess (~0.5 on both-high episodes) is its ceiling and a
+  # short budget suffices (seeds 0 / 1: flat at 0.52 from 0.8e6 per agent). Vis-NoCom can signal by
+  # moving, and a signal can take as long to form as the language did: the talking population's
+  # curve was as flat until 3.4e6-4.1e6 per agent, so it gets the talking population's budget.
   ScoreG-P3-FC-XP-InvNoCom:
     description: "no talk, partner invisible"
     budget: 2.0e6
@@ -98,7 +101,7 @@ settings:
     paper: {source: "Fig. ablation_all (both scores high)", cross_sr@split-hard: 0.40, mean_length_success@split-hard: 5}
   ScoreG-P3-FC-XP-VisNoCom:
     description: "no talk, partner visible"
-    budget: 2.0e6
+    budget: 6.0e6
     env_kwargs: {talk: false, partner_visible: true}
     conditions: [{score_split: hard}]
     paper: {source: "Fig. ablation_all (both scores high)", cross_sr@split-hard: 0.60, mean_length_success@split-hard: 6}

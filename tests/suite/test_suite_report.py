@@ -145,3 +145,11 @@ def test_dry_run_takes_the_rate_from_the_suites_own_runs(tmp_path, capsys):
     assert printed.splitlines()[1].split() == ["ScoreG-P3-FC-XP", "0", "new", "500", f"{1500 / (4000 / 15) / 3600:.2f}"]
     assert "ScoreG-v0 267 env steps/s per core (the wall time of 2 run(s) in" in printed
     assert "measured now" not in printed
+    # a finished run asked for more env steps than it trained, with no population to go on from:
+    # kept as it is, and named (not silently "done", not redone)
+    assert main(["--suite", path, "--out", out, "--only", "ScoreG-P2-FC-XP", "--seeds", "0", "--budget", "2000",
+                 "--dry-run"]) == 0
+    printed = capsys.readouterr().out
+    assert printed.splitlines()[1].split()[:4] == ["ScoreG-P2-FC-XP", "0", "stale", "0"]
+    assert "note: ScoreG-P2-FC-XP seed 0 finished below its budget of 2e+03" in printed
+    assert "runs/ScoreG-P2-FC-XP/seed0 away to train it again" in printed
