@@ -20,11 +20,11 @@ n_steps: 32
 turn_timesteps: 4096
 total_timesteps_per_agent: 16670720
 steps_per_agent:
-- 6922240
-- 6922240
-- 6914048
-turns: 1688
-wall_time_s: 8048.5
+- 12374016
+- 12369920
+- 12361728
+turns: 3018
+wall_time_s: 15511.751
 agent_files:
 - agent_0.zip
 - agent_1.zip
@@ -38,5 +38,5 @@ versions:
   numpy: 2.4.6
   python: 3.11.7
   machine: AMD EPYC, 2 cores, no native bf16 (fp32 fallback)
-updated: '2026-12-23T16:22:58'
+updated: '2026-12-23T18:54:25'
 format_version: 1
