@@ -15,10 +15,10 @@ n_steps: 32
 turn_timesteps: 4096
 total_timesteps_per_agent: 6000640
 steps_per_agent:
-- 811008
-- 811008
-turns: 197
-wall_time_s: 1120.436
+- 1712128
+- 1708032
+turns: 416
+wall_time_s: 2355.978
 agent_files:
 - agent_0.zip
 - agent_1.zip
@@ -31,5 +31,5 @@ versions:
   numpy: 2.4.6
   python: 3.11.7
   machine: AMD EPYC, 2 cores, no native bf16 (fp32 fallback)
-updated: '2026-12-23T18:54:25'
+updated: '2026-12-23T19:31:31'
 format_version: 1

@@ -20,11 +20,11 @@ n_steps: 32
 turn_timesteps: 4096
 total_timesteps_per_agent: 16670720
 steps_per_agent:
-- 12374016
-- 12369920
-- 12361728
-turns: 3018
-wall_time_s: 15511.751
+- 13350016
+- 13344768
+- 13336576
+turns: 3256
+wall_time_s: 16747.232
 agent_files:
 - agent_0.zip
 - agent_1.zip
@@ -38,5 +38,5 @@ versions:
   numpy: 2.4.6
   python: 3.11.7
   machine: AMD EPYC, 2 cores, no native bf16 (fp32 fallback)
-updated: '2026-12-23T18:54:25'
+updated: '2026-12-23T19:31:32'
 format_version: 1
