@@ -93,12 +93,13 @@ def _ablations_table(suite: Suite, by_setting: dict) -> list[str]:
     one: the drop under ``zero`` / ``noise`` is what the tokens' content is worth, the further drop
     under ``silence`` what their arrival alone is worth. Empty when no setting has an ablation."""
     from sb3_foraging.analysis.report import condition_tag
+    from sb3_foraging.games.validation import ABLATIONS
 
     def pure(setting):  # the ablations evaluated alone, on the default test scores
         return {c["message_ablation"] for c in setting.conditions if set(c) == {"message_ablation"}}
 
     names = [n for n, s in suite.settings.items() if pure(s)]
-    kinds = [k for k in ("zero", "noise", "silence") if any(k in pure(suite.settings[n]) for n in names)]
+    kinds = [k for k in ABLATIONS if k and any(k in pure(suite.settings[n]) for n in names)]
     if not names:
         return []
     lines = ["| setting | as trained | " + " | ".join(kinds) + " |", "|---|---|" + "---|" * len(kinds)]
