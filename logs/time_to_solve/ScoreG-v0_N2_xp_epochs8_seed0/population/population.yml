@@ -15,10 +15,10 @@ n_steps: 32
 turn_timesteps: 4096
 total_timesteps_per_agent: 6000640
 steps_per_agent:
-- 1712128
-- 1708032
-turns: 416
-wall_time_s: 2355.978
+- 4227072
+- 4218880
+turns: 1029
+wall_time_s: 6546.77
 agent_files:
 - agent_0.zip
 - agent_1.zip
@@ -31,5 +31,5 @@ versions:
   numpy: 2.4.6
   python: 3.11.7
   machine: AMD EPYC, 2 cores, no native bf16 (fp32 fallback)
-updated: '2026-12-23T19:31:31'
+updated: '2026-12-23T21:17:13'
 format_version: 1
