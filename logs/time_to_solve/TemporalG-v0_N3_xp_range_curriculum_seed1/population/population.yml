@@ -18,13 +18,13 @@ algo: rppo
 n_envs: 128
 n_steps: 32
 turn_timesteps: 4096
-total_timesteps_per_agent: 16670720
+total_timesteps_per_agent: 16667776
 steps_per_agent:
-- 13350016
-- 13344768
-- 13336576
-turns: 3256
-wall_time_s: 16747.232
+- 16667776
+- 16670720
+- 16670720
+turns: 4070
+wall_time_s: 21558.308
 agent_files:
 - agent_0.zip
 - agent_1.zip
@@ -38,5 +38,5 @@ versions:
   numpy: 2.4.6
   python: 3.11.7
   machine: AMD EPYC, 2 cores, no native bf16 (fp32 fallback)
-updated: '2026-12-23T19:31:32'
+updated: '2026-12-23T21:24:36'
 format_version: 1
