@@ -49,7 +49,7 @@ from sb3_foraging.analysis import metrics as _metrics
 from sb3_foraging.analysis.rollouts import EpisodeLog, run_episodes
 
 __all__ = [
-    "ATTRIBUTES", "DEFAULT_MAX_BATCH", "TALK_FROM_RENDEZVOUS", "PairMatrixResult", "condition_kwargs", "pair_layout",
+    "ATTRIBUTES", "DEFAULT_MAX_BATCH", "TALK_FROM_RENDEZVOUS", "PairMatrixResult", "check_condition", "condition_kwargs", "pair_layout",
     "pair_matrix", "evaluate_population", "item_attributes", "messages_with_reference", "ls_report", "topsim_report",
     "decoding_datasets", "decoding_report", "tsne_inputs", "rendezvous_cells", "language_report",
 ]
@@ -68,36 +68,48 @@ DEFAULT_MAX_BATCH = 1 << 15
 
 
 # ----------------------------------------------------------------------------- conditions
-def condition_kwargs(game: str, game_kwargs: dict | None = None, score_split: str | None = "test",
-                    message_ablation: str | None = None,
-                    partner_visible: bool | None = None) -> dict:
-    """Game kwargs of a test-time condition: ``game_kwargs`` updated with the given knobs.
+def check_condition(score_split: str | None = "test", message_ablation: str | None = None,
+                    partner_visible: bool | None = None) -> None:
+    """ValueError naming the bad knob of a test-time condition (``None`` = not set).
 
-    ``score_split`` (``"train"``, ``"test"``, ``"hard"``) applies to games with scores and is
-    ignored by the others; ``message_ablation`` (``None``, ``"zero"``, ``"noise"``, ``"silence"``) and
-    ``partner_visible`` (``None`` = keep) apply to every game. Values are validated here.
+    Used by :func:`condition_kwargs` and by the suite when its file loads, so that a typo fails
+    there and not at the final evaluation of a run of hours.
     """
-    from sb3_foraging.games import GAMES
-
-    if game not in GAMES:
-        raise ValueError(f"game: unknown game {game!r}; valid: {sorted(GAMES)}")
-    kw = dict(game_kwargs or {})
-    defaults = GAMES[game].DEFAULTS
-    if score_split is not None and "score_split" in defaults:
+    if score_split is not None:
         from sb3_foraging.games.scores import score_set
 
         score_set(score_split)
-        kw["score_split"] = score_split
     if message_ablation is not None:
         from sb3_foraging.games.validation import ABLATIONS
 
         valid = [a for a in ABLATIONS if a is not None]
         if message_ablation not in (*valid, "none"):
             raise ValueError(f"message_ablation must be None or one of {valid}, got {message_ablation!r}")
+    if partner_visible is not None and not isinstance(partner_visible, (bool, np.bool_)):
+        raise ValueError(f"partner_visible must be a bool or None, got {partner_visible!r}")
+
+
+def condition_kwargs(game: str, game_kwargs: dict | None = None, score_split: str | None = "test",
+                     message_ablation: str | None = None,
+                     partner_visible: bool | None = None) -> dict:
+    """Game kwargs of a test-time condition: ``game_kwargs`` updated with the given knobs.
+
+    ``score_split`` (``"train"``, ``"test"``, ``"hard"``) applies to games with scores and is
+    ignored by the others; ``message_ablation`` (``None``, ``"zero"``, ``"noise"``, ``"silence"``) and
+    ``partner_visible`` (``None`` = keep) apply to every game. Values are checked by
+    :func:`check_condition` (a bad ``score_split`` fails on every game).
+    """
+    from sb3_foraging.games import GAMES
+
+    if game not in GAMES:
+        raise ValueError(f"game: unknown game {game!r}; valid: {sorted(GAMES)}")
+    check_condition(score_split, message_ablation, partner_visible)
+    kw = dict(game_kwargs or {})
+    if score_split is not None and "score_split" in GAMES[game].DEFAULTS:
+        kw["score_split"] = score_split
+    if message_ablation is not None:
         kw["message_ablation"] = None if message_ablation == "none" else message_ablation
     if partner_visible is not None:
-        if not isinstance(partner_visible, (bool, np.bool_)):
-            raise ValueError(f"partner_visible must be a bool or None, got {partner_visible!r}")
         kw["partner_visible"] = bool(partner_visible)
     return kw
 

@@ -176,20 +176,13 @@ def default_suite_file() -> str:
 
 
 def _check_condition_values(label: str, cond: dict) -> None:
-    """A condition's values, checked when the suite loads: a typo must not wait for the end of a
-    run of hours, where its final evaluation would fail."""
-    from sb3_foraging.games.scores import SCORE_SPLITS
-    from sb3_foraging.games.validation import ABLATIONS
+    """A condition's values, checked when the suite loads (not at the end of a run of hours)."""
+    from sb3_foraging.analysis.evaluation import check_condition
 
-    ablation = cond.get("message_ablation")
-    if ablation not in (*ABLATIONS, "none"):
-        raise ValueError(f"{label}: message_ablation={ablation!r} is not one of {[a for a in ABLATIONS if a]}")
-    split = cond.get("score_split", "test")
-    if split not in SCORE_SPLITS:
-        raise ValueError(f"{label}: score_split={split!r} is not one of {list(SCORE_SPLITS)}")
-    visible = cond.get("partner_visible")
-    if visible is not None and not isinstance(visible, bool):
-        raise ValueError(f"{label}: partner_visible={visible!r} must be true or false")
+    try:
+        check_condition(cond.get("score_split", "test"), cond.get("message_ablation"), cond.get("partner_visible"))
+    except ValueError as err:
+        raise ValueError(f"{label}: {err}") from None
 
 
 def _check_keys(where: str, data: dict, allowed: Iterable[str]) -> None:

@@ -159,6 +159,8 @@ def test_condition_kwargs():
     kw = ev.condition_kwargs("ScoreG", {"max_steps": 20}, "hard", "zero", True)
     assert kw == {"max_steps": 20, "score_split": "hard", "message_ablation": "zero", "partner_visible": True}
     assert "score_split" not in ev.condition_kwargs("TemporalG", None, "test")
+    with pytest.raises(ValueError, match="score_split.*'easy'"):  # a typo fails on a game without scores too
+        ev.condition_kwargs("TemporalG", None, "easy")
     with pytest.raises(ValueError, match="score_split"):
         ev.condition_kwargs("ScoreG", None, "easy")
     assert ev.condition_kwargs("TemporalG", None, "test", "silence") == {"message_ablation": "silence"}
