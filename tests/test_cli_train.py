@@ -69,6 +69,15 @@ def test_bad_policy_kwargs_are_one_line_and_leave_no_run_folder(tmp_path, capsys
     assert not os.listdir(tmp_path)
 
 
+@pytest.mark.parametrize("key, value, flag", [("seed", "5", "--seed"), ("device", "cuda", "--device"),
+                                             ("verbose", "1", "--verbose"), ("target_kl", "-1", "(0.0, inf]")])
+def test_a_hyperparameter_a_flag_owns_or_out_of_range_names_itself(tmp_path, capsys, key, value, flag):
+    err = error_of(["-f", str(tmp_path), "-n", "32", *PARAMS, f"{key}:{value}"], capsys)
+    assert_one_line(err)
+    assert f"{key}=" in err and flag in err
+    assert not os.listdir(tmp_path)  # the claimed run folder is given back
+
+
 def test_every_argument_error_is_one_line(tmp_path, capsys):
     for argv in (["--regime", "nope"], ["--population-size", "x"], ["--bogus"], ["--env", "Pong-v5"],
                  ["--num-threads", "0"]):

@@ -261,10 +261,19 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
 
 
 def _train(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
-    from sb3_foraging.population.experiment import make_plan, run_experiment
-    from sb3_foraging.utils.run_folder import next_run_folder
+    from sb3_foraging.utils.run_folder import claim_run_folder, release_run_folder
 
-    log_path = next_run_folder(args.log_folder, args.algo, args.env)
+    log_path = claim_run_folder(args.log_folder, args.algo, args.env)
+    try:
+        return _train_into(args, parser, log_path)
+    except BaseException:  # a bad flag, a crash, a stop before the first save: no empty run left behind
+        release_run_folder(log_path)
+        raise
+
+
+def _train_into(args: argparse.Namespace, parser: argparse.ArgumentParser, log_path: str) -> int:
+    from sb3_foraging.population.experiment import make_plan, run_experiment
+
     try:
         cfg = config_from_args(args, log_path)
         if getattr(args, "trial_id", None) is not None:
@@ -281,6 +290,7 @@ def _train(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     try:
         run_experiment(plan, record_args=record, catch_interrupt=False)
     except KeyboardInterrupt as exc:
+        release_run_folder(log_path)
         _say_stopped(exc, log_path, args.verbose)
         return stop_exit_status(exc)
     if args.verbose:

@@ -228,8 +228,19 @@ def _check_float(key: str, value: Any, where: str, low: float, high: float, low_
     return float(value)
 
 
+#: Constructor arguments that the commands set from their own flags: in the hyperparameters they
+#: would clash with the flag (seed, device, verbose) or be overwritten by it (tensorboard_log).
+FLAG_KEYS = {"seed": "--seed", "device": "--device", "verbose": "--verbose",
+             "tensorboard_log": "-tb / --tensorboard-log"}
+
+
 def _check_known_keys(params: Mapping[str, Any], algo_class: type, where: str) -> None:
-    """Every key is a constructor argument of ``algo_class`` or one of :data:`SPECIAL_KEYS`."""
+    """Every key is a constructor argument of ``algo_class`` or one of :data:`SPECIAL_KEYS`, and
+    none is one of :data:`FLAG_KEYS`."""
+    for key, flag in FLAG_KEYS.items():
+        if key in params:
+            raise ValueError(f"hyperparameter {key}={params[key]!r} in {where}: {key} is set by the "
+                             f"command's {flag} flag, not by the hyperparameters")
     allowed = algo_arguments(algo_class)
     unknown = sorted(k for k in params if k not in allowed and k not in SPECIAL_KEYS)
     if unknown:
@@ -302,6 +313,8 @@ def _check_ranges(params: dict[str, Any], n_envs: int, where: str) -> None:
     for key, (low, high, low_open) in _RANGES.items():
         if key in params:
             params[key] = _check_float(key, params[key], where, low, high, low_open)
+    if params.get("target_kl") is not None:  # <= 0 would stop every update before its first step
+        params["target_kl"] = _check_float("target_kl", params["target_kl"], where, 0.0, float("inf"))
     if "batch_size" in params and "n_steps" in params and params["batch_size"] > params["n_steps"] * n_envs:
         raise ValueError(
             f"hyperparameter batch_size={params['batch_size']} in {where}: larger than one rollout "

@@ -1,8 +1,10 @@
 """Run folders: where a run is written, the latest-run lookup, and its manifest ``population.yml``.
 
 Layout, zoo style: ``<log_folder>/<algo>/<env_id>_<n>/`` with ``n = 1, 2, ...``; a new run takes
-the next free ``n`` (:func:`next_run_folder`), ``exp_id = 0`` names the latest one
-(:func:`find_run_folder`), as rl-baselines3-zoo's ``get_latest_run_id``.
+the next free ``n`` (:func:`claim_run_folder` creates it, so two runs started at once never share
+one), ``exp_id = 0`` names the latest one that holds a population (:func:`find_run_folder`), as
+rl-baselines3-zoo's ``get_latest_run_id``. A run that fails before it has trained anything gives
+its folder back (:func:`release_run_folder`).
 
 ``population.yml`` (:class:`PopulationManifest`) is written atomically after the agent zips by
 every save, so that a folder can be resumed (``train.py -i``) and analysed without the command
@@ -13,6 +15,7 @@ times are only comparable on the same kind of CPU, and bf16 runs as fp32 where i
 
 from __future__ import annotations
 
+import contextlib
 import os
 import platform
 import re
@@ -33,12 +36,14 @@ __all__ = [
     "PopulationManifest",
     "agent_filename",
     "check_agent_zip",
+    "claim_run_folder",
     "find_run_folder",
     "list_checkpoints",
     "population_folder",
     "get_latest_run_id",
     "library_versions",
     "next_run_folder",
+    "release_run_folder",
 ]
 
 MANIFEST_NAME = "population.yml"
@@ -194,8 +199,51 @@ def next_run_folder(log_folder: str, algo: str, env_id: str) -> str:
     return os.path.join(log_folder, algo, f"{env_id}_{get_latest_run_id(log_folder, algo, env_id) + 1}")
 
 
+def claim_run_folder(log_folder: str, algo: str, env_id: str) -> str:
+    """Create ``<log_folder>/<algo>/<env_id>_<n>`` with the next free ``n`` and return it.
+
+    ``os.mkdir`` fails on a folder that exists, so of two runs started at the same moment the
+    second takes ``n + 1`` instead of writing into the first one's folder.
+    """
+    base = os.path.join(log_folder, algo)
+    os.makedirs(base, exist_ok=True)
+    n = get_latest_run_id(log_folder, algo, env_id) + 1
+    while True:
+        folder = os.path.join(base, f"{env_id}_{n}")
+        try:
+            os.mkdir(folder)
+            return folder
+        except FileExistsError:
+            n += 1
+
+
+#: What a run writes before its first training step: a folder holding only these has nothing to lose.
+SETUP_FILES = ("args.yml", "config.yml")
+
+
+def release_run_folder(folder: str) -> bool:
+    """Remove a claimed run folder that holds nothing but :data:`SETUP_FILES`; True if removed."""
+    try:
+        names = os.listdir(folder)
+    except FileNotFoundError:
+        return False
+    if any(name not in SETUP_FILES or not os.path.isfile(os.path.join(folder, name)) for name in names):
+        return False
+    for name in names:
+        os.remove(os.path.join(folder, name))
+    os.rmdir(folder)
+    with contextlib.suppress(OSError):  # the <log_folder>/<algo> that claim_run_folder made, if now empty
+        os.rmdir(os.path.dirname(folder))
+    return True
+
+
+def _holds_population(folder: str) -> bool:
+    return os.path.isfile(os.path.join(folder, MANIFEST_NAME)) or bool(list_checkpoints(folder))
+
+
 def find_run_folder(log_folder: str, algo: str, env_id: str, exp_id: int = 0) -> str:
-    """``<log_folder>/<algo>/<env_id>_<exp_id>`` of an existing run; ``exp_id == 0``: the latest run.
+    """``<log_folder>/<algo>/<env_id>_<exp_id>`` of an existing run; ``exp_id == 0``: the latest run
+    that holds a population (a saved one or a checkpoint; else the latest folder, for its error).
     A ``log_folder`` that holds a population itself (``population.yml``: a shipped pretrained
     population, a suite run's ``population/``) is that run."""
     if os.path.isfile(os.path.join(log_folder, MANIFEST_NAME)):
@@ -203,7 +251,9 @@ def find_run_folder(log_folder: str, algo: str, env_id: str, exp_id: int = 0) ->
     if exp_id < 0:
         raise ValueError(f"--exp-id must be >= 0, got {exp_id}")
     if exp_id == 0:
-        exp_id = get_latest_run_id(log_folder, algo, env_id)
+        ids = sorted(_run_ids(log_folder, algo, env_id), reverse=True)
+        exp_id = next((n for n in ids if _holds_population(os.path.join(log_folder, algo, f"{env_id}_{n}"))),
+                      ids[0] if ids else 0)
         if exp_id == 0:
             raise ValueError(f"no run of {env_id} under {os.path.join(log_folder, algo)!r}")
     folder = os.path.join(log_folder, algo, f"{env_id}_{exp_id}")

@@ -77,6 +77,7 @@ def test_overrides_win_and_bad_values_name_the_key():
     resolved = resolve_hyperparams(entry, ForagingRPPO, overrides={"n_steps": 16, "turn_timesteps": 128})
     assert resolved.algo_kwargs["n_steps"] == 16 and resolved.turn_timesteps == 128
     assert resolved.saved["n_steps"] == 16
+    assert resolve_hyperparams(entry, ForagingRPPO, overrides={"target_kl": 0.05}).algo_kwargs["target_kl"] == 0.05
     bad = [
         ({"n_stepz": 8}, "unknown hyperparameter 'n_stepz'"),
         ({"n_steps": 0}, "n_steps=0"),
@@ -89,6 +90,12 @@ def test_overrides_win_and_bad_values_name_the_key():
         ({"batch_size": 1000}, "batch_size=1000"),
         ({"n_envs": -1}, "n_envs=-1"),
         ({"env_kwargs": [1]}, "env_kwargs"),
+        ({"target_kl": -1}, "target_kl=-1"),  # would stop every update before its first step
+        ({"target_kl": 0}, "target_kl=0"),
+        ({"seed": 5}, "seed is set by the command's --seed flag"),
+        ({"device": "cuda"}, "device is set by the command's --device flag"),
+        ({"verbose": 1}, "verbose is set by the command's --verbose flag"),
+        ({"tensorboard_log": "tb"}, "tensorboard_log is set by the command's -tb / --tensorboard-log flag"),
     ]
     for override, message in bad:
         with pytest.raises(ValueError, match=message.replace("(", r"\(").replace("[", r"\[")):
@@ -148,6 +155,35 @@ def test_run_folders_follow_the_zoo_numbering(tmp_path):
     for exp_id, match in ((2, "does not exist"), (-1, "must be >= 0")):
         with pytest.raises(ValueError, match=match):
             find_run_folder(logs, "rppo", "ScoreG-v0", exp_id)
+
+
+def test_two_runs_started_at_once_claim_two_folders_and_an_untrained_one_is_given_back(tmp_path):
+    from sb3_foraging.utils.run_folder import (
+        MANIFEST_NAME,
+        claim_run_folder,
+        find_run_folder,
+        next_run_folder,
+        release_run_folder,
+    )
+
+    logs = str(tmp_path / "logs")
+    first, second = (claim_run_folder(logs, "rppo", "ScoreG-v0") for _ in range(2))
+    assert (os.path.basename(first), os.path.basename(second)) == ("ScoreG-v0_1", "ScoreG-v0_2")
+    assert next_run_folder(logs, "rppo", "ScoreG-v0").endswith("ScoreG-v0_3")  # the claims count
+    with open(os.path.join(first, MANIFEST_NAME), "w") as f:
+        f.write("n_agents: 2\n")
+    # "latest" skips a folder with nothing saved in it (a run still starting, or one that crashed)
+    assert find_run_folder(logs, "rppo", "ScoreG-v0", 0) == first
+    with open(os.path.join(second, "args.yml"), "w") as f:
+        f.write("seed: 1\n")
+    assert release_run_folder(second) and not os.path.exists(second)
+    assert not release_run_folder(first) and os.path.isfile(os.path.join(first, MANIFEST_NAME))
+    kept = claim_run_folder(logs, "rppo", "ScoreG-v0")
+    with open(os.path.join(kept, "agent_0.progress.csv"), "w") as f:
+        f.write("time/total_timesteps\n128\n")
+    assert not release_run_folder(kept) and os.path.isdir(kept)  # it trained: its logs stay
+    only = claim_run_folder(str(tmp_path / "fresh"), "rppo", "ScoreG-v0")
+    assert release_run_folder(only) and not os.listdir(tmp_path / "fresh")
     with pytest.raises(ValueError, match="no run of IndividualG-v0"):
         find_run_folder(logs, "rppo", "IndividualG-v0", 0)
     shipped = os.path.join(logs, "pretrained", "ScoreG-P3-FC-XP")  # -f naming a population folder itself
