@@ -47,34 +47,54 @@ def build_parser():
     p.add_argument("--out", default=os.path.join("results", "paper"), help="output folder (default results/paper)")
     p.add_argument("--suite", default=None, help="suite YAML (default: the packaged sb3_foraging/suite/paper.yml)")
     p.add_argument("-conf", "--conf-file", default=None, help="hyperparameter YAML (default hyperparams/rppo.yml)")
-    p.add_argument("--dry-run", action="store_true", help="list the runs and estimate the core-hours; run nothing")
-    p.add_argument("--report", action="store_true", help="rebuild runs.csv and the report only")
-    p.add_argument("--export-pretrained", nargs="?", const="pretrained", default=None, metavar="DIR",
-                   help="copy the best finished seed of each selected setting to DIR/<setting>/ as policy "
-                        "weights only (default DIR: pretrained)")
+    mode = p.add_mutually_exclusive_group()  # each one replaces the training; together they would be ambiguous
+    mode.add_argument("--dry-run", action="store_true", help="list the runs and estimate the core-hours; run "
+                      "nothing, write nothing")
+    mode.add_argument("--report", action="store_true", help="rebuild runs.csv and the report only")
+    mode.add_argument("--export-pretrained", nargs="?", const="pretrained", default=None, metavar="DIR",
+                      help="copy the best finished seed of each selected setting to DIR/<setting>/ as policy "
+                           "weights only (default DIR: pretrained); a setting already there is kept unless "
+                           "--force")
+    p.add_argument("--force", action="store_true",
+                   help="with --export-pretrained: replace a population exported before by another seed")
     return p
 
 
-def export_pretrained(specs: list[RunSpec], out: str, target: str) -> list[str]:
-    """The best finished seed of every selected setting, weights only, to ``target/<setting>``."""
-    from sb3_foraging.suite.pretrained import best_finished_run, export_population
+def export_pretrained(specs: list[RunSpec], out: str, target: str, force: bool = False) -> tuple[list[str], bool]:
+    """The best finished seed of every selected setting, weights only, to ``target/<setting>``.
+
+    Returns the lines to print and whether every setting was exported or already there. A
+    different seed already in ``target/<setting>`` is replaced only with ``force``.
+    """
+    from sb3_foraging.suite.pretrained import best_finished_run, export_population, exported_seed
     from sb3_foraging.suite.table import collect_rows
 
     by_setting: dict = {}
     for spec, row in zip(specs, collect_rows(specs, out)):
         by_setting.setdefault(spec.setting.name, []).append((spec, row))
-    lines = []
+    lines, ok = [], True
     for name, pairs in by_setting.items():
         best = best_finished_run([row for _, row in pairs])
         if best is None:
             lines.append(f"{name}: no finished run, nothing exported")
             continue
         spec = next(sp for sp, row in pairs if row is best)
-        folder = spec.folder(out)
-        export_population(os.path.join(folder, "population"), os.path.join(target, name),
-                          report=os.path.join(folder, "report.json"))
-        lines.append(f"{name}: seed {spec.seed} (Cross-SR {float(best['cross_sr']):.3f}) -> {os.path.join(target, name)}")
-    return lines
+        folder, there = spec.folder(out), os.path.join(target, name)
+        try:
+            shipped = exported_seed(there)
+        except ValueError as exc:
+            lines.append(f"{name}: not exported: {exc}")
+            ok = False
+            continue
+        what = f"seed {spec.seed} (Cross-SR {float(best['cross_sr']):.3f})"
+        if shipped is not None and shipped != spec.seed and not force:
+            lines.append(f"{name}: not exported: {there} holds seed {shipped}; the best finished run is {what} "
+                         f"(--force replaces it)")
+            ok = False
+            continue
+        export_population(os.path.join(folder, "population"), there, report=os.path.join(folder, "report.json"))
+        lines.append(f"{name}: {what} -> {there}" + (f" (replaced seed {shipped})" if shipped is not None else ""))
+    return lines, ok
 
 
 def measure_rate(spec: RunSpec, hyperparams_file: Optional[str] = None, seconds_floor: float = 2.0) -> float:
@@ -186,6 +206,8 @@ def _report_specs(suite: Suite, specs: list[RunSpec]) -> list[RunSpec]:
 def main(argv: Optional[Sequence[str]] = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    if args.force and not args.export_pretrained:
+        parser.error("--force goes with --export-pretrained")
     try:
         suite = load_suite(args.suite)
         specs = _select(suite, args)
@@ -197,8 +219,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         print(f"Wrote {build_report(suite, out, report_specs)}")
         return 0
     if args.export_pretrained:
-        print("\n".join(export_pretrained(specs, out, args.export_pretrained)))
-        return 0
+        lines, ok = export_pretrained(specs, out, args.export_pretrained, force=args.force)
+        print("\n".join(lines))
+        return 0 if ok else 1
     if args.dry_run:
         rates, sources = {}, {}
         for env, (rate, n) in rates_from_runs(report_specs, out).items():

@@ -15,28 +15,54 @@ from typing import Optional
 from sb3_foraging.utils.io import atomic_save_model
 from sb3_foraging.utils.run_folder import PopulationManifest, agent_filename
 
-__all__ = ["best_finished_run", "export_population"]
+__all__ = ["best_finished_run", "export_population", "exported_seed"]
 
 
 def export_population(population: str, target: str, report: Optional[str] = None) -> list[str]:
-    """Write ``population``'s agents (weights only) and manifest to ``target``; returns the zips."""
+    """Write ``population``'s agents (weights only) and manifest to ``target``; returns the zips.
+
+    The folder is written beside ``target`` and renamed into place, so that ``target`` holds
+    either what it held before or the whole new population, never a mix of the two.
+    """
     from sb3_contrib import RecurrentPPO
 
     import sb3_foraging  # noqa: F401  (registers the policy)
 
     manifest = PopulationManifest.load(population)
-    os.makedirs(target, exist_ok=True)
-    written = []
-    for i in range(manifest.n_agents):
-        model = RecurrentPPO.load(os.path.join(population, agent_filename(i)), device="cpu")
-        policy = model.policy
-        lr = policy.optimizer.param_groups[0]["lr"]
-        policy.optimizer = policy.optimizer_class(policy.parameters(), lr=lr, **policy.optimizer_kwargs)
-        written.append(atomic_save_model(model, os.path.join(target, agent_filename(i))))
-    manifest.save(target)
-    if report and os.path.isfile(report):
-        shutil.copyfile(report, os.path.join(target, "report.json"))
-    return written
+    staging = f"{target.rstrip(os.sep)}.incoming-{os.getpid()}"
+    shutil.rmtree(staging, ignore_errors=True)
+    os.makedirs(staging)
+    try:
+        for i in range(manifest.n_agents):
+            model = RecurrentPPO.load(os.path.join(population, agent_filename(i)), device="cpu")
+            policy = model.policy
+            lr = policy.optimizer.param_groups[0]["lr"]
+            policy.optimizer = policy.optimizer_class(policy.parameters(), lr=lr, **policy.optimizer_kwargs)
+            atomic_save_model(model, os.path.join(staging, agent_filename(i)))
+        manifest.save(staging)
+        if report and os.path.isfile(report):
+            shutil.copyfile(report, os.path.join(staging, "report.json"))
+        if os.path.exists(target):
+            old = f"{target.rstrip(os.sep)}.replaced-{os.getpid()}"
+            os.rename(target, old)
+            os.rename(staging, target)
+            shutil.rmtree(old)
+        else:
+            os.rename(staging, target)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    return [os.path.join(target, agent_filename(i)) for i in range(manifest.n_agents)]
+
+
+def exported_seed(target: str) -> Optional[int]:
+    """The seed of the population exported to ``target`` (``None``: nothing there); ValueError
+    when ``target`` holds files but no population."""
+    if not os.path.exists(target):
+        return None
+    try:
+        return PopulationManifest.load(target).seed
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"{target!r} exists and is not an exported population ({exc})") from None
 
 
 def best_finished_run(rows: list[dict]) -> Optional[dict]:

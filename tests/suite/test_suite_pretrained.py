@@ -3,6 +3,7 @@ with plain RecurrentPPO.load and evaluable as any run folder."""
 
 import os
 
+import pytest
 import torch
 import yaml
 
@@ -42,3 +43,27 @@ def test_export_pretrained_keeps_the_weights_and_drops_the_optimizer_state(tmp_p
     report = evaluate_run(shipped, n_episodes=8, decoding=False, plots=False, progress=False,
                           output=str(tmp_path / "eval"))
     assert 0.0 <= report["pair_matrix"]["cross_sr"] <= 1.0
+
+    # another seed already shipped there is kept unless --force, and a replacement is whole
+    manifest = yaml.safe_load(open(os.path.join(shipped, "population.yml")))
+    manifest["seed"] = 5
+    with open(os.path.join(shipped, "population.yml"), "w") as f:
+        yaml.safe_dump(manifest, f)
+    before = open(os.path.join(shipped, "agent_0.zip"), "rb").read()
+    os.remove(os.path.join(shipped, "report.json"))
+    assert main(["--suite", str(path), "--out", out, "--export-pretrained", target]) == 1
+    assert yaml.safe_load(open(os.path.join(shipped, "population.yml")))["seed"] == 5
+    assert main(["--suite", str(path), "--out", out, "--export-pretrained", target, "--force"]) == 0
+    assert yaml.safe_load(open(os.path.join(shipped, "population.yml")))["seed"] == 0
+    assert sorted(os.listdir(target)) == ["ScoreG-P2-FC-XP"]  # no staging folder left beside it
+    assert "report.json" in os.listdir(shipped) and open(os.path.join(shipped, "agent_0.zip"), "rb").read() == before
+
+
+@pytest.mark.parametrize("argv", [["--dry-run", "--report"], ["--dry-run", "--export-pretrained", "x"],
+                                  ["--report", "--export-pretrained"], ["--force"]])
+def test_the_modes_that_replace_training_do_not_combine(tmp_path, capsys, argv):
+    with pytest.raises(SystemExit) as exc:
+        main(["--out", str(tmp_path / "out"), *argv])
+    assert exc.value.code == 2
+    assert "not allowed with argument" in capsys.readouterr().err or argv == ["--force"]
+    assert not os.path.exists(tmp_path / "out")
