@@ -136,7 +136,7 @@ def test_evaluate_says_its_time_up_front_and_every_phase(own_run, tmp_path, caps
         assert any(line.startswith(f"evaluate: {phase}") and line.endswith("...") for line in lines), phase
         assert any(line.startswith(f"evaluate: {phase} done in") for line in lines), phase
     assert evaluate.main([run, "--n-episodes", "2", "--no-decoding", "--no-plots", "--no-progress",
-                          "--output", str(tmp_path)]) == 0
+                          "--output", str(tmp_path), "--overwrite"]) == 0  # replaces the larger report above
     assert "evaluate:" not in capsys.readouterr().err
 
 

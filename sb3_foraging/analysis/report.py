@@ -30,8 +30,7 @@ from sb3_foraging.analysis.progress import Phases, estimate_seconds, format_seco
 from sb3_foraging.envs.registration import game_name
 
 __all__ = ["load_population", "check_population_fits", "evaluate_run", "summary_lines", "condition_tag",
-           "check_env_kwargs",
-           "to_jsonable"]
+           "check_env_kwargs", "larger_evaluation", "to_jsonable"]
 
 
 def to_jsonable(obj: Any) -> Any:
@@ -53,12 +52,20 @@ def to_jsonable(obj: Any) -> Any:
 
 
 def condition_tag(score_split: Optional[str] = "test", ablation: Optional[str] = None,
-                  partner_visible: Optional[bool] = None, env_kwargs: Optional[dict] = None) -> str:
-    """File-name suffix of a test-time condition; ``""`` for the default (test scores, as trained).
+                  partner_visible: Optional[bool] = None, env_kwargs: Optional[dict] = None,
+                  deterministic: bool = True, seed: int = 0) -> str:
+    """File-name suffix of a test-time condition; ``""`` for the default (test scores, as trained,
+    argmax actions, evaluation seed 0).
 
-    ``env_kwargs`` (game kwargs overridden at test time) add ``<key>-<value>`` parts, sorted by key.
+    ``env_kwargs`` (game kwargs overridden at test time) add ``<key>-<value>`` parts, sorted by key;
+    sampled actions add ``stochastic`` and another evaluation seed ``seed-<k>``, so that neither
+    replaces the default report.
     """
     parts = []
+    if not deterministic:
+        parts.append("stochastic")
+    if int(seed) != 0:
+        parts.append(f"seed-{int(seed)}")
     if ablation not in (None, "none"):
         parts.append(f"ablation-{ablation}")
     if score_split not in (None, "test"):
@@ -154,6 +161,7 @@ def evaluate_run(
     max_batch: int = ev.DEFAULT_MAX_BATCH,
     progress: bool = True,
     output: Optional[str] = None,
+    overwrite: bool = True,
 ) -> dict:
     """Evaluate the population in ``folder``; write the report and plots; return the report.
 
@@ -172,9 +180,18 @@ def evaluate_run(
         seeds on 2 cores). ``decode_memory_at`` (a step index or ``"rendezvous"``) adds the
         source ``"memory"``: decoders on each speaker's own LSTM state at that step.
     :param output: folder for the files (default: ``folder``).
+    :param overwrite: ``False``: ValueError before anything is played when the report file exists
+        and holds a larger evaluation than this one would (:func:`larger_evaluation`).
     """
     t_start = time.perf_counter()
     env_kwargs = check_env_kwargs(env_kwargs)
+    tag = condition_tag(score_split, ablation, partner_visible, env_kwargs, deterministic, seed)
+    out_dir = os.fspath(output) if output is not None else os.fspath(folder)
+    if not overwrite:
+        larger = larger_evaluation(os.path.join(out_dir, f"report{tag}.json"), int(n_episodes), language, decoding)
+        if larger:
+            raise ValueError(f"{os.path.join(out_dir, f'report{tag}.json')!r} holds {larger}, which this evaluation "
+                             f"would replace: write it elsewhere with --output DIR, or pass --overwrite")
     manifest, play = _load_under_condition(folder, device, score_split, ablation, partner_visible, env_kwargs,
                                            seed, deterministic, max_batch)
     n, game = play.n_agents, play.game
@@ -205,8 +222,6 @@ def evaluate_run(
     if game == "TemporalG":
         report["rendezvous"] = _rendezvous(pm)
 
-    tag = condition_tag(score_split, ablation, partner_visible, env_kwargs)
-    out_dir = os.fspath(output) if output is not None else os.fspath(folder)
     plot_files = []
     if plots:
         t0 = time.perf_counter()
@@ -366,6 +381,25 @@ def _curves(folder: str, out_dir: str) -> list:
 
     curves_png = write_run_curves(folder, out_dir)
     return [curves_png] if curves_png else []
+
+
+def larger_evaluation(path: str, n_episodes: int, language: bool, decoding: bool) -> str:
+    """What the report at ``path`` has that an evaluation of ``n_episodes`` per pair (with or
+    without language and decoding) would lose, in words; ``""`` when nothing (or no report)."""
+    try:
+        with open(path, encoding="utf-8") as handle:
+            old = json.load(handle)
+    except (OSError, ValueError):
+        return ""
+    kept = int((old.get("pair_matrix") or {}).get("n_episodes_per_pair") or 0)
+    lost = []
+    if kept > n_episodes:
+        lost.append(f"{kept} episodes per pair (this one: {n_episodes})")
+    if old.get("language") and not language:
+        lost.append("the language metrics")
+    if old.get("decoding") and not decoding:
+        lost.append("decoding")
+    return ", ".join(lost)
 
 
 def _write_report(report: dict, plot_files: list, timing: dict, path: str) -> dict:

@@ -80,6 +80,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--device", default="cpu")
     add_num_threads_arg(parser, "--threads")
     parser.add_argument("--output", default=None, help="folder for report and plots (default: the run folder)")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace a report of a larger evaluation (more episodes, decoding) in the same place")
     parser.add_argument("--no-progress", action="store_true", help="no estimate, phases or bars")
     return parser
 
@@ -107,7 +109,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             n_train=args.decode_episodes[0], n_test=args.decode_episodes[1],
             decoding_seeds=tuple(range(args.decode_seeds)), decode_agents=args.decode_agents,
             decode_memory_at=args.decode_memory, n_jobs=args.jobs, deterministic=not args.stochastic,
-            device=args.device, progress=not args.no_progress, output=args.output,
+            device=args.device, progress=not args.no_progress, output=args.output, overwrite=args.overwrite,
         )
     except ValueError as exc:
         return print_error(parser.prog, exc)

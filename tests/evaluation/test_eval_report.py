@@ -46,6 +46,9 @@ def test_to_jsonable_and_tags():
         "_ablation-silence_comm_range-4_max_steps-40"
     assert condition_tag(env_kwargs={"direction": "one way"}) != condition_tag(env_kwargs={"direction": "oneway"})
     assert condition_tag(env_kwargs={"comm_range_schedule": "4->1@0.5"}) == "_comm_range_schedule-4-%3E1%400.5"
+    # sampled actions and another evaluation seed never replace the default report
+    assert condition_tag(deterministic=False, seed=7) == "_stochastic_seed-7"
+    assert condition_tag(seed=0, deterministic=True) == ""
 
 
 def test_evaluate_run_writes_report_and_plots(score_run, tmp_path):
@@ -83,6 +86,18 @@ def test_evaluate_script_condition_and_errors(score_run, tmp_path, capsys):
     assert data["plots"] == []
     assert data["decoding"]["speakers"] == [0]
     assert evaluate.main([str(tmp_path / "missing"), "--no-progress"]) == 2
+
+    # a smaller evaluation does not replace a larger one in the same place without --overwrite
+    small = [score_run, "--n-episodes", "4", "--ablation", "zero", "--score-split", "hard", "--no-plots",
+             "--no-decoding", "--no-progress", "--output", str(tmp_path)]
+    capsys.readouterr()
+    assert evaluate.main(small) == 2
+    err = capsys.readouterr().err
+    assert "holds 10 episodes per pair (this one: 4), decoding" in err and "--overwrite" in err
+    assert json.loads((tmp_path / "report_ablation-zero_split-hard.json").read_text())["decoding"]
+    assert evaluate.main([*small, "--overwrite"]) == 0
+    data = json.loads((tmp_path / "report_ablation-zero_split-hard.json").read_text())
+    assert data["pair_matrix"]["n_episodes_per_pair"] == 4 and not data.get("decoding")
 
 
 def test_load_population(score_run):
