@@ -186,3 +186,26 @@ def test_evaluate_overrides_game_kwargs_into_its_own_report(own_run, tmp_path, c
         assert evaluate.main([run, "--env-kwargs", given, "--no-progress", "--output", str(tmp_path)]) == 2
         err = one_error_line(capsys)
         assert words in err and given.split(":")[0] in err, err
+
+
+@pytest.mark.parametrize("command", ["enjoy", "evaluate"])
+def test_a_bad_device_is_an_argument_error_and_cuda_without_cuda_is_the_cpu(own_run, tmp_path, capsys, command):
+    logs, run = own_run
+    main, where = (enjoy.main, ["-f", logs]) if command == "enjoy" else (evaluate.main, [run])
+    with pytest.raises(SystemExit) as exc:
+        main([*where, "--device", "foo"])
+    assert exc.value.code == 2 and "'foo' is not a torch device" in capsys.readouterr().err
+    if not torch.cuda.is_available():  # as SB3's get_device and train.py: the CPU, not an AssertionError
+        extra = ["-n", "2"] if command == "enjoy" else ["--n-episodes", "2", "--no-decoding", "--no-plots",
+                                                        "--no-progress", "--output", str(tmp_path)]
+        assert main([*where, "--device", "cuda", *extra]) == 0
+
+
+def test_a_recording_checks_its_fps_first_and_makes_its_folder(own_run, tmp_path, capsys):
+    logs, _ = own_run
+    with pytest.raises(SystemExit) as exc:
+        enjoy.main(["-f", logs, "-n", "2", "--gif", str(tmp_path / "x.gif"), "--fps", "0"])
+    assert exc.value.code == 2 and "--fps" in capsys.readouterr().err
+    gif = tmp_path / "new" / "sub" / "x.gif"
+    assert enjoy.main(["-f", logs, "-n", "2", "--gif", str(gif)]) == 0
+    assert gif.stat().st_size > 0

@@ -11,6 +11,7 @@ timesteps, ``--load-best`` / ``--load-checkpoint`` / ``--load-last-checkpoint``.
 
 from __future__ import annotations
 
+import os
 import sys
 from typing import Optional, Sequence, TextIO
 
@@ -130,6 +131,8 @@ def watch_run(
     """
     out = sys.stdout if out is None else out
     n_episodes = _episodes_to_play(n_timesteps, n_episodes)
+    if (gif or mp4) and not fps > 0:
+        raise ValueError(f"--fps must be > 0, got {fps}")
     if mp4:
         try:
             import imageio_ffmpeg  # noqa: F401
@@ -189,6 +192,9 @@ def _load_pair(log_folder: str, algo: str, env_id: str, exp_id: int, agents: Seq
 def _write_recording(frames: list, gif: Optional[str], mp4: Optional[str], fps: float, out: TextIO) -> None:
     import imageio.v2 as imageio
 
+    for path in (gif, mp4):
+        if path and os.path.dirname(path):
+            os.makedirs(os.path.dirname(path), exist_ok=True)
     if gif:
         imageio.mimsave(gif, frames, duration=1000.0 / fps, loop=0)
         print(f"wrote {gif} ({len(frames)} frames)", file=out)

@@ -26,7 +26,7 @@ import argparse
 import sys
 from typing import Optional, Sequence
 
-from sb3_foraging.utils.cli import ArgumentParser, print_error
+from sb3_foraging.utils.cli import ArgumentParser, device_arg, positive_float, print_error
 
 __all__ = ["build_parser", "main"]
 
@@ -59,8 +59,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="override game kwargs, e.g. max_steps:20")
     p.add_argument("--gif", default=None, help="write an animated GIF here instead of printing")
     p.add_argument("--mp4", default=None, help="write an MP4 here (needs imageio-ffmpeg)")
-    p.add_argument("--fps", type=float, default=2.0)
-    p.add_argument("--device", default="cpu")
+    p.add_argument("--fps", type=positive_float, default=2.0, help="frames per second of a recording")
+    p.add_argument("--device", type=device_arg, default="cpu")
     return p
 
 

@@ -23,7 +23,7 @@ import argparse
 import sys
 from typing import Optional, Sequence
 
-from sb3_foraging.utils.cli import ArgumentParser, add_num_threads_arg, print_error, set_num_threads
+from sb3_foraging.utils.cli import ArgumentParser, add_num_threads_arg, device_arg, print_error, set_num_threads
 
 __all__ = ["build_parser", "main"]
 
@@ -77,7 +77,7 @@ def build_parser() -> argparse.ArgumentParser:
                              "knows, beside what it says")
     parser.add_argument("--jobs", type=int, default=1, help="parallel decoding processes")
     parser.add_argument("--stochastic", action="store_true", help="sample actions instead of argmax")
-    parser.add_argument("--device", default="cpu")
+    parser.add_argument("--device", type=device_arg, default="cpu")
     add_num_threads_arg(parser, "--threads")
     parser.add_argument("--output", default=None, help="folder for report and plots (default: the run folder)")
     parser.add_argument("--overwrite", action="store_true",

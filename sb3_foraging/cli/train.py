@@ -31,7 +31,7 @@ import os
 import sys
 from typing import Optional, Sequence
 
-from sb3_foraging.utils.cli import ArgumentParser, add_num_threads_arg, set_num_threads
+from sb3_foraging.utils.cli import ArgumentParser, add_num_threads_arg, device_arg, set_num_threads
 from sb3_foraging.utils.signals import install_stop_handlers, stop_exit_status
 
 __all__ = ["build_parser", "config_from_args", "main", "resolve_run_flags", "show_progress"]
@@ -109,7 +109,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--verbose", type=int, default=1,
                    help="0: quiet, 1: info (one line per evaluation: Cross-SR, Self-SR, language, env steps/s, ETA), "
                         "2: per-update tables")
-    p.add_argument("--device", type=str, default="auto", help="PyTorch device (cpu, cuda, auto)")
+    p.add_argument("--device", type=device_arg, default="auto", help="PyTorch device (cpu, cuda, auto)")
     add_optimize_args(p)
     return p
 

@@ -14,7 +14,8 @@ import argparse
 import sys
 from typing import NoReturn, Optional
 
-__all__ = ["ArgumentParser", "DEFAULT_NUM_THREADS", "add_num_threads_arg", "print_error", "set_num_threads"]
+__all__ = ["ArgumentParser", "DEFAULT_NUM_THREADS", "add_num_threads_arg", "device_arg", "positive_float",
+           "print_error", "set_num_threads"]
 
 #: torch threads per population unless ``--num-threads`` asks for more
 DEFAULT_NUM_THREADS = 1
@@ -48,6 +49,29 @@ def set_num_threads(n: Optional[int], parser: Optional[argparse.ArgumentParser] 
     if torch.get_num_threads() != n:
         torch.set_num_threads(n)
     return n
+
+
+def device_arg(value: str) -> str:
+    """argparse type of ``--device``: a torch device, resolved as SB3's ``get_device`` resolves it
+    (``auto``: CUDA if there is one; ``cuda`` without CUDA: the CPU), so that every command treats a
+    device alike and a typo is an argument error, not a traceback from deep inside torch."""
+    from stable_baselines3.common.utils import get_device
+
+    try:
+        return str(get_device(value))
+    except (RuntimeError, ValueError):
+        raise argparse.ArgumentTypeError(f"{value!r} is not a torch device (cpu, cuda, cuda:0, auto, ...)") from None
+
+
+def positive_float(value: str) -> float:
+    """argparse type: a number > 0."""
+    try:
+        number = float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{value!r} is not a number") from None
+    if not number > 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {value}")
+    return number
 
 
 def print_error(prog: str, message: object) -> int:
