@@ -77,8 +77,13 @@ def main(argv=None) -> dict:
         parser.error(f"--probe {args.probe} plays {game}, got --env {args.env}")
     if args.conf_entry is None:
         args.conf_entry = f"{args.env}-paper"
+    if args.steps < 1:
+        parser.error(f"--steps must be >= 1 env step, got {args.steps:g}")
     if args.summary:
         from sb3_foraging.population.probes import summary_table
+
+        if not os.path.isdir(args.out):
+            parser.error(f"--out {args.out!r}: no such folder of probe curves")
 
         print(summary_table(args.out))
         return {"summary": True}
@@ -94,8 +99,20 @@ def main(argv=None) -> dict:
         entry, where = load_entry("ScoreG-v0", conf_file=args.conf_file, entry=args.conf_entry)
         game = {**resolve_hyperparams(entry, ForagingRPPO, where=where).env_kwargs, "score_split": "test",
                 **parse_key_values(args.env_kwargs, "--env-kwargs")}
+        from sb3_foraging.envs.compat import space_mismatch
+
+        if not os.path.isfile(args.breakdown):
+            parser.error(f"--breakdown {args.breakdown!r}: no such agent zip")
         vec = probe_env(args.probe or "follower", 256, args.seed + 10_000, **game)
-        played = play_probe(ForagingRPPO.load(args.breakdown, device="cpu"), vec, args.eval_episodes)
+        try:
+            learner = ForagingRPPO.load(args.breakdown, device="cpu")
+        except Exception as exc:  # noqa: BLE001 (any unreadable zip: one line, not SB3's traceback)
+            parser.error(f"--breakdown {args.breakdown!r} is not a readable SB3 zip ({type(exc).__name__}: {exc})")
+        why = space_mismatch(learner.observation_space, learner.action_space, vec.observation_space,
+                             vec.action_space)
+        if why:
+            parser.error(f"--breakdown {args.breakdown!r}: {why}")
+        played = play_probe(learner, vec, args.eval_episodes)
         print(f"argmax SR {played[:, 2].mean():.3f} over {len(played)} test episodes")
         print(breakdown_table(played, int(vec.game.vocab_size)))
         return {"breakdown": True}
