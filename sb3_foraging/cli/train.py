@@ -266,7 +266,7 @@ def _train(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     log_path = claim_run_folder(args.log_folder, args.algo, args.env)
     try:
         return _train_into(args, parser, log_path)
-    except BaseException:  # a bad flag, a crash, a stop before the first save: no empty run left behind
+    except BaseException:  # a bad flag, a crash or a stop before anything was logged: no empty run left behind
         release_run_folder(log_path)
         raise
 

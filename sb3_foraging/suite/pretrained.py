@@ -45,7 +45,11 @@ def export_population(population: str, target: str, report: Optional[str] = None
         if os.path.exists(target):
             old = f"{target.rstrip(os.sep)}.replaced-{os.getpid()}"
             os.rename(target, old)
-            os.rename(staging, target)
+            try:
+                os.rename(staging, target)
+            except BaseException:
+                os.rename(old, target)  # put the earlier export back
+                raise
             shutil.rmtree(old)
         else:
             os.rename(staging, target)

@@ -176,13 +176,22 @@ def default_suite_file() -> str:
 
 
 def _check_condition_values(label: str, cond: dict) -> None:
-    """A condition's values, checked when the suite loads (not at the end of a run of hours)."""
+    """A condition's values, checked when the suite loads (not at the end of a run of hours); a
+    condition is an extra evaluation, so it may not be the default one (its report would replace
+    the run's own ``report.json``)."""
     from sb3_foraging.analysis.evaluation import check_condition
+    from sb3_foraging.analysis.report import condition_tag
 
+    unset = sorted(key for key, value in cond.items() if value is None)
+    if unset:
+        raise ValueError(f"{label}: {unset[0]} is null; give a value or leave the key out")
     try:
         check_condition(cond.get("score_split", "test"), cond.get("message_ablation"), cond.get("partner_visible"))
     except ValueError as err:
         raise ValueError(f"{label}: {err}") from None
+    if not condition_tag(cond.get("score_split", "test"), cond.get("message_ablation"), cond.get("partner_visible")):
+        raise ValueError(f"{label}: this is the default evaluation (test scores, as trained), which every run "
+                         f"has already; a condition must change something")
 
 
 def _check_keys(where: str, data: dict, allowed: Iterable[str]) -> None:

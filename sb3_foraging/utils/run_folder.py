@@ -215,20 +215,36 @@ def claim_run_folder(log_folder: str, algo: str, env_id: str) -> str:
             return folder
         except FileExistsError:
             n += 1
+        except FileNotFoundError:  # another run gave back the last folder and removed ``base`` meanwhile
+            os.makedirs(base, exist_ok=True)
 
 
-#: What a run writes before its first training step: a folder holding only these has nothing to lose.
+#: What a run writes before its first training step: a folder holding only these (and CSV logs
+#: without a data row) has nothing to lose.
 SETUP_FILES = ("args.yml", "config.yml")
 
 
+def _holds_rows(path: str) -> bool:
+    """Whether a CSV log has a data row (beyond comment lines and its header)."""
+    with open(path, encoding="utf-8", errors="replace") as handle:
+        lines = [line for line in handle if line.strip() and not line.startswith("#")]
+    return len(lines) > 1
+
+
 def release_run_folder(folder: str) -> bool:
-    """Remove a claimed run folder that holds nothing but :data:`SETUP_FILES`; True if removed."""
+    """Remove a claimed run folder that holds nothing a run has produced: only :data:`SETUP_FILES`
+    and CSV logs without a data row (no population, no checkpoint, no logged rollout); True if
+    removed. A run that failed after logging keeps its folder, for the failure's record."""
     try:
         names = os.listdir(folder)
     except FileNotFoundError:
         return False
-    if any(name not in SETUP_FILES or not os.path.isfile(os.path.join(folder, name)) for name in names):
-        return False
+    for name in names:
+        path = os.path.join(folder, name)
+        if not os.path.isfile(path):
+            return False
+        if name not in SETUP_FILES and not (name.endswith(".csv") and not _holds_rows(path)):
+            return False
     for name in names:
         os.remove(os.path.join(folder, name))
     os.rmdir(folder)

@@ -180,8 +180,12 @@ def test_two_runs_started_at_once_claim_two_folders_and_an_untrained_one_is_give
     assert not release_run_folder(first) and os.path.isfile(os.path.join(first, MANIFEST_NAME))
     kept = claim_run_folder(logs, "rppo", "ScoreG-v0")
     with open(os.path.join(kept, "agent_0.progress.csv"), "w") as f:
+        f.write("time/total_timesteps\n")  # a logger made, nothing logged yet
+    crashed = claim_run_folder(logs, "rppo", "ScoreG-v0")
+    assert release_run_folder(kept) and not os.path.exists(kept)
+    with open(os.path.join(crashed, "agent_0.progress.csv"), "w") as f:
         f.write("time/total_timesteps\n128\n")
-    assert not release_run_folder(kept) and os.path.isdir(kept)  # it trained: its logs stay
+    assert not release_run_folder(crashed) and os.path.isdir(crashed)  # it trained: its logs stay
     only = claim_run_folder(str(tmp_path / "fresh"), "rppo", "ScoreG-v0")
     assert release_run_folder(only) and not os.listdir(tmp_path / "fresh")
     with pytest.raises(ValueError, match="no run of IndividualG-v0"):

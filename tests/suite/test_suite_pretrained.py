@@ -49,14 +49,16 @@ def test_export_pretrained_keeps_the_weights_and_drops_the_optimizer_state(tmp_p
     manifest["seed"] = 5
     with open(os.path.join(shipped, "population.yml"), "w") as f:
         yaml.safe_dump(manifest, f)
-    before = open(os.path.join(shipped, "agent_0.zip"), "rb").read()
     os.remove(os.path.join(shipped, "report.json"))
     assert main(["--suite", str(path), "--out", out, "--export-pretrained", target]) == 1
     assert yaml.safe_load(open(os.path.join(shipped, "population.yml")))["seed"] == 5
     assert main(["--suite", str(path), "--out", out, "--export-pretrained", target, "--force"]) == 0
     assert yaml.safe_load(open(os.path.join(shipped, "population.yml")))["seed"] == 0
     assert sorted(os.listdir(target)) == ["ScoreG-P2-FC-XP"]  # no staging folder left beside it
-    assert "report.json" in os.listdir(shipped) and open(os.path.join(shipped, "agent_0.zip"), "rb").read() == before
+    assert "report.json" in os.listdir(shipped)
+    again = RecurrentPPO.load(os.path.join(shipped, "agent_0.zip")).policy.state_dict()
+    first = RecurrentPPO.load(os.path.join(spec.folder(out), "population", "agent_0.zip")).policy.state_dict()
+    assert all(torch.equal(again[k], first[k]) for k in first)
 
 
 @pytest.mark.parametrize("argv", [["--dry-run", "--report"], ["--dry-run", "--export-pretrained", "x"],
