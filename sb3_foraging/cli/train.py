@@ -273,6 +273,7 @@ def _train(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
 
 def _train_into(args: argparse.Namespace, parser: argparse.ArgumentParser, log_path: str) -> int:
     from sb3_foraging.population.experiment import make_plan, run_experiment
+    from sb3_foraging.utils.run_folder import release_run_folder
 
     try:
         cfg = config_from_args(args, log_path)
