@@ -266,14 +266,12 @@ def _train(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     log_path = claim_run_folder(args.log_folder, args.algo, args.env)
     try:
         return _train_into(args, parser, log_path)
-    except BaseException:  # a bad flag, a crash or a stop before anything was logged: no empty run left behind
-        release_run_folder(log_path)
-        raise
+    finally:  # a bad flag, a crash or a stop before anything was logged: no empty run left behind
+        release_run_folder(log_path)  # a folder with a population or logged rows is kept
 
 
 def _train_into(args: argparse.Namespace, parser: argparse.ArgumentParser, log_path: str) -> int:
     from sb3_foraging.population.experiment import make_plan, run_experiment
-    from sb3_foraging.utils.run_folder import release_run_folder
 
     try:
         cfg = config_from_args(args, log_path)
@@ -291,7 +289,6 @@ def _train_into(args: argparse.Namespace, parser: argparse.ArgumentParser, log_p
     try:
         run_experiment(plan, record_args=record, catch_interrupt=False)
     except KeyboardInterrupt as exc:
-        release_run_folder(log_path)
         _say_stopped(exc, log_path, args.verbose)
         return stop_exit_status(exc)
     if args.verbose:
