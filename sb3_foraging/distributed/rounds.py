@@ -504,20 +504,14 @@ class ParallelRoundsDriver(PopulationCounters):
         """Ctrl-C / SIGTERM: let the round in flight finish (the actors hold it), then save."""
         try:
             self._finish_round()
+            if self.save_path:
+                if self.verbose:
+                    emit(f"Interrupted: saving the population to {self.save_path}")
+                self.save(self.save_path)
         except ray.exceptions.RayError as error:  # the actors died with the signal: nothing consistent to save
             self.actors_lost = True
             emit(f"Interrupted: the actors stopped ({type(error).__name__}); the population is not saved "
                  "(the last checkpoint stays)")
-            return
-        if self.save_path:
-            if self.verbose:
-                emit(f"Interrupted: saving the population to {self.save_path}")
-            try:
-                self.save(self.save_path)
-            except ray.exceptions.RayError as error:  # the actors died with the signal between rounds
-                self.actors_lost = True
-                emit(f"Interrupted: the actors stopped ({type(error).__name__}); the population is not saved "
-                     "(the last checkpoint stays)")
 
     # ------------------------------------------------------------------ persistence
     def save(self, folder: Optional[str] = None) -> str:
