@@ -199,6 +199,7 @@ def test_a_bad_device_is_an_argument_error_and_cuda_without_cuda_is_the_cpu(own_
         extra = ["-n", "2"] if command == "enjoy" else ["--n-episodes", "2", "--no-decoding", "--no-plots",
                                                         "--no-progress", "--output", str(tmp_path)]
         assert main([*where, "--device", "cuda", *extra]) == 0
+        assert main([*where, "--device", "auto", *extra]) == 0  # kept as "auto" and resolved where loaded
 
 
 def test_a_recording_checks_its_fps_first_and_makes_its_folder(own_run, tmp_path, capsys):

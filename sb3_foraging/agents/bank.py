@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 import torch as th
+from stable_baselines3.common.utils import get_device
 from torch.nn import functional as F
 
 from sb3_foraging.agents.extractor import ForagingExtractor
@@ -59,7 +60,7 @@ class PolicyBank:
         sources = [_as_policy(p) for p in policies]
         if not sources:
             raise ValueError("policies must hold at least one policy, got an empty sequence")
-        self.device = th.device(device)
+        self.device = get_device(device)  # SB3's resolution: "auto" is CUDA when there is one
         template = sources[0]
         for i, policy in enumerate(sources[1:], start=1):
             if policy.observation_space != template.observation_space or policy.action_space != template.action_space:

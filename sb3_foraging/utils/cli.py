@@ -53,10 +53,14 @@ def set_num_threads(n: Optional[int], parser: Optional[argparse.ArgumentParser] 
 
 def device_arg(value: str) -> str:
     """argparse type of ``--device``: a torch device, resolved as SB3's ``get_device`` resolves it
-    (``auto``: CUDA if there is one; ``cuda`` without CUDA: the CPU), so that every command treats a
-    device alike and a typo is an argument error, not a traceback from deep inside torch."""
+    (``cuda`` without CUDA: the CPU), so that every command treats a device alike and a typo is an
+    argument error, not a traceback from deep inside torch. ``auto`` stays ``auto`` (SB3 resolves it
+    where the model is built), so that code downstream can tell a device that was asked for from
+    the default."""
     from stable_baselines3.common.utils import get_device
 
+    if value == "auto":
+        return value
     try:
         return str(get_device(value))
     except (RuntimeError, ValueError):

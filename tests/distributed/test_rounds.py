@@ -3,6 +3,7 @@
 import json
 import os
 import threading
+import warnings
 import zipfile
 
 import numpy as np
@@ -19,6 +20,7 @@ from sb3_foraging.population.driver import TurnDriver  # noqa: E402
 from sb3_foraging.population.experience import PartnerExperienceRecorder, gather_partner_experience  # noqa: E402
 from sb3_foraging.population.experiment import ExperimentConfig, build_driver, load_entry, make_plan, run_experiment  # noqa: E402
 from sb3_foraging.population.turn_callbacks import PopulationView, TurnCallback  # noqa: E402
+from sb3_foraging.utils.cli import device_arg  # noqa: E402
 from sb3_foraging.utils.run_folder import PopulationManifest  # noqa: E402
 
 ROLLOUT = 4 * 8  # n_envs x n_steps: one round per agent
@@ -168,7 +170,10 @@ def test_rounds_option_is_checked_and_sequential_stays_the_default():
         make_plan(tiny_config(turn_timesteps=2 * ROLLOUT))
     with pytest.warns(UserWarning, match="device='cuda': parallel rounds train on CPU actors"):
         assert make_plan(tiny_config(device="cuda")).config.device == "cpu"
-    assert make_plan(tiny_config(device="auto")).config.device == "cpu"  # the actors' device, also the driver's
+    with warnings.catch_warnings():  # the default asks for no device: nothing to warn about, on a GPU host too
+        warnings.simplefilter("error")
+        assert make_plan(tiny_config(device="auto")).config.device == "cpu"  # the actors' device, also the driver's
+    assert device_arg("auto") == "auto"  # what train.py hands the plan when --device is left out
     driver, _ = build_driver(tiny_config(rounds="sequential"))
     assert isinstance(driver, TurnDriver)
     driver.close()
