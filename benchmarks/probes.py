@@ -26,8 +26,9 @@ on held-out test scores every ``--eval-every`` env steps, wall time).
 
 ``-optimize`` runs an Optuna sweep whose trials are probes (the zoo's flags, as in
 ``scripts/train.py``): the space is ``sb3_foraging.tuning.space.SPEAKER_SPACE`` over the YAML
-entry, each trial reports its argmax test SR at ``--n-evaluations`` points (pruned there by the
-median rule) and scores the mean of them; the report (trials CSV, best-hyperparameters block,
+entry, ``-params`` keys it samples held at their values; each trial reports its argmax SR on fresh
+training-score episodes at ``--n-evaluations`` points (pruned there by the median rule) and scores
+the mean of them; the report (trials CSV, best-hyperparameters block,
 plots) goes to ``<out>/optuna_<probe>_<study name>/``.
 """
 
@@ -130,7 +131,7 @@ def main(argv=None) -> dict:
     overrides = parse_key_values(args.hyperparams, "--hyperparams")
     entry.update(overrides)
     if args.optimize_hyperparameters:  # the entry as the YAML has it, so the best block pastes back
-        return _optimize(args, entry)
+        return _optimize(args, entry, overrides, parser)
     entry = probe_hyperparams(entry)
     tag = args.tag or ("_".join(f"{k}-{v}" for k, v in overrides.items()) or "defaults").replace("/", "-")
     csv_path = os.path.join(args.out, f"{args.probe}_{tag}_seed{args.seed}.csv")
@@ -165,17 +166,22 @@ def _baseline(entry: dict) -> dict:
     return baseline
 
 
-def _optimize(args, entry: dict) -> dict:
-    """The probe sweep: one learner per trial, pruned on its argmax test SR."""
+def _optimize(args, entry: dict, overrides: dict, parser) -> dict:
+    """The probe sweep: one learner per trial, pruned on its argmax SR; ``-params`` keys that
+    ``SPEAKER_SPACE`` samples are held at their values, as in a population sweep."""
     from sb3_foraging.population.probe_tuning import make_probe_train_fn
     from sb3_foraging.tuning.cli import optimize_from_args
-    from sb3_foraging.tuning.space import SPEAKER_SPACE
+    from sb3_foraging.tuning.space import SPEAKER_SPACE, space_holding
 
+    try:
+        space = space_holding(SPEAKER_SPACE, overrides, entry.get("n_envs", 1))
+    except ValueError as exc:
+        parser.error(str(exc))
     name = args.study_name or time.strftime("%Y%m%d-%H%M%S")
     log_dir = os.path.join(args.out, f"optuna_{args.probe}_{name}")
     train_fn = make_probe_train_fn(args.probe, steps=int(args.steps), seed=args.seed,
                                    eval_episodes=args.eval_episodes, log_every=args.log_every)
-    result = optimize_from_args(args, train_fn, base_hyperparams=entry, log_dir=log_dir, space=SPEAKER_SPACE,
+    result = optimize_from_args(args, train_fn, base_hyperparams=entry, log_dir=log_dir, space=space,
                                 enqueue=[_baseline(entry)] if args.enqueue_yaml else [])
     return {"optimize": True, "log_dir": result.log_dir, "exit_status": result.exit_status}
 

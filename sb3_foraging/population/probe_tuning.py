@@ -8,8 +8,9 @@ argmax SR separates settings within 2e6 env steps of a single learner.
 
 ``make_probe_train_fn`` plugs a probe into :func:`sb3_foraging.tuning.make_objective` (the
 ``TrainFn`` protocol): at each of the reporter's evaluation points the learner's argmax policy
-plays :func:`~sb3_foraging.population.probes.evaluate_probe` on held-out test scores and the
-SR is reported (pruning stops the trial there). A trial's value is the mean of its reported SRs,
+plays :func:`~sb3_foraging.population.probes.evaluate_probe` on fresh episodes of the training
+scores (the held-out test scores stay for the numbers a study reports, as in a population
+sweep) and the SR is reported (pruning stops the trial there). A trial's value is the mean of its reported SRs,
 the area under its curve, so a setting that learns sooner scores higher than one that only
 ends at the same SR. The plateau study's narrow space is
 :data:`sb3_foraging.tuning.space.SPEAKER_SPACE`.
@@ -25,6 +26,7 @@ from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
 from sb3_foraging.population.probes import (PROBES, ProbeCurveCallback, evaluate_probe, make_probe, median_score,
                                             probe_hyperparams)
+from sb3_foraging.population.experiment import TUNING_SCORE_SPLIT
 
 __all__ = ["ProbeReporterCallback", "make_probe_train_fn"]
 
@@ -41,7 +43,7 @@ class ProbeReporterCallback(BaseCallback):
     def _on_step(self) -> bool:
         if self.reporter.due(self.num_timesteps, self.total):
             result = evaluate_probe(self.model, self.probe, n_episodes=self.eval_episodes, seed=self.eval_seed,
-                                    env_kwargs=self.env_kwargs)
+                                    score_split=TUNING_SCORE_SPLIT, env_kwargs=self.env_kwargs)
             self.reporter.report(result["det_sr"], self.num_timesteps, self.total)  # may raise TrialPruned
         return True
 

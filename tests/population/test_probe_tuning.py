@@ -67,3 +67,19 @@ def test_a_population_entry_becomes_a_probe_entry():
     assert probe_entry["partner_experience"] is False and not {"n_timesteps", "turn_timesteps"} & set(probe_entry)
     assert entry["partner_experience"] is True  # the caller's entry is left as it was
     make_probe("follower", probe_entry, seed=0, steps=64)
+
+
+def test_a_trial_is_scored_on_the_training_scores_not_the_held_out_test_scores(monkeypatch):
+    import sb3_foraging.population.probe_tuning as probe_tuning
+
+    splits = []
+    real = probe_tuning.evaluate_probe
+
+    def recording(*args, **kwargs):
+        splits.append(kwargs.get("score_split"))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(probe_tuning, "evaluate_probe", recording)
+    reporter = TrialReporter(optuna.create_study(direction="maximize").ask(), n_evaluations=2)
+    make_probe_train_fn("follower", steps=256, eval_episodes=16, log_every=128)(dict(PARAMS), reporter)
+    assert splits == ["train", "train"]  # the test scores stay for the numbers a study reports
