@@ -132,9 +132,10 @@ def sweep_signature(args: argparse.Namespace, n_evaluations: int) -> dict:
 
 
 def _check_same_sweep(study: optuna.Study, signature: dict) -> None:
-    """A stored study goes on only with the flags it was started with (its values would not compare)."""
+    """A stored study goes on only with the flags it was started with (its values would not compare).
+    A study in which no trial has started yet takes the flags of the command that runs it."""
     saved = study.user_attrs.get("sweep")
-    if saved is None:
+    if saved is None or _nothing_ran(study):
         study.set_user_attr("sweep", signature)
         return
     differ = [f"--{k.replace('_', '-')} {signature.get(k)!r} (the study has {saved.get(k)!r})"
@@ -142,6 +143,11 @@ def _check_same_sweep(study: optuna.Study, signature: dict) -> None:
     if differ:
         raise ValueError(f"study {study.study_name!r} was started with other settings: {'; '.join(differ)}; "
                          "go on with the same flags, or name a new study (--study-name)")
+
+
+def _nothing_ran(study: optuna.Study) -> bool:
+    """No trial has started (at most the baseline waits in the queue): nothing to compare against."""
+    return all(t.state == optuna.trial.TrialState.WAITING for t in study.get_trials(deepcopy=False))
 
 
 def _validate(args: argparse.Namespace) -> None:
@@ -186,7 +192,7 @@ def optimize_from_args(args: argparse.Namespace, train_fn: TrainFn,
                          getattr(args, "pruner", "median"), getattr(args, "n_startup_trials", 10),
                          n_evaluations, getattr(args, "seed", None))
     _check_same_sweep(study, sweep_signature(args, n_evaluations))
-    if "space" not in study.user_attrs:  # --trial-id replays a trial in the space it was sampled from
+    if "space" not in study.user_attrs or _nothing_ran(study):  # --trial-id replays a trial in its own space
         study.set_user_attr("space", space_to_json(space))
     trials_path = getattr(args, "optimization_log_path", None)
     if not study.get_trials(deepcopy=False) and trials_path and os.path.isdir(trials_path):

@@ -301,6 +301,18 @@ def test_a_stored_study_goes_on_only_with_the_flags_it_started_with(tmp_path):
     assert len(again.study.trials) == 2
 
 
+def test_a_study_stopped_before_its_first_trial_takes_the_next_commands_flags(tmp_path):
+    storage = f"sqlite:///{tmp_path}/study.db"
+    opened = optuna.create_study(storage=storage, study_name="rppo_ScoreG-v0", direction="maximize")
+    opened.set_user_attr("sweep", {"n_evaluations": 3})  # a first command stopped before any trial started
+    opened.enqueue_trial({"n_epochs": 4})  # its baseline still waits
+    args = parse(["-optimize", "--n-trials", "1", "--sampler", "random", "--pruner", "none", "--storage", storage,
+                  "-f", str(tmp_path / "logs"), "--no-optim-plots", "--n-evaluations", "2"])
+    result = optimize_from_args(args, fake.train, BASE, verbose=0)
+    assert result.study.user_attrs["sweep"]["n_evaluations"] == 2
+    assert [t.state.name for t in result.study.trials] == ["COMPLETE"]  # the waiting baseline ran, under the new flags
+
+
 def test_another_sweeps_trial_folders_are_never_overwritten(tmp_path):
     argv = ["-optimize", "--n-trials", "1", "--sampler", "random", "--pruner", "none", "--n-evaluations", "1",
             "-f", str(tmp_path / "logs"), "--optimization-log-path", str(tmp_path / "trials"), "--no-optim-plots"]
