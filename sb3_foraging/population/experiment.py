@@ -186,7 +186,8 @@ class ExperimentConfig:
     already merged with ``--hyperparams`` overrides. ``n_timesteps`` is per agent; ``None`` takes
     the entry's ``n_timesteps`` (or, when resuming, the saved budget); the plan rounds it up to
     whole rollouts (``n_steps * n_envs``), the steps ``learn`` actually runs. When resuming
-    (``trained_agent``) an explicit ``n_timesteps`` means *additional* steps per agent, as in the zoo.
+    (``trained_agent``) an explicit ``n_timesteps`` means *additional* steps per agent, as in the zoo,
+    counted from the most-trained agent (0: the others catch up with it).
     ``seed=None``: a resumed run keeps its seed, a new one draws one (:attr:`ExperimentPlan.seed`).
     """
 
@@ -348,8 +349,9 @@ def _check_fields(cfg: ExperimentConfig) -> None:
         raise ValueError(f"unknown regime={cfg.regime!r}; valid regimes: {list(REGIMES)}")
     if cfg.network not in NETWORKS:
         raise ValueError(f"unknown network={cfg.network!r}; valid networks: {list(NETWORKS)}")
-    if cfg.n_timesteps is not None and int(cfg.n_timesteps) < 1:
-        raise ValueError(f"n_timesteps={cfg.n_timesteps!r} must be >= 1 (steps per agent)")
+    least = 0 if cfg.trained_agent else 1  # resuming, 0 more steps: the others catch up with the most-trained agent
+    if cfg.n_timesteps is not None and int(cfg.n_timesteps) < least:
+        raise ValueError(f"n_timesteps={cfg.n_timesteps!r} must be >= {least} (steps per agent)")
     if cfg.turn_timesteps is not None and int(cfg.turn_timesteps) < 1:
         raise ValueError(f"turn_timesteps={cfg.turn_timesteps!r} must be >= 1")
     if int(cfg.eval_episodes) < 1:

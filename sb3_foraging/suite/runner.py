@@ -25,6 +25,7 @@ call with the same folder resumes from ``population/`` and drops curve rows newe
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import json
@@ -42,12 +43,13 @@ from sb3_foraging.utils.io import atomic_write_text, atomic_write_yaml
 from sb3_foraging.utils.signals import raise_if_stop_requested
 
 __all__ = ["CURVE_FILE", "RESULT_FILE", "STATUS_FILE", "SOLVED_CROSS_SR", "load_result", "print_line", "read_csv",
-           "read_curve", "read_status", "run_setting", "write_status"]
+           "read_curve", "read_status", "run_lock", "run_setting", "write_status", "RunBusyError"]
 
 POPULATION = "population"
 CURVE_FILE = "curve.csv"
 STATUS_FILE = "status.json"
 RESULT_FILE = "result.json"
+LOCK_FILE = ".lock"
 #: the Cross-SR at which a ScoreG population counts as talking (``steps_to_solve`` in the result)
 SOLVED_CROSS_SR = 0.95
 #: curve column -> the turn callback whose seconds (all legs so far) it records: the share of the
@@ -96,11 +98,13 @@ def load_result(folder: str) -> Optional[dict]:
 
 
 def trained_steps(folder: str) -> Optional[int]:
-    """Env steps per agent of the run's saved population (the most of any agent), ``None`` if none."""
+    """Env steps per agent of the run's saved population, ``None`` if none: the least of any agent,
+    since a stop after one agent's turn leaves the others behind, and the run has spent its budget
+    only when every agent has."""
     from sb3_foraging.utils.run_folder import PopulationManifest
 
     resume = _resume_point(folder)
-    return None if resume is None else int(max(PopulationManifest.load(resume).steps_per_agent))
+    return None if resume is None else int(min(PopulationManifest.load(resume).steps_per_agent))
 
 
 def budget_raised(spec: "RunSpec", folder: str) -> bool:
@@ -318,10 +322,11 @@ def _where_it_stands(spec: RunSpec, folder: str, curve_path: str, max_wall_s: Op
     from sb3_foraging.utils.run_folder import PopulationManifest
 
     setting = spec.setting
-    state = {"resume": _resume_point(folder), "done_steps": 0, "earlier": [], "why_not": None}
+    state = {"resume": _resume_point(folder), "done_steps": 0, "lead_steps": 0, "earlier": [], "why_not": None}
     if state["resume"] is not None:
         saved = PopulationManifest.load(state["resume"])
-        state["done_steps"] = int(max(saved.steps_per_agent))
+        state["done_steps"] = int(min(saved.steps_per_agent))  # the budget is spent when every agent has spent it
+        state["lead_steps"] = int(max(saved.steps_per_agent))
         total = sum(saved.steps_per_agent)
         state["earlier"] = [r for r in read_curve(curve_path) if int(r["total_env_steps"]) <= total]
         _write_curve(curve_path, state["earlier"])  # rows past the checkpoint were written by a leg that was killed
@@ -357,9 +362,11 @@ def _train(spec: RunSpec, folder: str, curve_path: str, started: tuple[dict, str
     state = _where_it_stands(spec, folder, curve_path, max_wall_s)
     if state["why_not"] is not None:
         return {"trained": False, "why": state["why_not"], "population": state["resume"], "curve": state["earlier"]}
-    per_agent = setting.budget - state["done_steps"]
+    # more steps for the most-trained agent (0: only the others catch up with it); the driver
+    # trains every agent to the same total
+    per_agent = max(0, setting.budget - state["lead_steps"])
     leg = int((read_status(folder) or {}).get("legs", 0)) + 1
-    write_status(folder, "running", legs=leg, resumed_from_steps_per_agent=state["done_steps"])
+    write_status(folder, "running", legs=leg, resumed_from_steps_per_agent=state["lead_steps"])
     driver, _ = build_driver(_config(spec, folder, leg, state["resume"], per_agent, started, device))
     curve = PopulationEvalCallback(setting.eval_every, setting.env_id,
                                    {**driver.manifest.env_kwargs, **setting.eval_env_kwargs}, setting.eval_episodes,
@@ -369,14 +376,16 @@ def _train(spec: RunSpec, folder: str, curve_path: str, started: tuple[dict, str
     recorder = _CurveRecorder(curve, diagnostics, state["earlier"], curve_path, log, label, setting.rounds)
 
     def save() -> None:
-        _save_population(driver, folder)
+        # the curve first: a kill between the two leaves rows past the checkpoint, which the
+        # resume drops, where the other order would leave a gap in the curve for good
         recorder.on_turn_end(driver)
         recorder.write()
+        _save_population(driver, folder)
 
     wall = _WallLimit(max_wall_s)
     driver.turn_callbacks = _run_callbacks(driver, spec, recorder, save, wall)
     log(f"{label}: leg {leg}, {per_agent} env steps per agent to go"
-        + (f" (resumed at {state['done_steps']})" if state["resume"] else ""))
+        + (f" (resumed at {state['lead_steps']})" if state["resume"] else ""))
     try:
         driver.learn()
         save()
@@ -392,7 +401,7 @@ def _train(spec: RunSpec, folder: str, curve_path: str, started: tuple[dict, str
 
 #: what makes two runs the same run (the budget, evaluation and checkpoint cadence may change)
 SAME_RUN_KEYS = ("name", "seed", "env_id", "n_agents", "network", "regime", "hyperparams", "env_kwargs",
-                 "eval_env_kwargs", "conf_entry")
+                 "eval_env_kwargs", "conf_entry", "rounds")
 
 
 def _check_same_run(spec: RunSpec, folder: str) -> None:
@@ -455,6 +464,36 @@ def print_line(line: str) -> None:
     print(line, flush=True)
 
 
+class RunBusyError(RuntimeError):
+    """Another process trains this run now (it holds the run folder's lock)."""
+
+
+@contextlib.contextmanager
+def run_lock(folder: str):
+    """Hold ``<folder>/.lock`` (``flock``, released by the OS when the process ends, so a killed
+    run leaves no stale lock) while a run trains or evaluates; raises :class:`RunBusyError` at
+    once when another process holds it. On a cluster the lock is only as good as the shared
+    file system's ``flock``."""
+    import fcntl
+
+    path = os.path.join(folder, LOCK_FILE)
+    handle = open(path, "a+", encoding="utf-8")
+    try:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            handle.seek(0)
+            holder = handle.read().strip() or "another process"
+            raise RunBusyError(f"{folder} is being trained by {holder}; it is left to that process") from None
+        handle.seek(0)
+        handle.truncate()
+        handle.write(f"pid {os.getpid()} on {socket.gethostname()}")
+        handle.flush()
+        yield
+    finally:
+        handle.close()
+
+
 def run_setting(spec: RunSpec, folder: str, *, hyperparams_file: Optional[str] = None, device: str = "cpu",
                 threads: int = 1, node: Optional[str] = None, max_wall_s: Optional[float] = None,
                 evaluate: bool = True, quick_evaluation: Optional[dict] = None,
@@ -465,7 +504,8 @@ def run_setting(spec: RunSpec, folder: str, *, hyperparams_file: Optional[str] =
     through :func:`~sb3_foraging.utils.signals.install_stop_handlers`, or a stop its Ray task was
     told of, raised after the next agent's turn by :func:`~sb3_foraging.utils.signals.request_stop`) saves
     the population, marks the run ``stopped`` and propagates; any other error marks it ``failed``
-    with the error and propagates. ``quick_evaluation`` overrides the setting's evaluation keys
+    with the error and propagates; a run that another process holds raises :class:`RunBusyError`
+    and nothing is written. ``quick_evaluation`` overrides the setting's evaluation keys
     (tests, smoke runs); ``evaluate=False`` stops after training (``status`` ``trained``).
     """
     import torch
@@ -475,16 +515,29 @@ def run_setting(spec: RunSpec, folder: str, *, hyperparams_file: Optional[str] =
     log = log or (lambda line: None)
     os.makedirs(folder, exist_ok=True)
     finished = load_result(folder)
+    if finished is not None and finished.get("status") == "done" and not budget_raised(spec, folder):
+        return finished
+    with run_lock(folder):  # one process trains a run: a second is refused before it writes anything
+        return _go_on(spec, folder, hyperparams_file, device, node, max_wall_s, evaluate,
+                      quick_evaluation, curve_path, log)
+
+
+def _go_on(spec: RunSpec, folder: str, hyperparams_file: Optional[str], device: str,
+           node: Optional[str], max_wall_s: Optional[float], evaluate: bool, quick_evaluation: Optional[dict],
+           curve_path: Optional[str], log: Callable[[str], None]) -> dict:
+    """:func:`run_setting` past its finished-run check, under the run's lock."""
+    finished = load_result(folder)  # again, under the lock: a process that held it may have just finished the run
+    if finished is not None and finished.get("status") == "done" and not budget_raised(spec, folder):
+        return finished
+    # every check before anything is moved: a refused run leaves its folder (and result) as it was
+    _check_same_run(spec, folder)
+    started = _started_entry(spec, folder, hyperparams_file, log)
     if finished is not None and finished.get("status") == "done":
-        if not budget_raised(spec, folder):
-            return finished
         _set_aside_result(folder, log, f"{spec.setting.name} seed {spec.seed}")
     code = load_package()  # the whole run, its final evaluation included, uses the source as it is now
     curve_path = curve_path or os.path.join(folder, CURVE_FILE)
     setting = spec.setting
     node = node or socket.gethostname()
-    _check_same_run(spec, folder)
-    started = _started_entry(spec, folder, hyperparams_file, log)
     atomic_write_yaml(os.path.join(folder, "setting.yml"), {"seed": spec.seed, **setting.as_dict(), "entry": started[0]})
     write_status(folder, "running", pid=os.getpid(), node=node, host=socket.gethostname(), error=None, code=code)
     try:
