@@ -14,14 +14,15 @@ redone; a stopped or failed one goes on from its last checkpoint when the same c
 from __future__ import annotations
 
 import dataclasses
+import math
 import os
 import sys
 import time
 from typing import Optional, Sequence
 
-from sb3_foraging.suite.report import build_report
-from sb3_foraging.suite.runner import (CURVE_FILE, budget_raised, load_result, print_line, read_curve, read_status,
-                                       run_setting, trained_steps,
+from sb3_foraging.suite.report import build_report, report_specs
+from sb3_foraging.suite.runner import (CURVE_FILE, RunBusyError, budget_raised, load_result, print_line, read_curve,
+                                       read_status, run_setting, trained_steps,
                                        write_status)
 from sb3_foraging.suite.settings import RunSpec, Suite, load_suite
 from sb3_foraging.utils.signals import install_stop_handlers, stop_exit_status
@@ -33,9 +34,9 @@ def build_parser():
     from sb3_foraging.utils.cli import ArgumentParser
 
     p = ArgumentParser(prog="reproduce.py", description=__doc__.split("\n\n")[0])
-    p.add_argument("--group", nargs="+", default=[], metavar="GROUP",
+    p.add_argument("--group", nargs="+", action="extend", default=[], metavar="GROUP",
                    help="groups of the suite file: table1, popsize, networks, temporal, implicit, ablations")
-    p.add_argument("--only", nargs="+", default=[], metavar="SETTING",
+    p.add_argument("--only", nargs="+", action="extend", default=[], metavar="SETTING",
                    help="settings by name, e.g. ScoreG-P3-FC-XP; NAME:SEED[,SEED] picks that setting's seeds "
                         "(added to the --group runs, not a filter of them)")
     p.add_argument("--seeds", nargs="+", type=int, default=None, help="seeds (default: each setting's, 0 1 2)")
@@ -190,17 +191,21 @@ def plan_lines(specs: list[RunSpec], out: str, rates: dict, sources: Optional[di
 def _select(suite: Suite, args) -> list[RunSpec]:
     specs = suite.select(args.group, args.only, args.seeds)
     if args.budget is not None:
-        if args.budget <= 0 or int(args.budget) != args.budget:
+        if not math.isfinite(args.budget) or args.budget <= 0 or int(args.budget) != args.budget:
             raise ValueError(f"--budget {args.budget:g} must be a positive whole number of env steps per agent")
         specs = [RunSpec(dataclasses.replace(s.setting, budget=int(args.budget)), s.seed) for s in specs]
     return specs
 
 
-def _report_specs(suite: Suite, specs: list[RunSpec]) -> list[RunSpec]:
-    """The report lists every planned run of the suite, with the selected ones' overrides."""
-    chosen = {spec.key: spec for spec in specs}
-    merged = [chosen.pop(spec.key, spec) for spec in suite.select()]
-    return merged + list(chosen.values())
+def _rebuild_report(suite: Suite, out: str) -> Optional[str]:
+    """The report as the run folders stand; a problem in it is printed, never let out: it must
+    not stop the runs of this suite (a folder read while another run swaps its checkpoint in)."""
+    try:
+        return build_report(suite, out)
+    except Exception as exc:  # noqa: BLE001 (any error of the report: the runs go on)
+        print(f"note: the report was not rebuilt ({type(exc).__name__}: {exc}); run "
+              "`reproduce.py --report` to rebuild it", flush=True)
+        return None
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
@@ -214,9 +219,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     except ValueError as exc:
         parser.error(str(exc))
     out = os.path.abspath(args.out)
-    report_specs = _report_specs(suite, specs)
     if args.report:
-        print(f"Wrote {build_report(suite, out, report_specs)}")
+        print(f"Wrote {build_report(suite, out)}")
         return 0
     if args.export_pretrained:
         lines, ok = export_pretrained(specs, out, args.export_pretrained, force=args.force)
@@ -224,7 +228,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         return 0 if ok else 1
     if args.dry_run:
         rates, sources = {}, {}
-        for env, (rate, n) in rates_from_runs(report_specs, out).items():
+        for env, (rate, n) in rates_from_runs(report_specs(suite, out), out).items():
             rates[env] = rate
             sources[env] = f"the wall time of {n} run(s) in {args.out}, evaluation included"
         for spec in specs:
@@ -246,14 +250,16 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
 
     def on_done(index: int, row, error) -> None:
         spec = todo[index]
-        if error is not None:  # a dead worker cannot say so itself: mark its folder here
+        if isinstance(error, RunBusyError):  # the other process owns the folder and its status
+            print(f"skipped {spec.setting.name} seed {spec.seed}: {error}", flush=True)
+        elif error is not None:  # a dead worker cannot say so itself: mark its folder here
             failed.append(spec)
             write_status(spec.folder(out), "failed", error=f"{type(error).__name__}: {error}")
             print(f"FAILED {spec.setting.name} seed {spec.seed}: {type(error).__name__}: {error}", flush=True)
         else:
             print(f"{row.get('status')} {spec.setting.name} seed {spec.seed}: Cross-SR {row.get('cross_sr')}, "
                   f"Self-SR {row.get('self_sr')}, LS {row.get('ls')} on {row.get('node')}", flush=True)
-        build_report(suite, out, report_specs)
+        _rebuild_report(suite, out)
 
     from sb3_foraging.distributed.cluster import ray_session
     from sb3_foraging.distributed.suite_tasks import check_cpus, run_tasks
@@ -269,13 +275,13 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
                 run_tasks(run_setting, calls, on_done, address=args.address, num_cpus=args.num_cpus,
                           retries=args.retries, cpus=[0.0 if s.setting.rounds == "parallel" else 1.0 for s in todo])
     except KeyboardInterrupt as exc:
-        build_report(suite, out, report_specs)
+        _rebuild_report(suite, out)
         print("Stopped; the runs saved their populations. Run the same command again to go on.", flush=True)
         return stop_exit_status(exc)
     except ValueError as exc:
         parser.error(str(exc))
-    path = build_report(suite, out, report_specs)
-    print(f"Report: {path}" + (f"; {len(failed)} run(s) failed (see status.json in their folders)" if failed else ""))
+    path = _rebuild_report(suite, out)
+    print(f"Report: {path or 'not rebuilt'}" + (f"; {len(failed)} run(s) failed (see status.json in their folders)" if failed else ""))
     return 1 if failed else 0
 
 

@@ -9,6 +9,7 @@ from each setting's ``paper`` entry of the suite file, cited by the table or fig
 
 from __future__ import annotations
 
+import io
 import json
 import os
 from collections import defaultdict
@@ -18,10 +19,10 @@ import numpy as np
 
 from sb3_foraging.suite.runner import CURVE_FILE, read_curve
 from sb3_foraging.suite.settings import RunSpec, Suite
-from sb3_foraging.suite.table import collect_rows, write_runs
-from sb3_foraging.utils.io import atomic_write_text
+from sb3_foraging.suite.table import BELOW_BUDGET, collect_rows, write_runs
+from sb3_foraging.utils.io import atomic_write_bytes, atomic_write_text
 
-__all__ = ["build_report", "mean_std", "format_cell"]
+__all__ = ["build_report", "mean_std", "format_cell", "report_specs"]
 
 MISSING = "missing"
 
@@ -51,6 +52,13 @@ def _paper_cell(value) -> str:
     return f"{float(value):.3f}" if isinstance(value, float) else str(value)
 
 
+def _save_figure(fig, path: str) -> None:
+    """The PNG written whole (another suite may rebuild the report at the same time)."""
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png", dpi=90)
+    atomic_write_bytes(path, buffer.getvalue())
+
+
 def _done(rows: list[dict]) -> list[dict]:
     return [r for r in rows if r.get("status") == "done"]
 
@@ -64,7 +72,7 @@ def _comparison_table(suite: Suite, names: list[str], by_setting: dict, metrics:
         done = _done(by_setting.get(name, []))
         cells = []
         for m in metrics:
-            cells.append(format_cell(mean_std(r.get(m) for r in done), len(setting.seeds)))
+            cells.append(format_cell(mean_std(r.get(m) for r in done), len(by_setting.get(name, [])) or len(setting.seeds)))
             cells.append(_paper_cell(setting.paper.get(m)))
         lines.append(f"| `{name}` | " + " | ".join(cells) + f" | {setting.paper.get('source', '—')} |")
     return lines
@@ -83,7 +91,7 @@ def _beside_paper(suite: Suite, names: list[str], by_setting: dict, shown: Seque
         for metric, value in setting.paper.items():
             if metric == "source" or (name in shown and metric in TABLE1_METRICS):
                 continue
-            ours = format_cell(mean_std(r.get(metric) for r in done), len(setting.seeds))
+            ours = format_cell(mean_std(r.get(metric) for r in done), len(by_setting.get(name, [])) or len(setting.seeds))
             lines.append(f"| `{name}` | {metric} | {ours} | {_paper_cell(value)} | {setting.paper.get('source', '—')} |")
     return lines
 
@@ -107,9 +115,9 @@ def _ablations_table(suite: Suite, by_setting: dict) -> list[str]:
         setting = suite.settings[name]
         asked = pure(setting)
         done = _done(by_setting.get(name, []))
-        cells = [format_cell(mean_std(r.get("cross_sr") for r in done), len(setting.seeds))]
+        cells = [format_cell(mean_std(r.get("cross_sr") for r in done), len(by_setting.get(name, [])) or len(setting.seeds))]
         cells += [format_cell(mean_std(r.get("cross_sr@" + condition_tag(ablation=k).lstrip("_")) for r in done),
-                              len(setting.seeds)) if k in asked else "—" for k in kinds]
+                              len(by_setting.get(name, [])) or len(setting.seeds)) if k in asked else "—" for k in kinds]
         lines.append(f"| `{name}` | " + " | ".join(cells) + " |")
     return lines
 
@@ -168,7 +176,7 @@ def _popsize_figure(suite: Suite, by_setting: dict, path: str) -> Optional[str]:
         ax.grid(alpha=0.3)
     axes[0].legend()
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    _save_figure(fig, path)
     plt.close(fig)
     return path
 
@@ -217,7 +225,7 @@ def _networks_figure(suite: Suite, by_setting: dict, out: str, path: str) -> Opt
         ax.grid(alpha=0.3)
     axes[1].legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    _save_figure(fig, path)
     plt.close(fig)
     return path
 
@@ -248,7 +256,7 @@ def _decoding_figure(suite: Suite, by_setting: dict, path: str) -> Optional[str]
     ax.set_ylim(0, 1)
     ax.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    _save_figure(fig, path)
     plt.close(fig)
     return path
 
@@ -283,19 +291,33 @@ def _curves_figure(suite: Suite, by_setting: dict, out: str, path: str) -> Optio
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
     fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    _save_figure(fig, path)
     plt.close(fig)
     return path
 
 
 # --------------------------------------------------------------------------- the page
+def report_specs(suite: Suite, out: str) -> list[RunSpec]:
+    """Every planned run of the suite file, and the other seeds that have a folder under
+    ``<out>/runs/``: what is on disk, not what a command line chose, so every writer of the
+    report (two suites side by side, ``--report``) writes the same one."""
+    specs = suite.select()
+    planned = {spec.key for spec in specs}
+    for name, setting in suite.settings.items():
+        folder = os.path.join(out, "runs", name)
+        found = sorted(int(d[4:]) for d in (os.listdir(folder) if os.path.isdir(folder) else ())
+                       if d.startswith("seed") and d[4:].isdigit())
+        specs += [RunSpec(setting, seed) for seed in found if RunSpec(setting, seed).key not in planned]
+    return specs
+
+
 def build_report(suite: Suite, out: str, specs: Optional[list[RunSpec]] = None) -> str:
     """Write ``<out>/runs.csv``, the figures and ``<out>/README.md``; returns the README's path.
 
-    ``specs``: the runs to list (default every setting of the suite with its seeds, so that the
-    planned-but-missing runs show).
+    ``specs``: the runs to list (default :func:`report_specs`: the planned runs, so that the
+    missing ones show, and any other seed on disk).
     """
-    specs = specs if specs is not None else suite.select()
+    specs = specs if specs is not None else report_specs(suite, out)
     os.makedirs(out, exist_ok=True)
     rows = collect_rows(specs, out)
     write_runs(os.path.join(out, "runs.csv"), rows)
@@ -322,9 +344,19 @@ def build_report(suite: Suite, out: str, specs: Optional[list[RunSpec]] = None) 
         "measured after training on held-out test scores with deterministic policies, on the episodes per "
         "ordered pair that each setting's `evaluation` asks for (the paper's suite: 1,000, as the paper).",
         "",
-        "Runs: " + ", ".join(f"{n} {status}" for status, n in sorted(counts.items())) + f" (of {len(rows)} planned).",
+        "Runs: " + ", ".join(f"{n} {status}" for status, n in sorted(counts.items())) + f" (of {len(rows)} listed).",
+        "",
+        "Each +- is the standard deviation over seeds (NumPy's, ddof 0) of each seed's population-level number; "
+        "the paper's +- is over agent pairs within its populations, so only the means compare.",
         "",
     ]
+    short = [r for r in rows if r.get("status") == BELOW_BUDGET]
+    if short:
+        lines += [f"Finished below the budget their setting asks for now, so left out of every number "
+                  f"below (the same command goes on with those that still have their population; move the "
+                  f"others away to train them again): "
+                  + ", ".join(f"`{r['setting']}` seed {r['seed']} ({(r.get('env_steps') or 0) / max(int(r.get('n_agents') or 1), 1):.3g} "
+                              f"env steps per agent)" for r in short) + ".", ""]
     machines = sorted({r.get("machine") for r in rows if r.get("machine")})
     if machines:
         lines += ["Machines: " + "; ".join(machines) + ".", ""]

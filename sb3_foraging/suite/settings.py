@@ -141,13 +141,16 @@ class Suite:
                seeds: Optional[Sequence[int]] = None) -> list[RunSpec]:
         """The runs of the named groups and settings (all settings when neither is given), each
         with its own seeds or ``seeds``; in file order, without duplicates. An ``only`` item
-        ``NAME:S[,S...]`` names that setting's seeds itself (``ScoreG-P3-FC-XP:2``)."""
+        ``NAME:S[,S...]`` adds those seeds of that setting (``ScoreG-P3-FC-XP:2``); named that way
+        only, the setting runs those seeds only."""
         names: list[str] = []
         own_seeds: dict[str, list[int]] = {}
+        whole: set[str] = set()  # named without seeds (or by a group): all of their seeds
         for group in groups:
             if group not in self.groups:
                 raise ValueError(f"unknown group {group!r}; groups: {sorted(self.groups)}")
             names.extend(self.groups[group])
+            whole.update(self.groups[group])
         for item in only:
             name, colon, seed_text = item.partition(":")
             if name not in self.settings:
@@ -157,14 +160,18 @@ class Suite:
                     own_seeds.setdefault(name, []).extend(int(s) for s in seed_text.split(","))
                 except ValueError:
                     raise ValueError(f"bad seeds in {item!r}: write NAME:SEED or NAME:SEED,SEED") from None
+            else:
+                whole.add(name)
             names.append(name)
         if not groups and not only:
             names = list(self.settings)
+            whole = set(names)
         wanted = set(names)
         runs = []
         for name, setting in self.settings.items():
             if name in wanted:
-                chosen = own_seeds.get(name, setting.seeds if seeds is None else seeds)
+                chosen = [*((setting.seeds if seeds is None else seeds) if name in whole else ()),
+                          *own_seeds.get(name, ())]
                 for seed in dict.fromkeys(int(s) for s in chosen):
                     runs.append(RunSpec(setting, seed))
         return runs

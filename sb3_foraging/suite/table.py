@@ -12,11 +12,15 @@ import io
 import os
 from typing import Iterable
 
-from sb3_foraging.suite.runner import CURVE_FILE, load_result, read_csv, read_curve, read_status
+from sb3_foraging.suite.runner import CURVE_FILE, _resume_point, load_result, read_csv, read_curve, read_status
 from sb3_foraging.suite.settings import RunSpec
 from sb3_foraging.utils.io import atomic_write_text
 
-__all__ = ["RUN_COLUMNS", "collect_row", "collect_rows", "read_runs", "write_runs"]
+__all__ = ["BELOW_BUDGET", "RUN_COLUMNS", "collect_row", "collect_rows", "read_runs", "write_runs"]
+
+#: the status of a finished run trained to less than its setting's budget now (the budget was
+#: raised since): listed, never averaged into the setting's numbers
+BELOW_BUDGET = "done-below-budget"
 
 #: the leading columns, in this order; condition metrics (``cross_sr@split-hard``), decoding
 #: accuracies and the rest follow in the order they first appear
@@ -32,7 +36,12 @@ def collect_row(spec: RunSpec, out: str) -> dict:
     rel = os.path.relpath(folder, out)
     result = load_result(folder)
     if result is not None:
-        return {**result, "folder": rel}
+        row = {**result, "folder": rel}
+        per_agent = (row.get("env_steps") or 0) / max(int(row.get("n_agents") or spec.setting.n_agents), 1)
+        if row.get("status") == "done" and per_agent < spec.setting.budget:
+            # trained to a budget below the one the suite asks now: not a result of this setting
+            row["status"] = BELOW_BUDGET
+        return row
     status = read_status(folder)
     row = {"setting": spec.setting.name, "seed": spec.seed, "game": spec.setting.game,
            "n_agents": spec.setting.n_agents, "network": spec.setting.network, "regime": spec.setting.regime,
@@ -41,15 +50,21 @@ def collect_row(spec: RunSpec, out: str) -> dict:
         return {**row, "status": "missing"}
     row.update(status=status.get("status"), node=status.get("node"), legs=status.get("legs"),
                error=status.get("error"))
-    manifest_path = os.path.join(folder, "population", "population.yml")
-    if os.path.isfile(manifest_path):
-        from sb3_foraging.utils.run_folder import PopulationManifest
+    try:  # the checkpoint the run would resume from; another process may be swapping it in right now
+        resume = _resume_point(folder)
+        if resume is not None:
+            from sb3_foraging.utils.run_folder import PopulationManifest
 
-        manifest = PopulationManifest.load(os.path.dirname(manifest_path))
-        row.update(env_steps=int(sum(manifest.steps_per_agent)), wall_s=round(float(manifest.wall_time_s), 1))
-    curve = read_curve(os.path.join(folder, CURVE_FILE))
-    if curve:
-        row["best_curve_cross_sr"] = max(float(r["cross_sr"]) for r in curve)
+            manifest = PopulationManifest.load(resume)
+            row.update(env_steps=int(sum(manifest.steps_per_agent)), wall_s=round(float(manifest.wall_time_s), 1))
+    except (OSError, ValueError):
+        pass  # read as it stands next time; the row keeps what the status says
+    try:
+        curve = read_curve(os.path.join(folder, CURVE_FILE))
+        if curve:
+            row["best_curve_cross_sr"] = max(float(r["cross_sr"]) for r in curve)
+    except (OSError, ValueError, TypeError):
+        pass
     return row
 
 

@@ -1,0 +1,165 @@
+"""What keeps a suite's runs whole: one process per run, checks before anything moves, the budget
+judged on every agent, a report that cannot stop training and reads the same whoever writes it."""
+
+import json
+import os
+import shutil
+
+import pytest
+import yaml
+
+from sb3_foraging.suite import cli
+from sb3_foraging.suite.report import build_report
+from sb3_foraging.suite.runner import RunBusyError, run_lock, run_setting, trained_steps
+from sb3_foraging.suite.settings import load_suite
+from sb3_foraging.suite.table import BELOW_BUDGET, collect_row, read_runs
+from sb3_foraging.utils.run_folder import PopulationManifest
+
+
+def _suite(tmp_path, budget=128, name="suite.yml", **setting):
+    path = tmp_path / name
+    path.write_text(yaml.safe_dump({
+        "defaults": {"seeds": [0, 1], "budget": budget, "eval_every": 64, "eval_episodes": 4, "checkpoint_every": 64,
+                     "evaluation": {"n_episodes": 8, "decoding": False, "plots": False, "language": False}},
+        "settings": {"ScoreG-P2-FC-XP": {"hyperparams": {"n_envs": 8, "n_steps": 8, "batch_size": 32, "n_epochs": 1},
+                                         **setting}},
+        "groups": {"table1": ["ScoreG-P2-FC-XP"]}}), encoding="utf-8")
+    return load_suite(str(path))
+
+
+def _status(folder):
+    with open(os.path.join(folder, "status.json"), encoding="utf-8") as handle:
+        return json.load(handle)
+
+
+@pytest.fixture(scope="module")
+def finished_run(tmp_path_factory):
+    """One finished 2-agent run at 128 env steps per agent (trained once for the module)."""
+    tmp_path = tmp_path_factory.mktemp("finished")
+    spec = _suite(tmp_path).select()[0]
+    folder = str(tmp_path / "run")
+    row = run_setting(spec, folder)
+    assert row["status"] == "done"
+    return folder
+
+
+def _copy(finished_run, tmp_path):
+    folder = str(tmp_path / "run")
+    shutil.copytree(finished_run, folder)
+    return folder
+
+
+def test_a_run_another_process_holds_is_refused_and_nothing_is_written(finished_run, tmp_path):
+    folder = _copy(finished_run, tmp_path)
+    os.remove(os.path.join(folder, "result.json"))  # a run under way, as far as the folder says
+    before = _status(folder)
+    spec = _suite(tmp_path, budget=256).select()[0]
+    with run_lock(folder):  # another process trains it (flock: a second open file is another holder)
+        with pytest.raises(RunBusyError, match=f"pid {os.getpid()}"):
+            run_setting(spec, folder)
+    assert _status(folder) == before and trained_steps(folder) == 128
+
+
+def test_a_finished_run_refused_for_changed_settings_keeps_its_result(finished_run, tmp_path):
+    folder = _copy(finished_run, tmp_path)
+    changed = _suite(tmp_path, budget=256, env_kwargs={"grid_size": 6}).select()[0]  # budget raised AND a key changed
+    with pytest.raises(ValueError, match="env_kwargs"):
+        run_setting(changed, folder)
+    assert os.path.isfile(os.path.join(folder, "result.json"))  # not set aside: Table 1 still has it
+    assert not any(name.startswith("result_") for name in os.listdir(folder))
+
+
+def test_the_budget_is_spent_when_every_agent_has_spent_it(finished_run, tmp_path):
+    folder = _copy(finished_run, tmp_path)
+    os.remove(os.path.join(folder, "result.json"))
+    population = os.path.join(folder, "population")
+    manifest = PopulationManifest.load(population)
+    assert manifest.steps_per_agent == [128, 128]
+    # a stop after agent 0's turn: agent 0 at the budget, agent 1 a turn behind
+    with open(os.path.join(population, "population.yml"), encoding="utf-8") as handle:
+        data = yaml.safe_load(handle)
+    data["steps_per_agent"] = [128, 64]
+    with open(os.path.join(population, "population.yml"), "w", encoding="utf-8") as handle:
+        yaml.safe_dump(data, handle)
+    import zipfile  # the agent's own counter, which the driver resumes from
+
+    from sb3_contrib import RecurrentPPO
+
+    model = RecurrentPPO.load(os.path.join(population, "agent_1.zip"), device="cpu")
+    model.num_timesteps = 64
+    model.save(os.path.join(population, "agent_1.zip"))
+    assert zipfile.is_zipfile(os.path.join(population, "agent_1.zip"))
+    assert trained_steps(folder) == 64
+    spec = _suite(tmp_path).select()[0]
+    row = run_setting(spec, folder)  # trains agent 1 up to agent 0, then evaluates
+    assert row["status"] == "done" and row["env_steps"] == 2 * 128
+    assert PopulationManifest.load(population).steps_per_agent == [128, 128]
+
+
+def test_a_finished_run_below_the_budget_asked_now_is_listed_never_averaged(finished_run, tmp_path):
+    out = str(tmp_path / "out")
+    suite = _suite(tmp_path, budget=1000)
+    folder = suite.select()[0].folder(out)
+    shutil.copytree(finished_run, folder)
+    shutil.rmtree(os.path.join(folder, "population"))  # nothing to go on from
+    assert collect_row(suite.select()[0], out)["status"] == BELOW_BUDGET
+    readme = open(build_report(suite, out), encoding="utf-8").read()
+    assert "Finished below the budget" in readme and "`ScoreG-P2-FC-XP` seed 0 (128 env steps per agent)" in readme
+    table1 = readme.split("## Table 1")[1].split("##")[0]
+    assert "| `ScoreG-P2-FC-XP` | missing" in table1
+
+
+def test_every_writer_writes_the_same_report_extra_seeds_included(finished_run, tmp_path):
+    out = str(tmp_path / "out")
+    suite = _suite(tmp_path)
+    extra = suite.select(only=["ScoreG-P2-FC-XP:7"])[0]  # a seed outside the planned ones, on disk
+    shutil.copytree(finished_run, extra.folder(out))
+    result = os.path.join(extra.folder(out), "result.json")
+    with open(result, encoding="utf-8") as handle:
+        row = json.load(handle)
+    with open(result, "w", encoding="utf-8") as handle:
+        json.dump({**row, "seed": 7}, handle)
+    first = open(build_report(suite, out), encoding="utf-8").read()
+    assert sorted(int(r["seed"]) for r in read_runs(os.path.join(out, "runs.csv"))) == [0, 1, 7]
+    assert cli.main(["--suite", suite.path, "--out", out, "--report"]) == 0
+    assert open(os.path.join(out, "README.md"), encoding="utf-8").read() == first
+    assert "(1/3)" in first  # finished of listed: the extra seed counts in both
+
+
+def test_a_report_that_fails_does_not_stop_the_runs(tmp_path, monkeypatch, capsys):
+    def broken(*args, **kwargs):
+        raise FileNotFoundError("population.yml vanished")
+
+    monkeypatch.setattr(cli, "build_report", broken)
+    assert cli._rebuild_report(_suite(tmp_path), str(tmp_path)) is None
+    assert "the report was not rebuilt (FileNotFoundError: population.yml vanished)" in capsys.readouterr().out
+
+
+def test_a_checkpoint_swapped_away_while_read_leaves_the_row_without_steps(finished_run, tmp_path, monkeypatch):
+    out = str(tmp_path / "out")
+    spec = _suite(tmp_path).select()[0]
+    shutil.copytree(finished_run, spec.folder(out))
+    os.remove(os.path.join(spec.folder(out), "result.json"))
+
+    def vanished(folder):
+        raise FileNotFoundError(folder)
+
+    monkeypatch.setattr(PopulationManifest, "load", staticmethod(vanished))
+    row = collect_row(spec, out)
+    assert row["status"] == "done" and "env_steps" not in row  # read again next time; no crash
+
+
+def test_groups_and_named_seeds_add_up_and_repeated_flags_extend(tmp_path):
+    suite = _suite(tmp_path)
+    assert [s.seed for s in suite.select(["table1"], ["ScoreG-P2-FC-XP:5"])] == [0, 1, 5]
+    assert [s.seed for s in suite.select(only=["ScoreG-P2-FC-XP:0", "ScoreG-P2-FC-XP"])] == [0, 1]
+    assert [s.seed for s in suite.select(only=["ScoreG-P2-FC-XP:1"])] == [1]
+    args = cli.build_parser().parse_args(["--only", "A:0", "--only", "B:1", "--group", "x", "--group", "y"])
+    assert args.only == ["A:0", "B:1"] and args.group == ["x", "y"]
+
+
+@pytest.mark.parametrize("budget", ["nan", "inf", "1e400"])
+def test_a_budget_that_is_not_a_number_names_the_flag(tmp_path, capsys, budget):
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["--suite", _suite(tmp_path).path, "--out", str(tmp_path), "--budget", budget, "--dry-run"])
+    assert exc.value.code == 2 and "--budget" in capsys.readouterr().err
