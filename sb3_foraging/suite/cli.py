@@ -31,7 +31,7 @@ __all__ = ["build_parser", "export_pretrained", "main", "measure_rate", "plan_li
 
 
 def build_parser():
-    from sb3_foraging.utils.cli import ArgumentParser
+    from sb3_foraging.utils.cli import ArgumentParser, int_at_least
 
     p = ArgumentParser(prog="reproduce.py", description=__doc__.split("\n\n")[0])
     p.add_argument("--group", nargs="+", action="extend", default=[], metavar="GROUP",
@@ -39,12 +39,12 @@ def build_parser():
     p.add_argument("--only", nargs="+", action="extend", default=[], metavar="SETTING",
                    help="settings by name, e.g. ScoreG-P3-FC-XP; NAME:SEED[,SEED] picks that setting's seeds "
                         "(added to the --group runs, not a filter of them)")
-    p.add_argument("--seeds", nargs="+", type=int, default=None, help="seeds (default: each setting's, 0 1 2)")
+    p.add_argument("--seeds", nargs="+", type=int_at_least(0), default=None, help="seeds (default: each setting's, 0 1 2)")
     p.add_argument("--budget", type=float, default=None, help="env steps per agent for every selected run")
     p.add_argument("--address", default=None,
                    help="Ray cluster to join ('auto', 'ray://host:port', 'host:port'); default: start Ray here")
-    p.add_argument("--num-cpus", type=int, default=None, help="CPUs of the local Ray (default: all of them)")
-    p.add_argument("--retries", type=int, default=1, help="reruns of a run whose worker or node died (default 1)")
+    p.add_argument("--num-cpus", type=int_at_least(1), default=None, help="CPUs of the local Ray (default: all of them)")
+    p.add_argument("--retries", type=int_at_least(0), default=1, help="reruns of a run whose worker or node died (default 1)")
     p.add_argument("--out", default=os.path.join("results", "paper"), help="output folder (default results/paper)")
     p.add_argument("--suite", default=None, help="suite YAML (default: the packaged sb3_foraging/suite/paper.yml)")
     p.add_argument("-conf", "--conf-file", default=None, help="hyperparameter YAML (default hyperparams/rppo.yml)")

@@ -14,7 +14,7 @@ import argparse
 import sys
 from typing import NoReturn, Optional
 
-__all__ = ["ArgumentParser", "DEFAULT_NUM_THREADS", "add_num_threads_arg", "device_arg", "positive_float",
+__all__ = ["ArgumentParser", "DEFAULT_NUM_THREADS", "add_num_threads_arg", "device_arg", "int_at_least", "positive_float",
            "print_error", "set_num_threads"]
 
 #: torch threads per population unless ``--num-threads`` asks for more
@@ -76,6 +76,22 @@ def positive_float(value: str) -> float:
     if not number > 0:
         raise argparse.ArgumentTypeError(f"must be > 0, got {value}")
     return number
+
+
+def int_at_least(least: int):
+    """argparse type: a whole number ``>= least`` (``int_at_least(1)`` for a count of CPUs)."""
+
+    def parse(value: str) -> int:
+        try:
+            number = int(value)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{value!r} is not a whole number") from None
+        if number < least:
+            raise argparse.ArgumentTypeError(f"must be >= {least}, got {value}")
+        return number
+
+    parse.__name__ = f"int >= {least}"  # argparse names the type in its messages
+    return parse
 
 
 def print_error(prog: str, message: object) -> int:

@@ -163,3 +163,12 @@ def test_a_budget_that_is_not_a_number_names_the_flag(tmp_path, capsys, budget):
     with pytest.raises(SystemExit) as exc:
         cli.main(["--suite", _suite(tmp_path).path, "--out", str(tmp_path), "--budget", budget, "--dry-run"])
     assert exc.value.code == 2 and "--budget" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv, words", [(["--num-cpus", "0"], "--num-cpus: must be >= 1, got 0"),
+                                         (["--retries", "-1"], "--retries: must be >= 0, got -1"),
+                                         (["--seeds", "-1"], "--seeds: must be >= 0, got -1")])
+def test_counts_are_checked_before_ray_starts(tmp_path, capsys, argv, words):
+    with pytest.raises(SystemExit) as exc:
+        cli.main(["--suite", _suite(tmp_path).path, "--out", str(tmp_path), *argv])
+    assert exc.value.code == 2 and words in capsys.readouterr().err
