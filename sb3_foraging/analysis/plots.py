@@ -185,7 +185,9 @@ def rendezvous_counts(cells, grid_size: int) -> np.ndarray:
 
 def plot_rendezvous(data, path, grid_size: int | None = None,
                     title: str = "Rendezvous map") -> str:
-    """Heatmap of where agents first meet (TemporalG): share of episodes per grid cell.
+    """Heatmap of where agents first meet (TemporalG): each cell's share of the agents' cells at
+    their first meetings (both agents of a meeting count, so the shares of a met episode add to 1
+    over its two cells, and a cell one agent always meets in reads 0.5).
 
     ``data`` is a ``(K, K)`` count grid, or ``(n, 2)`` first-meeting cells with ``grid_size``.
     """
@@ -200,7 +202,7 @@ def plot_rendezvous(data, path, grid_size: int | None = None,
     share = counts / total if total > 0 else counts.astype(np.float64)
     fig, ax = _figure(5.0, 4.2)
     im = ax.imshow(share, cmap="magma", vmin=0.0)
-    fig.colorbar(im, ax=ax, label="share of episodes")
+    fig.colorbar(im, ax=ax, label="share of agent cells at first meeting")
     ax.set_title(title)
     ax.set_xlabel("column")
     ax.set_ylabel("row")

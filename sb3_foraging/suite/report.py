@@ -362,7 +362,10 @@ def build_report(suite: Suite, out: str, specs: Optional[list[RunSpec]] = None) 
         lines += ["Machines: " + "; ".join(machines) + ".", ""]
     table1 = [n for n in suite.groups.get("table1", ()) if n in suite.settings]
     if table1:
-        lines += ["## Table 1: training regimes (paper: Table 1)", ""]
+        lines += ["## Table 1: training regimes (paper: Table 1)", "",
+                  "At N=2 the reference partners of LS are the two compared agents themselves, so one side of "
+                  "each comparison is a self-play episode: where self-play fails (XP), that episode runs to "
+                  "T_max, about twice a cross-play one, which caps LS near 0.5 whatever the tokens.", ""]
         lines += _comparison_table(suite, table1, by_setting, TABLE1_METRICS) + [""]
     others = [n for n in suite.settings if suite.settings[n].paper
               and (n not in table1 or set(suite.settings[n].paper) - {"source", *TABLE1_METRICS})]
