@@ -340,6 +340,21 @@ def _where_it_stands(spec: RunSpec, folder: str, curve_path: str, max_wall_s: Op
     return state
 
 
+def _say_if_schedules_move(spec: RunSpec, entry: dict, budgets: list, log: Callable[[str], None]) -> None:
+    """A leg whose budget differs from the last leg's: the ``lin_`` rates and game schedules of
+    the entry run over the whole budget, so they now follow the new one (a range curriculum's
+    switch can come again); said, since the run then matches no run of one budget."""
+    from sb3_foraging.population.curriculum import SCHEDULE_KEYS
+
+    merged = {**entry, **spec.setting.hyperparams}
+    relative = sorted(k for k, v in merged.items()
+                      if k in SCHEDULE_KEYS or (isinstance(v, str) and v.startswith("lin_")))
+    if budgets and budgets[-1] != spec.setting.budget and relative:
+        log(f"{spec.setting.name} seed {spec.seed}: the budget changed from {budgets[-1]:.3g} to "
+            f"{spec.setting.budget:.3g} env steps per agent, and {', '.join(relative)} run over the whole "
+            f"budget: from this leg on they follow the new one (status.json keeps each leg's budget)")
+
+
 def _run_callbacks(driver, spec: RunSpec, recorder: _CurveRecorder, save: Callable[[], None],
                    wall: _WallLimit) -> list:
     """The driver's turn callbacks with the curve's evaluation, recorder, checkpoint and wall limit
@@ -365,8 +380,11 @@ def _train(spec: RunSpec, folder: str, curve_path: str, started: tuple[dict, str
     # more steps for the most-trained agent (0: only the others catch up with it); the driver
     # trains every agent to the same total
     per_agent = max(0, setting.budget - state["lead_steps"])
-    leg = int((read_status(folder) or {}).get("legs", 0)) + 1
-    write_status(folder, "running", legs=leg, resumed_from_steps_per_agent=state["lead_steps"])
+    status = read_status(folder) or {}
+    leg, budgets = int(status.get("legs", 0)) + 1, list(status.get("budgets") or [])
+    _say_if_schedules_move(spec, started[0], budgets, log)
+    write_status(folder, "running", legs=leg, resumed_from_steps_per_agent=state["lead_steps"],
+                 budgets=budgets + [setting.budget])
     driver, _ = build_driver(_config(spec, folder, leg, state["resume"], per_agent, started, device))
     curve = PopulationEvalCallback(setting.eval_every, setting.env_id,
                                    {**driver.manifest.env_kwargs, **setting.eval_env_kwargs}, setting.eval_episodes,

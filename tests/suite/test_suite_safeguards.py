@@ -172,3 +172,17 @@ def test_counts_are_checked_before_ray_starts(tmp_path, capsys, argv, words):
     with pytest.raises(SystemExit) as exc:
         cli.main(["--suite", _suite(tmp_path).path, "--out", str(tmp_path), *argv])
     assert exc.value.code == 2 and words in capsys.readouterr().err
+
+
+def test_a_budget_change_under_a_budget_relative_schedule_is_said_and_each_legs_budget_kept(tmp_path):
+    folder = str(tmp_path / "run")
+    lines = []
+    first = _suite(tmp_path, budget=64, name="a.yml", hyperparams={"n_envs": 8, "n_steps": 8, "batch_size": 32,
+                                                                 "n_epochs": 1, "learning_rate": "lin_0.001"})
+    run_setting(first.select()[0], folder, evaluate=False, log=lines.append)
+    raised = _suite(tmp_path, budget=128, name="b.yml", hyperparams={"n_envs": 8, "n_steps": 8, "batch_size": 32,
+                                                                   "n_epochs": 1, "learning_rate": "lin_0.001"})
+    run_setting(raised.select()[0], folder, evaluate=False, log=lines.append)
+    said = [line for line in lines if "the budget changed from 64 to 128" in line]
+    assert len(said) == 1 and "learning_rate" in said[0]
+    assert _status(folder)["budgets"] == [64, 128]
