@@ -7,12 +7,14 @@ the two apart on a saved population. Per episode (the speaker in both seats, its
 cycling over the others, argmax actions) it decodes the speaker's item's spawn time with the
 suite's logistic-regression protocol from:
 
-- its tokens over the whole episode, over the frozen steps, before the first adjacency, and from
-  the first adjacency on (the paper's window for TemporalG: tokens sent out of range never
-  arrive); and the single token it sends at the first adjacency;
+- its tokens over the whole episode, over the frozen steps, before the first heard one, and from
+  the first heard one on (the paper's window for TemporalG, ``EpisodeLog.tokens_sent_by(...,
+  window=True)``: from the first token sent within the game's ``comm_range``, the first one the
+  partner receives; with range 1 the token of the move into the first adjacency. Tokens sent out
+  of range never arrive); and that first heard token alone;
 - its own LSTM state at the first adjacency (``memory``): what it knows then;
-- the token at the first adjacency and the LSTM state there, also for the bit "my item spawned in
-  the first half" (the best a speaker can tell from its own spawn time alone).
+- the first heard token and the LSTM state at the first adjacency, also for the bit "my item
+  spawned in the first half" (the best a speaker can tell from its own spawn time alone).
 
     python benchmarks/temporal_speaker.py logs/time_to_solve/TemporalG-v0_N3_xp_gamma1_seed0/population
     python benchmarks/temporal_speaker.py RUN [RUN ...] --episodes 3000 --speaker 0 --csv out.csv
@@ -37,17 +39,17 @@ def windows(log, seat: np.ndarray, freeze_steps: int) -> dict:
     vocab = int(log.vocab_size)
     tokens, length = log.tokens_sent_by(seat)
     width = tokens.shape[1]
-    heard, heard_length = log.tokens_sent_by(seat, from_rendezvous=True)
-    start = length - heard_length  # the first adjacency (the episode's end where the agents never met)
-    first = np.where(heard_length > 0, heard[:, 0], vocab)  # the token sent at the first adjacency
+    heard, heard_length = log.tokens_sent_by(seat, window=True)
+    start = length - heard_length  # talk_start (the episode's end where no token was ever in range)
+    first = np.where(heard_length > 0, heard[:, 0], vocab)  # the first token the partner received
     return {
         "tokens, whole episode": token_features(tokens, vocab, lengths=length, max_len=width),
         f"tokens, frozen steps (first {freeze_steps})": token_features(
             tokens, vocab, lengths=np.minimum(length, freeze_steps), max_len=width),
-        "tokens, before the first adjacency": token_features(tokens, vocab, lengths=start, max_len=width),
-        "tokens, from the first adjacency (paper)": token_features(heard, vocab, lengths=heard_length,
+        "tokens, before the first heard one": token_features(tokens, vocab, lengths=start, max_len=width),
+        "tokens, from the first heard one (paper)": token_features(heard, vocab, lengths=heard_length,
                                                                    max_len=width),
-        "token at the first adjacency": np.eye(vocab + 1)[first],
+        "first heard token": np.eye(vocab + 1)[first],
         "memory at the first adjacency": log.memory_of(seat, "rendezvous").astype(np.float64),
     }
 
@@ -77,11 +79,11 @@ def speaker_table(folder: str, episodes: int, speaker: int, seed: int, n_splits:
     freeze = int(kwargs.get("freeze_steps", 6))
     first_half = (spawn <= freeze // 2).astype(np.int64)
     n_train = int(round(0.7 * episodes))
-    rows = [{"window": "episodes that met", "attribute": "share", "accuracy": float(np.mean(log.rendezvous_step >= 0)),
-             "chance": float("nan")}]
+    rows = [{"window": "episodes with a heard token", "attribute": "share",
+             "accuracy": float(np.mean(log.talk_start >= 0)), "chance": float("nan")}]
     for name, x in windows(log, seat, freeze).items():
         targets = [("spawn time", spawn)]
-        if name in ("token at the first adjacency", "memory at the first adjacency"):
+        if name in ("first heard token", "memory at the first adjacency"):
             targets.append(("first half", first_half))
         for attr, y in targets:
             r = decode_attribute(x, y, n_train=n_train, n_test=episodes - n_train, seeds=tuple(range(n_splits)))

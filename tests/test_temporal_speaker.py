@@ -23,12 +23,13 @@ def _module():
     return module
 
 
-def test_windows_cut_the_chain_at_the_freeze_and_the_first_adjacency():
+def test_windows_cut_the_chain_at_the_freeze_and_the_first_heard_token():
     vocab, t = 2, 5
     sent = np.array([[[0, 1, 0, 1, 1], [1, 1, 1, 1, 1]], [[1, 0, PAD, PAD, PAD], [0, 0, PAD, PAD, PAD]]], dtype=np.int8)
     log = EpisodeLog(seat_ids=np.zeros((2, 2), int), episode_ids=np.arange(2), success=np.zeros(2, bool),
                      outcome=np.zeros(2, np.int8), length=np.array([5, 2]), returns=np.zeros((2, 2)),
                      bumps=np.zeros((2, 2), int), rendezvous_step=np.array([3, -1]),
+                     talk_start=np.array([2, -1]),  # the move of step 2 brings them adjacent
                      rendezvous_cells=np.zeros((2, 2, 2), int), sent=sent, vocab_size=vocab,
                      memory=np.arange(2 * 2 * t * 3, dtype=np.float32).reshape(2, 2, t, 3))
     feats = _module().windows(log, np.array([0, 0]), freeze_steps=2)
@@ -38,11 +39,11 @@ def test_windows_cut_the_chain_at_the_freeze_and_the_first_adjacency():
 
     assert decode(feats["tokens, whole episode"][0]) == [0, 1, 0, 1, 1]
     assert decode(feats["tokens, frozen steps (first 2)"][0]) == [0, 1, -1, -1, -1]
-    assert decode(feats["tokens, before the first adjacency"][0]) == [0, 1, 0, -1, -1]
-    assert decode(feats["tokens, from the first adjacency (paper)"][0]) == [1, 1, -1, -1, -1]
-    assert decode(feats["tokens, before the first adjacency"][1]) == [1, 0, -1, -1, -1]  # never met: all of it
-    assert decode(feats["tokens, from the first adjacency (paper)"][1]) == [-1] * 5
-    assert decode(feats["token at the first adjacency"]) == [1, -1]
+    assert decode(feats["tokens, before the first heard one"][0]) == [0, 1, -1, -1, -1]
+    assert decode(feats["tokens, from the first heard one (paper)"][0]) == [0, 1, 1, -1, -1]
+    assert decode(feats["tokens, before the first heard one"][1]) == [1, 0, -1, -1, -1]  # never heard: all of it
+    assert decode(feats["tokens, from the first heard one (paper)"][1]) == [-1] * 5
+    assert decode(feats["first heard token"]) == [0, -1]
     assert np.array_equal(feats["memory at the first adjacency"][0], log.memory[0, 0, 3])
 
 
@@ -52,7 +53,7 @@ def test_the_script_on_a_saved_population(tmp_path, capsys):
     out = str(tmp_path / "rows.csv")
     assert speaker.main([run, "--episodes", "40", "--csv", out]) == 0
     printed = capsys.readouterr().out
-    assert "memory at the first adjacency" in printed and "tokens, from the first adjacency (paper)" in printed
+    assert "memory at the first adjacency" in printed and "tokens, from the first heard one (paper)" in printed
     rows = list(csv.DictReader(open(out)))
     assert len(rows) == 9 and all(0.0 <= float(r["accuracy"]) <= 1.0 for r in rows)
     score = make_run_folder(tmp_path, n=2, env_id="ScoreG-v0", network="fc", exp_id=2)

@@ -31,9 +31,15 @@ Decoding (:func:`decoding_datasets`): per speaker, ``n_train + n_test`` new epis
 (``partners[(e // 2) % R]``), recording the speaker's tokens and the **receiver's** embeddings of
 what it received; labels are the speaker's item attributes.
 
-TemporalG (:data:`TALK_FROM_RENDEZVOUS`): for LS, topsim and decoding, each chain starts at the
-episode's first step within Chebyshev 1 (the paper: "we begin collecting messages only after their
-first adjacency"); an episode where the agents never meet has an empty chain.
+TemporalG (:data:`TALK_FROM_RENDEZVOUS`): for LS, topsim and decoding, each chain is the
+speaker's tokens ``sent[talk_start .. length - 1]`` (:class:`~.rollouts.EpisodeLog`):
+``talk_start`` is the first step whose token was sent with the agents within the game's
+``comm_range`` after that step's move, so the chain starts with the first token the partner
+received (the paper: "we begin collecting messages only after their first adjacency"; with the
+default ``comm_range = 1`` that is the token of the step that brings the agents adjacent). With
+``comm_range`` None every token is in range and the chain is the whole episode; an episode where
+the agents never come within range has an empty chain. The window is geometry only (a silenced
+speaker still has one).
 """
 
 from __future__ import annotations
@@ -60,8 +66,10 @@ ATTRIBUTES = {
     "ScoreRG": ("score_bin", "row", "col"),
     "TemporalG": ("spawn_time", "row", "col"),
 }
-#: Games whose message chains (LS, topsim, decoding) start at the agents' first adjacency, as the
-#: paper collects TemporalG's: before it, tokens go out of range and never reach the partner.
+#: Games whose message chains (LS, topsim, decoding) are windowed: ``sent[talk_start .. length - 1]``,
+#: from the first token sent within the game's ``comm_range`` (the first one the partner receives;
+#: with ``comm_range = 1`` the token of the move into the first adjacency), as the paper collects
+#: TemporalG's: before it, tokens go out of range and never reach the partner.
 TALK_FROM_RENDEZVOUS = ("TemporalG",)
 #: Copies per batched game (2 rows each): bounds memory (~0.5 GB with the paper network).
 DEFAULT_MAX_BATCH = 1 << 15
@@ -376,7 +384,7 @@ def messages_with_reference(result: PairMatrixResult, reference: int) -> tuple[n
         raise ValueError("result: the pair matrix was run without record=('messages',)")
     rows = np.stack([result.pair_rows(i, reference) for i in range(result.n_agents)])  # (N, E)
     window = result.game in TALK_FROM_RENDEZVOUS
-    chains = [result.log.select(r).tokens_sent_by(result.seat_i[r], from_rendezvous=window) for r in rows]
+    chains = [result.log.select(r).tokens_sent_by(result.seat_i[r], window=window) for r in rows]
     return np.stack([c[0] for c in chains]), np.stack([c[1] for c in chains])
 
 
@@ -426,7 +434,7 @@ def topsim_report(result: PairMatrixResult, n_topsim: int = 1000, references=Non
         rows = pidx * result.n_episodes + e
         seat = result.seat_i[rows]
         sub = result.log.select(rows)
-        tokens, lengths = sub.tokens_sent_by(seat, from_rendezvous=result.game in TALK_FROM_RENDEZVOUS)
+        tokens, lengths = sub.tokens_sent_by(seat, window=result.game in TALK_FROM_RENDEZVOUS)
         attrs = item_attributes(sub.semantics, seat, result.game)
         meanings = np.stack(list(attrs.values()), axis=1)
         entry = {"n": int(n_ep)}
@@ -501,10 +509,10 @@ def decoding_datasets(
             rows = k * n + e
             sub = log.select(rows)
             window = game in TALK_FROM_RENDEZVOUS
-            tokens, lengths = sub.tokens_sent_by(seat, from_rendezvous=window)
+            tokens, lengths = sub.tokens_sent_by(seat, window=window)
             out[int(s)] = {
                 "tokens": tokens, "lengths": lengths,
-                "embeddings": sub.embeddings_of(1 - seat, from_rendezvous=window),
+                "embeddings": sub.embeddings_of(1 - seat, window=window),
                 "attributes": item_attributes(sub.semantics, seat, game),
                 "partner": partner_of[k], "seat": seat.copy(),
                 "vocab_size": log.vocab_size, "max_steps": log.max_steps,

@@ -44,8 +44,16 @@ class EpisodeLog:
     recurrent memory after it read step ``t``'s observation: the last LSTM layer's hidden state
     (zeros after the end; recorded with ``"memory"``, banks of networks only). ``rendezvous_step`` is the first
     step count ``k`` (0 = the initial state) after which the agents stand within Chebyshev
-    distance 1, ``-1`` if never; ``rendezvous_cells`` are both agents' cells then. ``semantics`` holds the game's
-    :meth:`semantics` arrays at reset (scores, item_cells, seen_item, spawn_times, ...).
+    distance 1, ``-1`` if never; ``rendezvous_cells`` are both agents' cells then (the spec's
+    rendezvous map). ``talk_start`` is the first 0-based step ``t`` whose token was sent within
+    the game's ``comm_range``: the agents stand within Chebyshev ``comm_range`` after step
+    ``t``'s move, so the core delivers that token and the partner reads it at step ``t + 1``
+    (``t = k - 1`` for the first such step count ``k >= 1``); ``0`` for every episode of a game
+    without a range (``comm_range`` None or absent, e.g. ScoreG), ``-1`` if never. It is geometry
+    only: ``listen`` masks and message ablations do not change it (a silenced speaker still has a
+    window). With ``comm_range = 1``, ``talk_start = rendezvous_step - 1`` for episodes that
+    start apart. ``semantics`` holds the game's :meth:`semantics` arrays at reset (scores,
+    item_cells, seen_item, spawn_times, ...).
     """
 
     seat_ids: np.ndarray
@@ -63,6 +71,7 @@ class EpisodeLog:
     embeddings: Optional[np.ndarray] = None
     actions: Optional[np.ndarray] = None
     memory: Optional[np.ndarray] = None
+    talk_start: Optional[np.ndarray] = None
     vocab_size: int = 0
     max_steps: int = 0
     grid_size: int = 0
@@ -110,36 +119,47 @@ class EpisodeLog:
                 out[f.name] = first
         return EpisodeLog(**out)
 
-    def tokens_sent_by(self, seat, from_rendezvous: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    def tokens_sent_by(self, seat, window: bool = False,
+                       from_rendezvous: Optional[bool] = None) -> tuple[np.ndarray, np.ndarray]:
         """``(tokens (E, T) int64 padded with PAD, lengths (E,))`` sent by ``seat`` (int or (E,)).
 
-        ``from_rendezvous``: each chain starts at the episode's first step within Chebyshev 1
-        (``rendezvous_step``), shifted to the front; an episode where the agents never meet has
-        an empty chain. The paper collects TemporalG's messages this way, since tokens sent out of
-        range never reach the partner.
+        ``window``: each chain is ``sent[talk_start .. length - 1]``, shifted to the front: it
+        starts with the first token the partner received (the token of the step whose move
+        brought the agents within ``comm_range``) and goes on to the episode's end. An episode
+        with ``talk_start == -1`` (never within range) has an empty chain; a game without a range
+        has ``talk_start == 0``, so its windowed chain is the whole episode. The paper collects
+        TemporalG's messages this way ("we begin collecting messages only after their first
+        adjacency"): tokens sent out of range never reach the partner. ``from_rendezvous`` is
+        the older name of ``window``.
         """
+        if from_rendezvous is not None:
+            window = bool(from_rendezvous)
         if self.sent is None:
             raise ValueError("this log has no messages: run with record=('messages', ...)")
         seat = np.broadcast_to(np.asarray(seat, dtype=np.int64), (len(self),))
         tokens = self.sent[np.arange(len(self)), seat].astype(np.int64)
-        if not from_rendezvous:
+        if not window:
             return tokens, self.length.astype(np.int64)
-        return self._from_rendezvous(tokens, PAD)
+        return self._window(tokens, PAD)
 
-    def embeddings_of(self, seat, from_rendezvous: bool = False) -> np.ndarray:
+    def embeddings_of(self, seat, window: bool = False) -> np.ndarray:
         """``(E, T, D)`` embeddings computed by ``seat`` (int or (E,)) of what it received
-        (``from_rendezvous``: the window of :meth:`tokens_sent_by`, zeros after it)."""
+        (``window``: the steps of :meth:`tokens_sent_by`'s window, zeros after it)."""
         if self.embeddings is None:
             raise ValueError("this log has no embeddings: run with record=('embeddings', ...)")
         seat = np.broadcast_to(np.asarray(seat, dtype=np.int64), (len(self),))
         chains = self.embeddings[np.arange(len(self)), seat]
-        return self._from_rendezvous(chains, 0.0)[0] if from_rendezvous else chains
+        return self._window(chains, 0.0)[0] if window else chains
 
-    def _from_rendezvous(self, chains: np.ndarray, pad) -> tuple[np.ndarray, np.ndarray]:
-        """Steps ``rendezvous_step .. length - 1`` of each ``(E, T, ...)`` chain, moved to the
-        front and padded with ``pad``; and their counts (0 where the agents never met)."""
+    def _window(self, chains: np.ndarray, pad) -> tuple[np.ndarray, np.ndarray]:
+        """Steps ``talk_start .. length - 1`` of each ``(E, T, ...)`` chain, moved to the front and
+        padded with ``pad``; and their counts (0 where ``talk_start`` is -1)."""
+        if self.talk_start is None:
+            raise ValueError("this log has no talk_start, so it has no message window: play it with "
+                             "run_episodes, or give talk_start (E,) when building an EpisodeLog by hand")
         length = self.length.astype(np.int64)
-        start = np.where(self.rendezvous_step >= 0, np.minimum(self.rendezvous_step, length), length)
+        talk = np.asarray(self.talk_start, dtype=np.int64)
+        start = np.where(talk >= 0, np.minimum(talk, length), length)
         counts = length - start
         t = np.arange(chains.shape[1])
         source = np.minimum(start[:, None] + t[None, :], chains.shape[1] - 1)  # (E, T)
@@ -291,7 +311,7 @@ def _run_batch(bank, game, seat0, seat1, episode_ids, seed, deterministic, recor
     semantics = game.semantics()
     records = _BatchRecords(game, record)
     active = np.arange(m)  # copies still playing, ascending
-    records.rendezvous(obs, active, 0)
+    records.positions(obs, active, 0)
     state = bank.initial_state(2 * m)
     starts = np.ones(2 * m, dtype=bool)
     for t in range(records.max_steps):
@@ -302,7 +322,7 @@ def _run_batch(bank, game, seat0, seat1, episode_ids, seed, deterministic, recor
         records.step(t, active, rows, act_rows, out[2] if records.want_embeddings else None, state)
         obs, rewards, terminated, info = game.step(_actions_of_all_copies(act_rows, active, m))
         records.rewards(active, rewards, info)
-        records.rendezvous(obs, active, t + 1)
+        records.positions(obs, active, t + 1)
         done = np.asarray(terminated)[active]
         if done.any():
             records.finish(active[done], info)
@@ -355,21 +375,29 @@ class _BatchRecords:
         self.bumps = np.zeros((m, 2), dtype=np.int64)
         self.rendezvous_step = np.full(m, -1, dtype=np.int64)
         self.rendezvous_cells = np.full((m, 2, 2), -1, dtype=np.int64)
+        #: the game's message range (None: unlimited, and every token from step 0 on is in range)
+        self.comm_range = getattr(game, "comm_range", None)
+        self.talk_start = np.full(m, 0 if self.comm_range is None else -1, dtype=np.int64)
         self.sent = np.full((m, 2, t_max), PAD, dtype=np.int8) if "messages" in record else None
         self.received = np.full((m, 2, t_max), PAD, dtype=np.int8) if "messages" in record else None
         self.actions = np.full((m, 2, t_max), PAD, dtype=np.int8) if "actions" in record else None
         self.embeddings: Optional[np.ndarray] = None  # (m, 2, t_max, D), allocated once D is known
         self.memory: Optional[np.ndarray] = None  # (m, 2, t_max, H), allocated once H is known
 
-    def rendezvous(self, obs: dict, copies: np.ndarray, k: int) -> None:
-        """Mark the copies whose agents stand within Chebyshev distance 1 for the first time after ``k`` steps."""
+    def positions(self, obs: dict, copies: np.ndarray, k: int) -> None:
+        """After ``k`` steps: mark the copies whose agents stand within Chebyshev distance 1 for the
+        first time (rendezvous), and, for ``k >= 1``, within ``comm_range`` for the first time: the
+        token of step ``k - 1`` was then sent in range (``talk_start``)."""
         cells = np.rint(obs["position"][copies] * self.grid_size).astype(np.int64)  # (n, 2, 2)
-        near = np.abs(cells[:, 0] - cells[:, 1]).max(axis=1) <= 1
-        new = near & (self.rendezvous_step[copies] < 0)
+        gap = np.abs(cells[:, 0] - cells[:, 1]).max(axis=1)
+        new = (gap <= 1) & (self.rendezvous_step[copies] < 0)
         if new.any():
             sel = copies[new]
             self.rendezvous_step[sel] = k
             self.rendezvous_cells[sel] = cells[new]
+        if k >= 1 and self.comm_range is not None:
+            heard = (gap <= self.comm_range) & (self.talk_start[copies] < 0)
+            self.talk_start[copies[heard]] = k - 1
 
     def step(self, t: int, active: np.ndarray, rows: dict, act_rows: np.ndarray, embeddings, state) -> None:
         """What the active copies' seats received, embedded, sent, did and remembered at step ``t``."""
@@ -409,6 +437,6 @@ class _BatchRecords:
             success=self.success, outcome=self.outcome, length=self.length, returns=self.returns,
             bumps=self.bumps, rendezvous_step=self.rendezvous_step, rendezvous_cells=self.rendezvous_cells,
             semantics=semantics, sent=self.sent, received=self.received, embeddings=embeddings,
-            actions=self.actions, memory=self.memory, vocab_size=int(game.vocab_size), max_steps=self.max_steps,
+            actions=self.actions, memory=self.memory, talk_start=self.talk_start, vocab_size=int(game.vocab_size), max_steps=self.max_steps,
             grid_size=self.grid_size,
         )

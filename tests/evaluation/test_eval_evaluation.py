@@ -244,21 +244,27 @@ def test_decoding_from_the_speakers_memory_beside_its_tokens():
                              memory_at=6)
 
 
-def test_temporal_chains_start_at_the_first_adjacency_for_ls_topsim_and_decoding():
+def test_temporal_chains_start_at_the_first_heard_token_for_ls_topsim_and_decoding():
     """TemporalG's tokens sent out of range never arrive: the paper collects its messages from the
-    agents' first adjacency on, and so do LS, topsim and decoding here (ScoreG: whole episodes)."""
+    agents' first adjacency on, and so do LS, topsim and decoding here, from the first token the
+    partner received (``talk_start``: with range 1, the token of the move into the first adjacency;
+    ScoreG: whole episodes)."""
     bank = RandomAgents(3, seed=1)
     pm = ev.pair_matrix(bank, 3, "TemporalG", {}, n_episodes=60, seed=2, record=("messages",))
     tokens, lengths = ev.messages_with_reference(pm, 0)
     rows = pm.pair_rows(1, 0)
-    start = np.where(pm.log.rendezvous_step[rows] >= 0, pm.log.rendezvous_step[rows], pm.log.length[rows])
+    talk = pm.log.talk_start[rows]
+    start = np.where(talk >= 0, talk, pm.log.length[rows])
     assert lengths[1].tolist() == (pm.log.length[rows] - start).tolist()
     met = pm.log.rendezvous_step[rows] >= 0
     assert met.any() and (~met).any()  # random walkers meet in some episodes only
-    assert (lengths[1][met] <= pm.log.length[rows][met] - 7).all()  # frozen on opposite rows for 6 steps
+    assert np.array_equal(talk[met], pm.log.rendezvous_step[rows][met] - 1) and (talk[~met] == -1).all()
+    assert (lengths[1][met] <= pm.log.length[rows][met] - 6).all()  # frozen on opposite rows for 6 steps
     first = rows[lengths[1] > 0][0]
-    k = pm.log.rendezvous_step[first]
-    assert tokens[1, np.flatnonzero(rows == first)[0], 0] == pm.log.sent[first, pm.seat_i[first], k]
+    k, seat = pm.log.talk_start[first], pm.seat_i[first]
+    assert tokens[1, np.flatnonzero(rows == first)[0], 0] == pm.log.sent[first, seat, k]
+    if k + 1 < pm.log.length[first]:
+        assert pm.log.received[first, 1 - seat, k + 1] == pm.log.sent[first, seat, k]
     assert 0.0 <= ev.ls_report(pm)["population_ls"] <= 1.0
     data = ev.decoding_datasets(bank, 3, "TemporalG", ev.condition_kwargs("TemporalG"), n_episodes=40, seed=1,
                                 speakers=[0])[0]

@@ -263,21 +263,89 @@ def test_memory_of_reads_the_asked_step_or_the_rendezvous():
         log.select([0]).__class__(**{**log.__dict__, "memory": None}).memory_of(0, 0)
 
 
-def test_chains_from_the_rendezvous_start_at_the_first_adjacency():
-    e, t = 3, 6
+def test_windowed_chains_start_at_talk_start_not_at_the_rendezvous():
+    e, t = 4, 6
     sent = np.array([[[0, 1, 2, 3, 0, 1], [3, 3, 3, 3, 3, 3]],
                      [[1, 1, 1, PAD, PAD, PAD], [2, 2, 2, PAD, PAD, PAD]],
-                     [[2, 3, 0, 1, 2, PAD], [0, 0, 0, 0, 0, PAD]]], dtype=np.int8)
+                     [[2, 3, 0, 1, 2, PAD], [0, 0, 0, 0, 0, PAD]],
+                     [[3, 2, 1, 0, PAD, PAD], [1, 1, 1, 1, PAD, PAD]]], dtype=np.int8)
     emb = np.arange(e * 2 * t * 2, dtype=np.float32).reshape(e, 2, t, 2)
-    log = EpisodeLog(seat_ids=np.zeros((e, 2), int), episode_ids=np.arange(e), success=np.zeros(e, bool),
-                     outcome=np.zeros(e, np.int8), length=np.array([6, 3, 5]), returns=np.zeros((e, 2)),
-                     bumps=np.zeros((e, 2), int), rendezvous_step=np.array([2, -1, 4]),
-                     rendezvous_cells=np.zeros((e, 2, 2), int), sent=sent, embeddings=emb)
-    tokens, lengths = log.tokens_sent_by(0, from_rendezvous=True)
-    assert lengths.tolist() == [4, 0, 1]  # met at step 2 of 6; never met; met at the last step
-    assert tokens.tolist() == [[2, 3, 0, 1, PAD, PAD], [PAD] * 6, [2, PAD, PAD, PAD, PAD, PAD]]
+    base = dict(seat_ids=np.zeros((e, 2), int), episode_ids=np.arange(e), success=np.zeros(e, bool),
+                outcome=np.zeros(e, np.int8), length=np.array([6, 3, 5, 4]), returns=np.zeros((e, 2)),
+                bumps=np.zeros((e, 2), int), rendezvous_step=np.array([2, -1, 5, -1]),
+                rendezvous_cells=np.zeros((e, 2, 2), int), sent=sent, embeddings=emb)
+    # in range from step 1's move on; never; at the last step's move; from step 0 (no range)
+    log = EpisodeLog(**base, talk_start=np.array([1, -1, 4, 0]))
+    tokens, lengths = log.tokens_sent_by(0, window=True)
+    assert lengths.tolist() == [5, 0, 1, 4]
+    assert tokens.tolist() == [[1, 2, 3, 0, 1, PAD], [PAD] * 6, [2, PAD, PAD, PAD, PAD, PAD],
+                               [3, 2, 1, 0, PAD, PAD]]
+    assert np.array_equal(log.tokens_sent_by(0, from_rendezvous=True)[0], tokens)  # the older name
     whole, whole_lengths = log.tokens_sent_by(0)
-    assert whole_lengths.tolist() == [6, 3, 5] and whole[0].tolist() == [0, 1, 2, 3, 0, 1]
-    chains = log.embeddings_of(np.array([1, 1, 0]), from_rendezvous=True)
-    assert np.array_equal(chains[0, :4], emb[0, 1, 2:6]) and not chains[0, 4:].any()
+    assert whole_lengths.tolist() == [6, 3, 5, 4] and whole[0].tolist() == [0, 1, 2, 3, 0, 1]
+    chains = log.embeddings_of(np.array([1, 1, 0, 0]), window=True)
+    assert np.array_equal(chains[0, :5], emb[0, 1, 1:6]) and not chains[0, 5:].any()
     assert not chains[1].any() and np.array_equal(chains[2, 0], emb[2, 0, 4]) and not chains[2, 1:].any()
+    without = EpisodeLog(**base)
+    assert without.tokens_sent_by(0)[1].tolist() == [6, 3, 5, 4]  # whole chains need no window
+    with pytest.raises(ValueError, match="talk_start"):
+        without.tokens_sent_by(0, window=True)
+
+
+def test_the_window_starts_at_the_first_token_the_partner_received():
+    """Real TemporalG episodes: ``talk_start`` is the step of the first delivered token (the
+    partner reads it one step later), nothing arrives before it, and the windowed chain starts with
+    it. The rendezvous stays the first state within Chebyshev 1."""
+    m = 400
+    log = run_episodes(RandomAgents(1, seed=3), "TemporalG", {}, np.zeros(m, int), np.zeros(m, int),
+                       np.arange(m), seed=1, record=("messages",))
+    vocab = log.vocab_size
+    talk = log.talk_start
+    assert (talk >= 0).any() and (talk < 0).any()
+    met = log.rendezvous_step >= 0
+    assert np.array_equal(talk >= 0, met) and np.array_equal(talk[met], log.rendezvous_step[met] - 1)
+    e = np.arange(m)
+    for s in (0, 1):
+        heard = talk >= 0
+        read = heard & (talk + 1 < log.length)
+        assert read.any()
+        assert np.array_equal(log.received[e[read], 1 - s, talk[read] + 1], log.sent[e[read], s, talk[read]])
+        steps = np.arange(log.max_steps)[None, :]
+        before = (steps <= np.where(heard, talk, log.length)[:, None]) & (steps < log.length[:, None])
+        assert (log.received[:, 1 - s][before] == vocab).all()  # nothing delivered before it
+        tokens, lengths = log.tokens_sent_by(s, window=True)
+        assert np.array_equal(tokens[heard, 0], log.sent[e[heard], s, talk[heard]])
+        assert np.array_equal(lengths, np.where(heard, log.length - talk, 0))
+    # geometry only: a silenced channel keeps the window (random agents ignore what they read)
+    quiet = run_episodes(RandomAgents(1, seed=3), "TemporalG", {"message_ablation": "silence"}, np.zeros(m, int),
+                         np.zeros(m, int), np.arange(m), seed=1, record=("messages",))
+    assert (quiet.received == np.where(quiet.received == PAD, PAD, vocab)).all()
+    assert np.array_equal(quiet.talk_start, talk)
+
+
+@pytest.mark.parametrize("comm_range", [4, None])
+def test_a_wide_range_windows_the_whole_episode(comm_range):
+    """On the 5x5 grid the agents are never more than 4 apart: with range 4 (or none) every token
+    from step 0 on arrives, and the window is the whole episode, also where they never meet."""
+    m = 200
+    log = run_episodes(RandomAgents(1, seed=4), "TemporalG", {"comm_range": comm_range}, np.zeros(m, int),
+                       np.zeros(m, int), np.arange(m), seed=2, record=("messages",))
+    assert (log.talk_start == 0).all() and (log.rendezvous_step < 0).any()
+    ok = log.length > 1
+    assert np.array_equal(log.received[ok, 1, 1], log.sent[ok, 0, 0])
+    for s in (0, 1):
+        assert all(np.array_equal(a, b) for a, b in zip(log.tokens_sent_by(s, window=True), log.tokens_sent_by(s)))
+    score = run_episodes(RandomAgents(1, seed=4), "ScoreG", {}, np.zeros(20, int), np.zeros(20, int), np.arange(20))
+    assert (score.talk_start == 0).all()
+
+
+def test_a_range_of_two_windows_from_the_first_step_within_two():
+    m = 300
+    log = run_episodes(RandomAgents(1, seed=5), "TemporalG", {"comm_range": 2}, np.zeros(m, int),
+                       np.zeros(m, int), np.arange(m), seed=3, record=("messages",))
+    talk, e = log.talk_start, np.arange(m)
+    read = (talk >= 0) & (talk + 1 < log.length)
+    assert read.any() and (log.rendezvous_step[read] > talk[read] + 1).any()  # heard before they meet
+    assert np.array_equal(log.received[e[read], 0, talk[read] + 1], log.sent[e[read], 1, talk[read]])
+    late = read & (talk >= 1)
+    assert (log.received[e[late], 0, talk[late]] == log.vocab_size).all()  # the step before: out of range
