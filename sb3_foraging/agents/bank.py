@@ -203,6 +203,33 @@ class PolicyBank:
             out += (log_prob.cpu().numpy().astype(np.float32), step.value.cpu().numpy().astype(np.float32))
         return out
 
+    @th.no_grad()
+    def embed_messages(self, tokens: np.ndarray, policy_ids: np.ndarray) -> np.ndarray:
+        """``(M, embed_dim)`` float32: row ``m``'s token mapped through policy ``policy_ids[m]``'s
+        received-message lookup table (the embedding that policy computes when it reads that token).
+
+        Per distinct policy one batched :meth:`ForagingExtractor.message_embedding_of` over its
+        rows: the ``nn.Embedding`` row for the paper's encoder, the one-hot for ``encoder="none"``.
+        Tokens lie in ``0 .. n_messages - 1`` (``n_messages - 1``: "nothing received"). The decoding
+        sources use it to embed a speaker's token chain with its receiver's table.
+        """
+        tokens = np.asarray(tokens).reshape(-1)
+        ids = np.asarray(policy_ids).reshape(-1)
+        if ids.shape[0] != tokens.shape[0]:
+            raise ValueError(f"policy_ids has {ids.shape[0]} rows, tokens has {tokens.shape[0]}")
+        if tokens.size and not np.issubdtype(tokens.dtype, np.integer):
+            raise ValueError(f"tokens must be integers, got dtype {tokens.dtype}")
+        if tokens.size and (tokens.min() < 0 or tokens.max() >= self.n_messages):
+            raise ValueError(f"tokens must lie in [0, {self.n_messages}), got range [{tokens.min()}, {tokens.max()}]")
+        if ids.size and (ids.min() < 0 or ids.max() >= self.n_policies):
+            raise ValueError(f"policy_ids must lie in [0, {self.n_policies}), got range [{ids.min()}, {ids.max()}]")
+        out = np.zeros((tokens.shape[0], self.embed_dim), dtype=np.float32)
+        for slot in np.unique(ids):
+            rows = np.flatnonzero(ids == slot)
+            message = th.as_tensor(tokens[rows].astype(np.int64), device=self.device)
+            out[rows] = self.policies[int(slot)].features_extractor.message_embedding_of(message).float().cpu().numpy()
+        return out
+
     # ------------------------------------------------------------- act's steps
     def _check_rows(self, tensors: dict[str, th.Tensor], policy_ids: np.ndarray, state: State,
                     episode_starts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

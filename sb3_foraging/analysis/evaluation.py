@@ -28,8 +28,12 @@ attributes of the item the speaker sees (:data:`ATTRIBUTES`).
 
 Decoding (:func:`decoding_datasets`): per speaker, ``n_train + n_test`` new episodes (ids from
 ``episode_offset``), speaker in seat ``e % 2``, partner cycling over the others
-(``partners[(e // 2) % R]``), recording the speaker's tokens and the **receiver's** embeddings of
-what it received; labels are the speaker's item attributes.
+(``partners[(e // 2) % R]``), recording the speaker's tokens. The two sources hold the same
+tokens (the paper: "Integer Msg uses raw message chains composed of integer sequences. Msg
+Embedding uses chained embeddings mapped from a lookup table"): the integer chain, and that chain
+mapped through the **receiver's** lookup table (the partner of that episode; the bank's
+``embed_messages``), position by position, zeros after its length. Labels are the speaker's item
+attributes.
 
 TemporalG (:data:`TALK_FROM_RENDEZVOUS`): for LS, topsim and decoding, each chain is the
 speaker's tokens ``sent[talk_start .. length - 1]`` (:class:`~.rollouts.EpisodeLog`):
@@ -464,12 +468,17 @@ def decoding_datasets(
     progress: Callable[[int], None] | None = None,
     memory_at=None,
 ) -> dict:
-    """Per speaker: its token chains, the receiver's embedding chains and its item's attributes.
+    """Per speaker: its token chains, the same chains embedded by the receiver, its item's attributes.
 
     ``game_kwargs`` are used as given (build them with :func:`condition_kwargs`). ``speakers``
     (default all) and ``partners`` (default: every agent but the speaker; the speaker itself
     when ``n_agents == 1``). Returns ``{speaker: {"tokens" (E, T), "lengths" (E,),
-    "embeddings" (E, T, D), "attributes": {name: (E,)}, "partner" (E,), "seat" (E,)}}``.
+    "embeddings" (E, T, D), "attributes": {name: (E,)}, "partner" (E,), "seat" (E,)}}``:
+    ``tokens`` is the speaker's chain (TemporalG: the window of :data:`TALK_FROM_RENDEZVOUS`) and
+    ``embeddings[e, t] = bank.embed_messages(tokens[e, t], partner[e])`` for ``t < lengths[e]``
+    (zeros after), so both decoding sources hold the very same tokens. ``bank`` needs
+    ``embed_messages(tokens, policy_ids)`` beside ``act`` (:class:`~sb3_foraging.agents.PolicyBank`,
+    :mod:`.scripted`).
     ``memory_at`` (a step index or ``"rendezvous"``, :meth:`EpisodeLog.memory_of`) adds
     ``"memory" (E, H)``: the speaker's own LSTM state then, so a decoder can tell what the
     speaker knows from what it says (TemporalG: does it still know its item's spawn time when it
@@ -500,19 +509,25 @@ def decoding_datasets(
             seat0.append(np.where(seat == 0, s, partner))
             seat1.append(np.where(seat == 0, partner, s))
             partner_of.append(partner)
-        record = ("messages", "embeddings") + (("memory",) if memory_at is not None else ())
+        record = ("messages",) + (("memory",) if memory_at is not None else ())
         log = run_episodes(bank, game, game_kwargs, np.concatenate(seat0), np.concatenate(seat1),
                            np.tile(e + int(episode_offset), chunk.size), seed=seed,
                            deterministic=deterministic, record=record,
                            max_batch=max_batch, progress=progress)
+        subs = [log.select(k * n + e) for k in range(chunk.size)]
+        chains = [sub.tokens_sent_by(seat, window=game in TALK_FROM_RENDEZVOUS) for sub in subs]
+        valid = [np.arange(t.shape[1])[None, :] < ln[:, None] for t, ln in chains]
+        # the receiver of the speaker's tokens in episode e is its partner there; one call for the chunk
+        flat = bank.embed_messages(np.concatenate([t[v] for (t, _), v in zip(chains, valid)]),
+                                   np.concatenate([np.broadcast_to(p[:, None], v.shape)[v]
+                                                   for p, v in zip(partner_of, valid)]))
+        offsets = np.cumsum([0] + [int(v.sum()) for v in valid])
         for k, s in enumerate(chunk):
-            rows = k * n + e
-            sub = log.select(rows)
-            window = game in TALK_FROM_RENDEZVOUS
-            tokens, lengths = sub.tokens_sent_by(seat, window=window)
+            sub, (tokens, lengths) = subs[k], chains[k]
+            embeddings = np.zeros(tokens.shape + (flat.shape[1],), dtype=np.float32)
+            embeddings[valid[k]] = flat[offsets[k]:offsets[k + 1]]
             out[int(s)] = {
-                "tokens": tokens, "lengths": lengths,
-                "embeddings": sub.embeddings_of(1 - seat, window=window),
+                "tokens": tokens, "lengths": lengths, "embeddings": embeddings,
                 "attributes": item_attributes(sub.semantics, seat, game),
                 "partner": partner_of[k], "seat": seat.copy(),
                 "vocab_size": log.vocab_size, "max_steps": log.max_steps,
@@ -542,8 +557,8 @@ def decoding_report(datasets: dict, n_train: int = 3500, n_test: int = 1500,
                     progress: Callable[[int], None] | None = None) -> dict:
     """Logistic-regression decoding per speaker, attribute and feature source.
 
-    Sources: ``"integer"`` (one-hot tokens the speaker sent), ``"embedding"`` (the receiver's
-    embeddings of what it received) and, where the datasets hold it, ``"memory"`` (the speaker's
+    Sources: ``"integer"`` (one-hot tokens the speaker sent), ``"embedding"`` (the same tokens
+    through the receiver's lookup table) and, where the datasets hold it, ``"memory"`` (the speaker's
     own LSTM state: what it knows, against what it says). ``n_jobs > 1`` decodes speakers in parallel processes
     (joblib). Returns ``{"per_agent": {i: {attr: {source: result}}}, "mean": {attr: {source:
     {"accuracy_mean", "accuracy_std", "chance_majority", "chance_uniform", "n_classes"}}}}``

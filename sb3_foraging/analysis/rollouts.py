@@ -142,14 +142,15 @@ class EpisodeLog:
             return tokens, self.length.astype(np.int64)
         return self._window(tokens, PAD)
 
-    def embeddings_of(self, seat, window: bool = False) -> np.ndarray:
-        """``(E, T, D)`` embeddings computed by ``seat`` (int or (E,)) of what it received
-        (``window``: the steps of :meth:`tokens_sent_by`'s window, zeros after it)."""
+    def embeddings_of(self, seat) -> np.ndarray:
+        """``(E, T, D)`` embeddings computed by ``seat`` (int or (E,)) of what it read at each step:
+        ``embeddings[e, s, t]`` is of ``received[e, s, t]`` (the partner's token of step ``t - 1``,
+        or nothing), one step behind the tokens sent. The decoding sources do not use it: they map
+        the speaker's own token chain through the receiver's table (the bank's ``embed_messages``)."""
         if self.embeddings is None:
             raise ValueError("this log has no embeddings: run with record=('embeddings', ...)")
         seat = np.broadcast_to(np.asarray(seat, dtype=np.int64), (len(self),))
-        chains = self.embeddings[np.arange(len(self)), seat]
-        return self._window(chains, 0.0)[0] if window else chains
+        return self.embeddings[np.arange(len(self)), seat]
 
     def _window(self, chains: np.ndarray, pad) -> tuple[np.ndarray, np.ndarray]:
         """Steps ``talk_start .. length - 1`` of each ``(E, T, ...)`` chain, moved to the front and

@@ -6,7 +6,9 @@ derived for it, ablations must change only what is delivered). Both classes act 
 per-seat observations exactly like a bank of networks:
 
 ``initial_state(n) -> state``; ``act(obs, policy_ids, state, episode_starts, deterministic=False,
-return_embeddings=False) -> (actions (M, 2), state[, embeddings (M, embed_dim)])``.
+return_embeddings=False) -> (actions (M, 2), state[, embeddings (M, embed_dim)])``;
+``embed_messages(tokens, policy_ids) -> (M, embed_dim)`` (the tokens through the same fixed
+'embedding').
 
 The state is a NumPy ``(M, F)`` int64 array (rows are indexed like the LSTM state rows), so the
 rollout runner treats scripted agents and networks alike. Everything is vectorised over rows.
@@ -97,7 +99,24 @@ class ScriptedAgents:
 
     def embeddings(self, obs) -> np.ndarray:
         """One-hot of the received token, zero-padded to ``embed_dim`` (a fixed 'embedding')."""
-        msg = np.asarray(obs["message"]).reshape(-1).astype(np.int64)
+        return self._one_hot(obs["message"])
+
+    def embed_messages(self, tokens, policy_ids) -> np.ndarray:
+        """``(M, embed_dim)`` float32: each token through the fixed 'embedding' of :meth:`embeddings`
+        (the same table for every id), as :meth:`PolicyBank.embed_messages` maps tokens through
+        each policy's lookup table."""
+        tokens = np.asarray(tokens).reshape(-1)
+        ids = np.asarray(policy_ids).reshape(-1)
+        if ids.shape[0] != tokens.shape[0]:
+            raise ValueError(f"policy_ids has {ids.shape[0]} rows, tokens has {tokens.shape[0]}")
+        if ids.size and (ids.min() < 0 or ids.max() >= self.n_agents):
+            raise ValueError(f"policy_ids must lie in [0, {self.n_agents}), got [{ids.min()}, {ids.max()}]")
+        if tokens.size and (tokens.min() < 0 or tokens.max() > self.vocab_size):
+            raise ValueError(f"tokens must lie in [0, {self.vocab_size}], got [{tokens.min()}, {tokens.max()}]")
+        return self._one_hot(tokens)
+
+    def _one_hot(self, message) -> np.ndarray:
+        msg = np.asarray(message).reshape(-1).astype(np.int64)
         out = np.zeros((msg.shape[0], self.embed_dim), dtype=np.float32)
         out[np.arange(msg.shape[0]), np.clip(msg, 0, self.vocab_size)] = 1.0
         return out

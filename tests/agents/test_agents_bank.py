@@ -151,3 +151,38 @@ def test_sampling_follows_the_policy_distribution():
         np.testing.assert_allclose(freq, p, atol=0.045)
         uniform = np.bincount(actions[ids == 0, head], minlength=len(p)) / (m // 2)
         np.testing.assert_allclose(uniform, np.full(len(p), 1 / len(p)), atol=0.045)
+
+
+@pytest.mark.parametrize("encoder", ["paper", "none"])
+def test_embed_messages_maps_tokens_through_each_policy_table_one_call_per_policy(encoder):
+    pols = policies(features_extractor_kwargs=dict(encoder=encoder))
+    bank = PolicyBank(pols)
+    rng = np.random.default_rng(3)
+    n = 50
+    tokens, ids = rng.integers(0, bank.n_messages, n), rng.integers(0, K, n)
+    obs = random_obs()
+    obs["message"] = tokens[:M]
+    _, _, read = bank.act(obs, ids[:M], bank.initial_state(M), np.ones(M, bool), return_embeddings=True)
+    calls = []
+    for slot, policy in enumerate(bank.policies):
+        extractor = policy.features_extractor
+        lookup = extractor.message_embedding_of
+        extractor.message_embedding_of = lambda m, lookup=lookup, slot=slot: (calls.append((slot, m.shape[0])),
+                                                                             lookup(m))[1]
+    emb = bank.embed_messages(tokens, ids)
+    assert emb.dtype == np.float32 and emb.shape == (n, bank.embed_dim)
+    assert sorted(c[0] for c in calls) == sorted(set(ids.tolist())) and sum(c[1] for c in calls) == n
+    for i in range(n):
+        if encoder == "paper":
+            ref = pols[ids[i]].features_extractor.message_embedding.weight[tokens[i]].detach().numpy()
+        else:
+            ref = np.eye(bank.n_messages, dtype=np.float32)[tokens[i]]
+        np.testing.assert_allclose(emb[i], ref, atol=1e-6)
+    np.testing.assert_allclose(emb[:M], read, atol=1e-6)  # what each policy computes when it reads the token
+    assert bank.embed_messages(np.zeros(0, np.int64), np.zeros(0, np.int64)).shape == (0, bank.embed_dim)
+    with pytest.raises(ValueError, match="tokens must lie"):
+        bank.embed_messages([bank.n_messages], [0])
+    with pytest.raises(ValueError, match="policy_ids must lie"):
+        bank.embed_messages([0], [K])
+    with pytest.raises(ValueError, match="rows"):
+        bank.embed_messages([0, 1], [0])

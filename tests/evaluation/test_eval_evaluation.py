@@ -8,7 +8,7 @@ import pytest
 from sb3_foraging.analysis import evaluation as ev
 from sb3_foraging.analysis.metrics import ic
 from sb3_foraging.analysis.rollouts import run_episodes
-from sb3_foraging.analysis.scripted import RandomAgents, SignallingAgents
+from sb3_foraging.analysis.scripted import ACTION_UP, RandomAgents, ScriptedAgents, SignallingAgents
 
 from eval_helpers import ReplayAgents, random_table
 
@@ -153,6 +153,73 @@ def test_decoding_pipeline_spelled_vs_random():
     one = ev.decoding_report(small, n_train=100, n_test=50, seeds=(0,))
     two = ev.decoding_report(small, n_train=100, n_test=50, seeds=(0,), n_jobs=2)
     assert one == two and one["speakers"] == [0, 1]
+
+
+class LastWordAgents(ScriptedAgents):
+    """ScoreG: token 0 at every step but the last (``T_max - 1``), where the agent says whether its
+    item lies on the bottom row (1) or the top one (0); it only ever moves up, so no item is lifted
+    and every episode runs to ``T_max``. All it tells sits in its last token."""
+
+    state_width = 2
+
+    def __init__(self, n_agents: int, max_steps: int = 10) -> None:
+        super().__init__(n_agents)
+        self.max_steps = max_steps
+        self._eyes = SignallingAgents(1)
+
+    def _policy(self, obs, ids, state, starts, deterministic):
+        st = state.copy()
+        if starts.any():
+            r0 = np.flatnonzero(starts)
+            st[r0, 0] = 0
+            st[r0, 1] = self._eyes._perceive(obs, r0)[1][:, 0] > 0
+        token = np.where(st[:, 0] == self.max_steps - 1, st[:, 1], 0)
+        st[:, 0] += 1
+        return np.stack([np.full(st.shape[0], ACTION_UP), token], axis=1).astype(np.int64), st
+
+
+def test_both_decoding_sources_hold_the_same_tokens():
+    """A speaker whose information sits only in its last token decodes equally from the integer
+    chain and from the embedding chain: the embedding chain is the receiver's table applied to
+    the very tokens of the integer chain (not what the receiver read, one step behind)."""
+    bank = LastWordAgents(2)
+    data = ev.decoding_datasets(bank, 2, "ScoreG", ev.condition_kwargs("ScoreG"), n_episodes=300, seed=1)
+    for s, d in data.items():
+        assert (d["lengths"] == 10).all()
+        assert np.array_equal(d["tokens"][:, 9], (d["attributes"]["row"] > 0).astype(np.int64))
+        assert not d["tokens"][:, :9].any()
+        assert np.array_equal(d["embeddings"], np.eye(16, dtype=np.float32)[d["tokens"]])
+        assert np.array_equal(d["embeddings"].reshape(-1, 16), bank.embed_messages(d["tokens"].reshape(-1),
+                                                                                  d["partner"].repeat(10)))
+    rep = ev.decoding_report(data, n_train=200, n_test=100, seeds=(0,))
+    row = rep["mean"]["row"]
+    assert row["integer"]["accuracy_mean"] == row["embedding"]["accuracy_mean"] == 1.0
+    col = rep["mean"]["col"]
+    assert col["integer"]["accuracy_mean"] == col["embedding"]["accuracy_mean"]  # the same tokens, no column
+
+
+@pytest.mark.parametrize("env_id", ["ScoreG-v0", "TemporalG-v0"])
+def test_embedding_chains_are_the_receivers_table_at_the_speakers_tokens(env_id):
+    """Fresh networks: position by position, ``embeddings[e, t] = table_of(partner[e])[tokens[e, t]]``
+    within the chain's length (TemporalG: the window), zeros after."""
+    from sb3_foraging.agents import PolicyBank
+
+    from eval_helpers import make_models
+
+    models = make_models(3, env_id)
+    bank = PolicyBank(models, seed=0)
+    game = env_id.split("-")[0]
+    tables = np.stack([m.policy.features_extractor.message_embedding.weight.detach().numpy() for m in models])
+    data = ev.decoding_datasets(bank, 3, game, ev.condition_kwargs(game), n_episodes=24, seed=0,
+                                deterministic=False)
+    for s, d in data.items():
+        tokens, lengths, emb = d["tokens"], d["lengths"], d["embeddings"]
+        valid = np.arange(tokens.shape[1])[None, :] < lengths[:, None]
+        assert valid.any() and set(d["partner"].tolist()) == {0, 1, 2} - {s}
+        receiver = np.broadcast_to(d["partner"][:, None], tokens.shape)
+        assert np.allclose(emb[valid], tables[receiver[valid], tokens[valid]], atol=1e-6)
+        assert not emb[~valid].any()
+        assert not np.allclose(emb[valid], tables[s, tokens[valid]])  # the receiver's table, not the speaker's
 
 
 def test_condition_kwargs():

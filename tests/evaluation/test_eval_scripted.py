@@ -170,3 +170,16 @@ def test_random_pair_matches_exact_rate(t_max):
     assert abs(wrong - sr_exact) < 4 * sigma
     pick_sigma = np.sqrt(p_pick * (1 - p_pick) / n)
     assert abs(np.mean(log.outcome != OUTCOME_TIMEOUT) - p_pick) < 4 * pick_sigma
+
+
+def test_scripted_embed_messages_is_the_fixed_one_hot_of_embeddings():
+    bank = RandomAgents(3, vocab_size=4, embed_dim=8)
+    tokens, ids = np.array([0, 3, 4, 1, 2]), np.array([0, 1, 2, 2, 0])
+    emb = bank.embed_messages(tokens, ids)
+    assert emb.dtype == np.float32 and emb.shape == (5, 8)
+    assert np.array_equal(emb, bank.embeddings({"message": tokens}))
+    assert np.array_equal(emb, np.eye(8, dtype=np.float32)[tokens])
+    with pytest.raises(ValueError, match="policy_ids"):
+        bank.embed_messages([0], [3])
+    with pytest.raises(ValueError, match="tokens"):
+        bank.embed_messages([5], [0])
