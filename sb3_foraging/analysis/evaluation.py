@@ -19,7 +19,9 @@ compared on the same initial state, from the same seat, with the same partner ``
 matrix already holds these episodes, so LS needs no extra rollouts. ``LS(i, j)`` averages
 ``LS_r(i, j)`` over the references ``r`` (default: every agent) other than ``i`` and ``j``
 (a partner that is one of the two compared agents would favour that agent's self-play); with
-fewer than three agents, over all references.
+fewer than three agents, over all references. Episodes where both chains are empty are left out
+of ``LS_r(i, j)``; a reference with no such episode left gives NaN there and is left out of the
+mean over references (NaN when every reference is).
 
 topsim / PosDis / BosDis (:func:`topsim_report`): per speaker ``i``, episodes ``e < n_topsim`` of
 the pairs ``(i, r)``, the partner cycling over the references other than ``i`` (``r =
@@ -43,7 +45,8 @@ received (the paper: "we begin collecting messages only after their first adjace
 default ``comm_range = 1`` that is the token of the step that brings the agents adjacent). With
 ``comm_range`` None every token is in range and the chain is the whole episode; an episode where
 the agents never come within range has an empty chain. The window is geometry only (a silenced
-speaker still has one).
+speaker still has one). LS leaves out the episodes where both compared chains are empty, and
+topsim / PosDis / BosDis the episodes whose chain is empty: nothing was said there to compare.
 """
 
 from __future__ import annotations
@@ -393,23 +396,34 @@ def messages_with_reference(result: PairMatrixResult, reference: int) -> tuple[n
 
 
 def ls_report(result: PairMatrixResult, references=None) -> dict:
-    """LS matrix via reference partners (module docstring); population LS = mean over i != j.
+    """LS matrix via reference partners (module docstring); population LS = mean over the pairs
+    i != j with a finite LS (NaN if none).
 
-    Returns ``{"ls": (N, N), "population_ls", "ls_per_reference": (R, N, N), "references"}``.
+    Returns ``{"ls": (N, N), "population_ls", "ls_per_reference": (R, N, N), "references",
+    "silent_share"}``; ``silent_share`` is the share of the compared episodes (pairs i != j, the
+    references each pair uses) left out because both chains were empty.
     """
     refs = _references(result, references)
     n = result.n_agents
-    per_ref = np.stack([_language.ls_matrix(*messages_with_reference(result, int(r))) for r in refs])
+    per_ref, silent = [], []
+    for r in refs:
+        tokens, lengths = messages_with_reference(result, int(r))
+        per_ref.append(_language.ls_matrix(tokens, lengths))
+        empty = lengths == 0  # (N, E)
+        silent.append((empty[:, None, :] & empty[None, :, :]).mean(axis=2))
+    per_ref, silent = np.stack(per_ref), np.stack(silent)
     use = np.ones((refs.size, n, n), dtype=bool)
     if n >= 3:
         idx = np.arange(n)
         use &= refs[:, None, None] != idx[None, :, None]
         use &= refs[:, None, None] != idx[None, None, :]
+    pairs = use & ~np.eye(n, dtype=bool)[None]
+    silent_share = float(silent[pairs].mean()) if pairs.any() else float("nan")
+    use &= np.isfinite(per_ref)
     counts = use.sum(axis=0)
-    with np.errstate(invalid="ignore"):
-        ls = np.where(counts > 0, (per_ref * use).sum(axis=0) / np.maximum(counts, 1), np.nan)
+    ls = np.divide(np.where(use, per_ref, 0.0).sum(axis=0), counts, out=np.full((n, n), np.nan), where=counts > 0)
     np.fill_diagonal(ls, 1.0)
-    out = {"ls": ls, "ls_per_reference": per_ref, "references": refs.tolist()}
+    out = {"ls": ls, "ls_per_reference": per_ref, "references": refs.tolist(), "silent_share": silent_share}
     out["population_ls"] = _language.population_ls(ls) if n >= 2 else float("nan")
     return out
 
@@ -418,8 +432,11 @@ def ls_report(result: PairMatrixResult, references=None) -> dict:
 def topsim_report(result: PairMatrixResult, n_topsim: int = 1000, references=None) -> dict:
     """Per speaker: topsim (EGG), PosDis, BosDis of its messages against its item's attributes.
 
-    Returns ``{"per_agent": {i: {"topsim", "posdis", "bosdis", "n"}}, "mean": {...}}``; NaN
-    where a metric is undefined (e.g. a constant language).
+    Episodes whose chain is empty (TemporalG: never within range) are left out: nothing was said
+    there. Returns ``{"per_agent": {i: {"topsim", "posdis", "bosdis", "n", "n_episodes"}},
+    "mean": {...}}`` with ``n`` the episodes kept of the ``n_episodes`` looked at; NaN where a
+    metric is undefined (a constant language, fewer than 3 messages for topsim, none for PosDis /
+    BosDis).
     """
     if result.game not in ATTRIBUTES:
         return {}
@@ -440,11 +457,16 @@ def topsim_report(result: PairMatrixResult, n_topsim: int = 1000, references=Non
         sub = result.log.select(rows)
         tokens, lengths = sub.tokens_sent_by(seat, window=result.game in TALK_FROM_RENDEZVOUS)
         attrs = item_attributes(sub.semantics, seat, result.game)
-        meanings = np.stack(list(attrs.values()), axis=1)
-        entry = {"n": int(n_ep)}
-        entry["topsim"] = _language.topsim(meanings, tokens, lengths=lengths) if n_ep >= 3 else float("nan")
-        entry["posdis"] = _language.posdis(meanings, tokens, vocab_size=vocab, lengths=lengths)
-        entry["bosdis"] = _language.bosdis(meanings, tokens, vocab_size=vocab, lengths=lengths)
+        said = lengths > 0
+        meanings = np.stack(list(attrs.values()), axis=1)[said]
+        tokens, lengths = tokens[said], lengths[said]
+        kept = int(said.sum())
+        entry = {"n": kept, "n_episodes": int(n_ep)}
+        entry["topsim"] = _language.topsim(meanings, tokens, lengths=lengths) if kept >= 3 else float("nan")
+        entry["posdis"] = (_language.posdis(meanings, tokens, vocab_size=vocab, lengths=lengths) if kept
+                           else float("nan"))
+        entry["bosdis"] = (_language.bosdis(meanings, tokens, vocab_size=vocab, lengths=lengths) if kept
+                           else float("nan"))
         per_agent[i] = entry
     mean = {k: float(np.nanmean([v[k] for v in per_agent.values()]))
             if not all(np.isnan(v[k]) for v in per_agent.values()) else float("nan")

@@ -9,7 +9,9 @@ plain NumPy/SciPy, batched over sequence pairs so that the population LS matrix 
 Definitions follow the spec's "Metrics" section and EGG (Kharitonov et al. 2019):
 
 - ``normalised_edit_distance(a, b) = levenshtein(a, b) / max(len(a), len(b))`` (0 for two empty
-  sequences: they are identical), used for LS as in the paper's appendix.
+  sequences: they are identical), used for LS as in the paper's appendix. LS itself leaves out the
+  episodes where both sequences are empty (the paper's normalised distance is 0/0 there: nothing
+  was said to compare), and is NaN when every episode is left out.
 - ``topsim`` uses EGG's ``TopographicSimilarity.compute_topsim``: Spearman correlation of the
   condensed (i < j) pairwise distances; EGG's default message distance ``"edit"`` normalises
   Levenshtein by the **mean** length ``(len(a) + len(b)) / 2``, and its meaning distance
@@ -234,7 +236,8 @@ def language_similarity(msgs_i, msgs_j, lengths_i=None, lengths_j=None) -> float
     """LS(i, j) = mean over episodes of ``1 - normalised_edit_distance(M_i^e, M_j^e)``.
 
     ``msgs_i[e]`` and ``msgs_j[e]`` must come from the same episode initial state (and the same
-    reference partner), so the lists have equal lengths.
+    reference partner), so the lists have equal lengths. Episodes where both sequences are empty
+    are left out of the mean (nothing was said to compare); NaN when that is every episode.
     """
     a, la = pad_sequences(msgs_i, lengths_i)
     b, lb = pad_sequences(msgs_j, lengths_j)
@@ -243,7 +246,8 @@ def language_similarity(msgs_i, msgs_j, lengths_i=None, lengths_j=None) -> float
     if a.shape[0] == 0:
         raise ValueError("msgs_i: expected at least one episode")
     ned = _normalise(batch_edit_distance(a, b, la, lb).astype(np.float64), la, lb, "max")
-    return float(1.0 - ned.mean())
+    said = (la > 0) | (lb > 0)
+    return float(1.0 - ned[said].mean()) if said.any() else float("nan")
 
 
 def ls_matrix(messages, lengths=None) -> np.ndarray:
@@ -251,7 +255,9 @@ def ls_matrix(messages, lengths=None) -> np.ndarray:
 
     Accepts a list (agents) of lists (episodes) of sequences, or a padded ``(N, E, L)`` array with
     optional ``(N, E)`` lengths. Symmetric; the diagonal is 1 (a log compared with itself). All
-    ``N (N - 1) / 2 * E`` sequence pairs go through one batched edit distance.
+    ``N (N - 1) / 2 * E`` sequence pairs go through one batched edit distance. As in
+    :func:`language_similarity`, episodes where both chains of a pair are empty are left out of
+    that pair's mean; NaN for a pair where every episode is.
     """
     tok, lens = _agents_episodes(messages, lengths)
     n_agents, n_ep, _ = tok.shape
@@ -265,19 +271,24 @@ def ls_matrix(messages, lengths=None) -> np.ndarray:
     b = tok[ju].reshape(iu.size * n_ep, -1)
     la, lb = lens[iu].reshape(-1), lens[ju].reshape(-1)
     ned = _normalise(batch_edit_distance(a, b, la, lb).astype(np.float64), la, lb, "max")
-    ls = 1.0 - ned.reshape(iu.size, n_ep).mean(axis=1)
+    said = ((la > 0) | (lb > 0)).reshape(iu.size, n_ep)
+    counts = said.sum(axis=1)
+    total = np.where(said, 1.0 - ned.reshape(iu.size, n_ep), 0.0).sum(axis=1)
+    ls = np.divide(total, counts, out=np.full(iu.size, np.nan), where=counts > 0)
     out[iu, ju] = ls
     out[ju, iu] = ls
     return out
 
 
 def population_ls(ls: np.ndarray) -> float:
-    """Population LS: mean of an LS matrix over ordered pairs ``i != j``."""
+    """Population LS: mean of an LS matrix over ordered pairs ``i != j`` with a finite LS (a NaN
+    entry is a pair with nothing said to compare); NaN if there is none."""
     ls = np.asarray(ls, dtype=np.float64)
     if ls.ndim != 2 or ls.shape[0] != ls.shape[1] or ls.shape[0] < 2:
         raise ValueError(f"ls: expected a square matrix with N >= 2, got shape {ls.shape}")
-    off = ~np.eye(ls.shape[0], dtype=bool)
-    return float(ls[off].mean())
+    off = ls[~np.eye(ls.shape[0], dtype=bool)]
+    off = off[np.isfinite(off)]
+    return float(off.mean()) if off.size else float("nan")
 
 
 # ----------------------------------------------------------------------------- topsim

@@ -324,7 +324,7 @@ def _language(report: dict, phases: Phases, expected: dict, pm: Any, dist: np.nd
     topsim = ev.topsim_report(pm, n_topsim=n_topsim, references=references)
     phases.end()
     report["language"] = {"ls_matrix": ls["ls"], "population_ls": ls["population_ls"],
-                          "references": ls["references"],
+                          "ls_silent_share": ls["silent_share"], "references": ls["references"],
                           "reference_rule": "mean over references r not in {i, j} (all r when N < 3)",
                           "topsim": topsim}
     if pm.n_agents > 1:

@@ -62,10 +62,17 @@ def by_distance(matrix, dist) -> dict[int, float]:
 
 
 def by_distance_stats(matrix, dist) -> dict[int, dict]:
-    """Per distance: ``{"mean", "std", "count"}`` over ordered pairs ``i != j`` (for error bars)."""
+    """Per distance: ``{"mean", "std", "count"}`` over ordered pairs ``i != j`` (for error bars).
+
+    NaN entries (e.g. an LS with nothing said to compare) are left out; a distance whose pairs
+    are all NaN has mean and std NaN and count 0.
+    """
     values, d = _pairs(matrix, dist)
     out = {}
     for k in np.unique(d):
-        v = values[d == k]
+        v = values[(d == k) & np.isfinite(values)]
+        if v.size == 0:
+            out[int(k)] = {"mean": float("nan"), "std": float("nan"), "count": 0}
+            continue
         out[int(k)] = {"mean": float(v.mean()), "std": float(v.std()), "count": int(v.size)}
     return out

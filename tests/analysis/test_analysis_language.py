@@ -115,9 +115,33 @@ def test_language_similarity_hand_cases():
     assert language_similarity([[0, 1, 2]], [[0, 1, 2]]) == 1.0
     assert language_similarity([[0, 1, 2]], [[3, 3]]) == pytest.approx(0.0)  # 1 - 3/3
     assert language_similarity([[0, 1, 2, 3]], [[0, 1, 3, 3]]) == pytest.approx(0.75)
-    # mean over episodes: (0 + 0.75 + 1) / 3
+    # mean over the episodes where something was said: (0 + 0.75) / 2; both empty is left out
     ls = language_similarity([[0, 1, 2], [0, 1, 2, 3], []], [[3, 3], [0, 1, 3, 3], []])
-    assert ls == pytest.approx(1.75 / 3)
+    assert ls == pytest.approx(0.75 / 2)
+    # one empty chain against a spoken one is kept: distance 1, LS 0
+    assert language_similarity([[], [0, 1]], [[2], [0, 1]]) == pytest.approx(0.5)
+    assert np.isnan(language_similarity([[], []], [[], []]))  # nothing said at all
+
+
+def test_ls_matrix_leaves_out_episodes_where_both_chains_are_empty():
+    # agents x episodes; episode 2: agents 0 and 1 never talk, agent 2 does
+    msgs = [
+        [[0, 1], [2, 2], []],
+        [[0, 1], [2, 3], []],
+        [[0, 1], [], [1, 1]],
+    ]
+    ls = ls_matrix(msgs)
+    # (0, 1): episodes 0 and 1 only: (1 + 1/2) / 2; (0, 2) and (1, 2): (1 + 0 + 0) / 3
+    expected = np.array([[1.0, 0.75, 1 / 3], [0.75, 1.0, 1 / 3], [1 / 3, 1 / 3, 1.0]])
+    np.testing.assert_allclose(ls, expected)
+    assert population_ls(ls) == pytest.approx((0.75 + 2 / 3) * 2 / 6)
+    silent = ls_matrix([[[], [0]], [[], [1]], [[2], []]])
+    assert silent[0, 1] == 0.0 and silent[0, 2] == 0.0  # a lone chain against an empty one: LS 0
+    never = ls_matrix([[[], []], [[], []], [[0], [1]]])
+    assert np.isnan(never[0, 1]) and never[0, 2] == 0.0 and never[0, 0] == 1.0
+    # population LS: the mean of the finite pairs; NaN when no pair said anything
+    assert population_ls(never) == pytest.approx(0.0)
+    assert np.isnan(population_ls(ls_matrix([[[], []], [[], []]])))
 
 
 def test_ls_matrix_hand_example_and_population_ls():

@@ -106,6 +106,85 @@ def test_ls_by_hand_on_disjoint_tokens():
     assert language_similarity(log.sent[:, 0], log.sent[:, 0]) == 1.0
 
 
+def hand_result(chains: dict, n_agents: int, n_episodes: int, t_max: int = 4) -> ev.PairMatrixResult:
+    """A TemporalG pair matrix built by hand: ``chains[(i, j)][e]`` is agent ``i``'s windowed chain
+    in episode ``e`` of the ordered pair ``(i, j)`` (``[]``: never in range); missing pairs say
+    nothing. Item ``s`` of every episode lies at ``(s, e)`` and spawns at step ``e + 1``."""
+    from sb3_foraging.analysis.rollouts import EpisodeLog
+
+    ii, jj = np.meshgrid(np.arange(n_agents), np.arange(n_agents), indexing="ij")
+    pairs = np.stack([ii.reshape(-1), jj.reshape(-1)], axis=1)
+    lay = ev.pair_layout(pairs, n_episodes)
+    m = lay["pair"].size
+    sent = np.zeros((m, 2, t_max), dtype=np.int8)
+    talk = np.full(m, -1, dtype=np.int64)
+    for row in range(m):
+        chain = chains.get((int(lay["agent_i"][row]), int(lay["agent_j"][row])), [[]] * n_episodes)[lay["episode"][row]]
+        if chain:
+            talk[row] = t_max - len(chain)
+            sent[row, lay["seat_i"][row], talk[row]:] = chain
+    e = lay["episode_ids"]
+    semantics = {"seen_item": np.tile([0, 1], (m, 1)),
+                 "item_cells": np.stack([np.stack([np.zeros(m, int), e], 1), np.stack([np.ones(m, int), e], 1)], 1),
+                 "spawn_times": np.stack([e + 1, e + 1], 1)}
+    log = EpisodeLog(seat_ids=np.stack([lay["seat0"], lay["seat1"]], 1), episode_ids=e, success=np.zeros(m, bool),
+                     outcome=np.zeros(m, np.int8), length=np.full(m, t_max), returns=np.zeros((m, 2)),
+                     bumps=np.zeros((m, 2), int), rendezvous_step=np.full(m, -1), rendezvous_cells=np.full((m, 2, 2), -1),
+                     semantics=semantics, sent=sent, talk_start=talk, vocab_size=4, max_steps=t_max, grid_size=5)
+    pair_index = np.arange(n_agents * n_agents).reshape(n_agents, n_agents)
+    nan = np.full((n_agents, n_agents), np.nan)
+    return ev.PairMatrixResult(n_agents=n_agents, n_episodes=n_episodes, game="TemporalG", game_kwargs={}, pairs=pairs,
+                               sr=nan, summary={}, mean_length_success=nan, bumps=nan, outcome_counts=None, stats={},
+                               log=log, agent_i=lay["agent_i"], agent_j=lay["agent_j"], seat_i=lay["seat_i"],
+                               episode=lay["episode"], pair_index=pair_index)
+
+
+def test_ls_report_leaves_out_episodes_where_nothing_was_said():
+    """N = 3 by hand. With reference 2, agents 0 and 1 never come in range in episode 0 and say
+    [0, 1, 2] / [0, 1, 3] in episode 1: LS 2/3 (counting the silent episode as identical would give
+    5/6). With reference 1, agents 0 and 2 say [1, 1] / [1, 1], then [2] / nothing: LS 1/2. With
+    reference 0, agents 1 and 2 never say anything: NaN (not 1). Population LS = the mean of the
+    finite pairs, (2/3 + 1/2) / 2 = 7/12."""
+    chains = {(0, 2): [[], [0, 1, 2]], (1, 2): [[], [0, 1, 3]],
+              (0, 1): [[1, 1], [2]], (2, 1): [[1, 1], []]}
+    out = ev.ls_report(hand_result(chains, 3, 2))
+    ls = out["ls"]
+    assert ls[0, 1] == pytest.approx(2 / 3) and ls[1, 0] == pytest.approx(2 / 3)
+    assert ls[0, 2] == pytest.approx(0.5) and np.isnan(ls[1, 2]) and np.isnan(ls[2, 1])
+    assert np.all(np.diag(ls) == 1.0)
+    assert out["population_ls"] == pytest.approx(7 / 12)
+    assert out["silent_share"] == pytest.approx(0.5)  # 1/2 of the episodes with ref 2, none with 1, all with 0
+    # N = 2: the references are both agents; a reference with nothing said is left out of the mean
+    two = ev.ls_report(hand_result({(0, 1): [[3], [0, 0]], (1, 1): [[3], [0, 1]]}, 2, 2))
+    assert np.isnan(two["ls_per_reference"][0, 0, 1]) and two["ls_per_reference"][1, 0, 1] == pytest.approx(0.75)
+    assert two["ls"][0, 1] == pytest.approx(0.75) and two["population_ls"] == pytest.approx(0.75)
+    silent = ev.ls_report(hand_result({}, 2, 2))
+    assert np.isnan(silent["ls"][0, 1]) and np.isnan(silent["population_ls"]) and silent["silent_share"] == 1.0
+
+
+def test_topsim_report_leaves_out_empty_chains():
+    """Speaker 0 talks in 4 of 6 episodes (partners 1 and 2 in turn): only those 4 enter topsim,
+    PosDis and BosDis, so its values are those of the 4 messages alone."""
+    from sb3_foraging.analysis import language
+
+    said = [[0, 1], [], [1, 1], [2, 3], [], [3, 0]]
+    chains = {(0, 1): [said[e] if e % 2 == 0 else [] for e in range(6)],
+              (0, 2): [said[e] if e % 2 == 1 else [] for e in range(6)]}
+    rep = ev.topsim_report(hand_result(chains, 3, 6), n_topsim=6)
+    entry = rep["per_agent"][0]
+    assert entry["n"] == 4 and entry["n_episodes"] == 6
+    kept = [0, 2, 3, 5]
+    meanings = np.array([[e + 1, 0, e] for e in kept])  # spawn time, row, col of item 0 (seat 0) / 1 (seat 1)
+    meanings[:, 1] = np.array(kept) % 2
+    messages = [said[e] for e in kept]
+    assert entry["topsim"] == pytest.approx(language.topsim(meanings, messages))
+    assert entry["posdis"] == pytest.approx(language.posdis(meanings, messages, vocab_size=4))
+    assert entry["bosdis"] == pytest.approx(language.bosdis(meanings, messages, vocab_size=4))
+    for k in (1, 2):  # silent speakers: nothing to measure
+        assert rep["per_agent"][k]["n"] == 0
+        assert all(np.isnan(rep["per_agent"][k][name]) for name in ("topsim", "posdis", "bosdis"))
+
+
 def test_topsim_report_of_the_scripted_language(dialect_matrix):
     rep = ev.topsim_report(dialect_matrix, n_topsim=150)
     assert rep["attributes"] == ["score_bin", "row", "col"]

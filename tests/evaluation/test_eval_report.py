@@ -167,3 +167,27 @@ def test_a_silent_population_reports_no_language(tmp_path):
     assert "language" not in data and "decoding" not in data
     assert np.array(data["pair_matrix"]["sr_matrix"]).shape == (2, 2)
     assert data["pair_matrix"]["game_kwargs"]["talk"] is False
+
+
+def test_a_population_never_in_range_reports_ls_as_missing(tmp_path):
+    """TemporalG at test-time range 0: no token ever arrives, every chain is empty. LS is then
+    undefined (NaN), written as null, printed as n/a and shown as missing in the suite's
+    table, never as 1 (two empty chains) or 0; topsim keeps no episode; decoding still runs."""
+    from sb3_foraging.suite.report import format_cell, mean_std
+    from sb3_foraging.suite.runner import _metrics
+
+    folder = make_run_folder(tmp_path / "logs", n=3, env_id="TemporalG-v0")
+    data = evaluate_run(folder, n_episodes=10, env_kwargs={"comm_range": 0}, n_train=40, n_test=20,
+                        decoding_seeds=(0,), n_topsim=10, tsne=False, progress=False, output=str(tmp_path))
+    saved = json.loads(open(data["report_path"]).read())
+    assert _finite_json(saved)
+    lang = saved["language"]
+    assert lang["population_ls"] is None and lang["ls_silent_share"] == 1.0
+    ls = lang["ls_matrix"]
+    assert all(ls[i][j] is None for i in range(3) for j in range(3) if i != j) and ls[0][0] == 1.0
+    assert all(v["n"] == 0 and v["topsim"] is None for v in lang["topsim"]["per_agent"].values())
+    assert saved["social"]["ls_by_distance"]["1"]["count"] == 0
+    assert any(line.startswith("population LS n/a") for line in summary_lines(data))
+    assert set(saved["decoding"]["mean"]) == {"spawn_time", "row", "col"}
+    assert _metrics(saved)["ls"] is None
+    assert format_cell(mean_std([_metrics(saved)["ls"]]), 1) == "missing"
