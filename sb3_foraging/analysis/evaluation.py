@@ -508,6 +508,9 @@ def decoding_datasets(
     """
     if game not in ATTRIBUTES:
         raise ValueError(f"game: no item attributes to decode for {game!r}")
+    if not callable(getattr(bank, "embed_messages", None)):
+        raise ValueError(f"bank: decoding needs embed_messages(tokens, policy_ids) (the receivers' lookup "
+                         f"tables), which {type(bank).__name__} does not have")
     n_agents = int(n_agents)
     speakers = np.arange(n_agents) if speakers is None else np.asarray(speakers, dtype=np.int64).reshape(-1)
     if speakers.size == 0 or speakers.min() < 0 or speakers.max() >= n_agents:

@@ -275,6 +275,8 @@ def test_both_decoding_sources_hold_the_same_tokens():
     assert row["integer"]["accuracy_mean"] == row["embedding"]["accuracy_mean"] == 1.0
     col = rep["mean"]["col"]
     assert col["integer"]["accuracy_mean"] == col["embedding"]["accuracy_mean"]  # the same tokens, no column
+    with pytest.raises(ValueError, match="embed_messages"):
+        ev.decoding_datasets(ReplayAgents(random_table(4)), 1, "ScoreG", {}, n_episodes=4)
 
 
 @pytest.mark.parametrize("env_id", ["ScoreG-v0", "TemporalG-v0"])
