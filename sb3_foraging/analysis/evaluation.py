@@ -19,7 +19,9 @@ compared on the same initial state, from the same seat, with the same partner ``
 matrix already holds these episodes, so LS needs no extra rollouts. ``LS(i, j)`` averages
 ``LS_r(i, j)`` over the references ``r`` (default: every agent) other than ``i`` and ``j``
 (a partner that is one of the two compared agents would favour that agent's self-play); with
-fewer than three agents, over all references.
+fewer than three agents, over all references. Episodes where both chains are empty are left out
+of ``LS_r(i, j)``; a reference with no such episode left gives NaN there and is left out of the
+mean over references (NaN when every reference is).
 
 topsim / PosDis / BosDis (:func:`topsim_report`): per speaker ``i``, episodes ``e < n_topsim`` of
 the pairs ``(i, r)``, the partner cycling over the references other than ``i`` (``r =
@@ -28,12 +30,23 @@ attributes of the item the speaker sees (:data:`ATTRIBUTES`).
 
 Decoding (:func:`decoding_datasets`): per speaker, ``n_train + n_test`` new episodes (ids from
 ``episode_offset``), speaker in seat ``e % 2``, partner cycling over the others
-(``partners[(e // 2) % R]``), recording the speaker's tokens and the **receiver's** embeddings of
-what it received; labels are the speaker's item attributes.
+(``partners[(e // 2) % R]``), recording the speaker's tokens. The two sources hold the same
+tokens (the paper: "Integer Msg uses raw message chains composed of integer sequences. Msg
+Embedding uses chained embeddings mapped from a lookup table"): the integer chain, and that chain
+mapped through the **receiver's** lookup table (the partner of that episode; the bank's
+``embed_messages``), position by position, zeros after its length. Labels are the speaker's item
+attributes.
 
-TemporalG (:data:`TALK_FROM_RENDEZVOUS`): for LS, topsim and decoding, each chain starts at the
-episode's first step within Chebyshev 1 (the paper: "we begin collecting messages only after their
-first adjacency"); an episode where the agents never meet has an empty chain.
+TemporalG (:data:`TALK_FROM_RENDEZVOUS`): for LS, topsim and decoding, each chain is the
+speaker's tokens ``sent[talk_start .. length - 1]`` (:class:`~.rollouts.EpisodeLog`):
+``talk_start`` is the first step whose token was sent with the agents within the game's
+``comm_range`` after that step's move, so the chain starts with the first token the partner
+received (the paper: "we begin collecting messages only after their first adjacency"; with the
+default ``comm_range = 1`` that is the token of the step that brings the agents adjacent). With
+``comm_range`` None every token is in range and the chain is the whole episode; an episode where
+the agents never come within range has an empty chain. The window is geometry only (a silenced
+speaker still has one). LS leaves out the episodes where both compared chains are empty, and
+topsim / PosDis / BosDis the episodes whose chain is empty: nothing was said there to compare.
 """
 
 from __future__ import annotations
@@ -60,8 +73,10 @@ ATTRIBUTES = {
     "ScoreRG": ("score_bin", "row", "col"),
     "TemporalG": ("spawn_time", "row", "col"),
 }
-#: Games whose message chains (LS, topsim, decoding) start at the agents' first adjacency, as the
-#: paper collects TemporalG's: before it, tokens go out of range and never reach the partner.
+#: Games whose message chains (LS, topsim, decoding) are windowed: ``sent[talk_start .. length - 1]``,
+#: from the first token sent within the game's ``comm_range`` (the first one the partner receives;
+#: with ``comm_range = 1`` the token of the move into the first adjacency), as the paper collects
+#: TemporalG's: before it, tokens go out of range and never reach the partner.
 TALK_FROM_RENDEZVOUS = ("TemporalG",)
 #: Copies per batched game (2 rows each): bounds memory (~0.5 GB with the paper network).
 DEFAULT_MAX_BATCH = 1 << 15
@@ -376,28 +391,39 @@ def messages_with_reference(result: PairMatrixResult, reference: int) -> tuple[n
         raise ValueError("result: the pair matrix was run without record=('messages',)")
     rows = np.stack([result.pair_rows(i, reference) for i in range(result.n_agents)])  # (N, E)
     window = result.game in TALK_FROM_RENDEZVOUS
-    chains = [result.log.select(r).tokens_sent_by(result.seat_i[r], from_rendezvous=window) for r in rows]
+    chains = [result.log.select(r).tokens_sent_by(result.seat_i[r], window=window) for r in rows]
     return np.stack([c[0] for c in chains]), np.stack([c[1] for c in chains])
 
 
 def ls_report(result: PairMatrixResult, references=None) -> dict:
-    """LS matrix via reference partners (module docstring); population LS = mean over i != j.
+    """LS matrix via reference partners (module docstring); population LS = mean over the pairs
+    i != j with a finite LS (NaN if none).
 
-    Returns ``{"ls": (N, N), "population_ls", "ls_per_reference": (R, N, N), "references"}``.
+    Returns ``{"ls": (N, N), "population_ls", "ls_per_reference": (R, N, N), "references",
+    "silent_share"}``; ``silent_share`` is the share of the compared episodes (pairs i != j, the
+    references each pair uses) left out because both chains were empty.
     """
     refs = _references(result, references)
     n = result.n_agents
-    per_ref = np.stack([_language.ls_matrix(*messages_with_reference(result, int(r))) for r in refs])
+    per_ref, silent = [], []
+    for r in refs:
+        tokens, lengths = messages_with_reference(result, int(r))
+        per_ref.append(_language.ls_matrix(tokens, lengths))
+        empty = lengths == 0  # (N, E)
+        silent.append((empty[:, None, :] & empty[None, :, :]).mean(axis=2))
+    per_ref, silent = np.stack(per_ref), np.stack(silent)
     use = np.ones((refs.size, n, n), dtype=bool)
     if n >= 3:
         idx = np.arange(n)
         use &= refs[:, None, None] != idx[None, :, None]
         use &= refs[:, None, None] != idx[None, None, :]
+    pairs = use & ~np.eye(n, dtype=bool)[None]
+    silent_share = float(silent[pairs].mean()) if pairs.any() else float("nan")
+    use &= np.isfinite(per_ref)
     counts = use.sum(axis=0)
-    with np.errstate(invalid="ignore"):
-        ls = np.where(counts > 0, (per_ref * use).sum(axis=0) / np.maximum(counts, 1), np.nan)
+    ls = np.divide(np.where(use, per_ref, 0.0).sum(axis=0), counts, out=np.full((n, n), np.nan), where=counts > 0)
     np.fill_diagonal(ls, 1.0)
-    out = {"ls": ls, "ls_per_reference": per_ref, "references": refs.tolist()}
+    out = {"ls": ls, "ls_per_reference": per_ref, "references": refs.tolist(), "silent_share": silent_share}
     out["population_ls"] = _language.population_ls(ls) if n >= 2 else float("nan")
     return out
 
@@ -406,8 +432,11 @@ def ls_report(result: PairMatrixResult, references=None) -> dict:
 def topsim_report(result: PairMatrixResult, n_topsim: int = 1000, references=None) -> dict:
     """Per speaker: topsim (EGG), PosDis, BosDis of its messages against its item's attributes.
 
-    Returns ``{"per_agent": {i: {"topsim", "posdis", "bosdis", "n"}}, "mean": {...}}``; NaN
-    where a metric is undefined (e.g. a constant language).
+    Episodes whose chain is empty (TemporalG: never within range) are left out: nothing was said
+    there. Returns ``{"per_agent": {i: {"topsim", "posdis", "bosdis", "n", "n_episodes"}},
+    "mean": {...}}`` with ``n`` the episodes kept of the ``n_episodes`` looked at; NaN where a
+    metric is undefined (a constant language, fewer than 3 messages for topsim, none for PosDis /
+    BosDis).
     """
     if result.game not in ATTRIBUTES:
         return {}
@@ -426,13 +455,18 @@ def topsim_report(result: PairMatrixResult, n_topsim: int = 1000, references=Non
         rows = pidx * result.n_episodes + e
         seat = result.seat_i[rows]
         sub = result.log.select(rows)
-        tokens, lengths = sub.tokens_sent_by(seat, from_rendezvous=result.game in TALK_FROM_RENDEZVOUS)
+        tokens, lengths = sub.tokens_sent_by(seat, window=result.game in TALK_FROM_RENDEZVOUS)
         attrs = item_attributes(sub.semantics, seat, result.game)
-        meanings = np.stack(list(attrs.values()), axis=1)
-        entry = {"n": int(n_ep)}
-        entry["topsim"] = _language.topsim(meanings, tokens, lengths=lengths) if n_ep >= 3 else float("nan")
-        entry["posdis"] = _language.posdis(meanings, tokens, vocab_size=vocab, lengths=lengths)
-        entry["bosdis"] = _language.bosdis(meanings, tokens, vocab_size=vocab, lengths=lengths)
+        said = lengths > 0
+        meanings = np.stack(list(attrs.values()), axis=1)[said]
+        tokens, lengths = tokens[said], lengths[said]
+        kept = int(said.sum())
+        entry = {"n": kept, "n_episodes": int(n_ep)}
+        entry["topsim"] = _language.topsim(meanings, tokens, lengths=lengths) if kept >= 3 else float("nan")
+        entry["posdis"] = (_language.posdis(meanings, tokens, vocab_size=vocab, lengths=lengths) if kept
+                           else float("nan"))
+        entry["bosdis"] = (_language.bosdis(meanings, tokens, vocab_size=vocab, lengths=lengths) if kept
+                           else float("nan"))
         per_agent[i] = entry
     mean = {k: float(np.nanmean([v[k] for v in per_agent.values()]))
             if not all(np.isnan(v[k]) for v in per_agent.values()) else float("nan")
@@ -456,12 +490,17 @@ def decoding_datasets(
     progress: Callable[[int], None] | None = None,
     memory_at=None,
 ) -> dict:
-    """Per speaker: its token chains, the receiver's embedding chains and its item's attributes.
+    """Per speaker: its token chains, the same chains embedded by the receiver, its item's attributes.
 
     ``game_kwargs`` are used as given (build them with :func:`condition_kwargs`). ``speakers``
     (default all) and ``partners`` (default: every agent but the speaker; the speaker itself
     when ``n_agents == 1``). Returns ``{speaker: {"tokens" (E, T), "lengths" (E,),
-    "embeddings" (E, T, D), "attributes": {name: (E,)}, "partner" (E,), "seat" (E,)}}``.
+    "embeddings" (E, T, D), "attributes": {name: (E,)}, "partner" (E,), "seat" (E,)}}``:
+    ``tokens`` is the speaker's chain (TemporalG: the window of :data:`TALK_FROM_RENDEZVOUS`) and
+    ``embeddings[e, t] = bank.embed_messages(tokens[e, t], partner[e])`` for ``t < lengths[e]``
+    (zeros after), so both decoding sources hold the very same tokens. ``bank`` needs
+    ``embed_messages(tokens, policy_ids)`` beside ``act`` (:class:`~sb3_foraging.agents.PolicyBank`,
+    :mod:`.scripted`).
     ``memory_at`` (a step index or ``"rendezvous"``, :meth:`EpisodeLog.memory_of`) adds
     ``"memory" (E, H)``: the speaker's own LSTM state then, so a decoder can tell what the
     speaker knows from what it says (TemporalG: does it still know its item's spawn time when it
@@ -469,6 +508,9 @@ def decoding_datasets(
     """
     if game not in ATTRIBUTES:
         raise ValueError(f"game: no item attributes to decode for {game!r}")
+    if not callable(getattr(bank, "embed_messages", None)):
+        raise ValueError(f"bank: decoding needs embed_messages(tokens, policy_ids) (the receivers' lookup "
+                         f"tables), which {type(bank).__name__} does not have")
     n_agents = int(n_agents)
     speakers = np.arange(n_agents) if speakers is None else np.asarray(speakers, dtype=np.int64).reshape(-1)
     if speakers.size == 0 or speakers.min() < 0 or speakers.max() >= n_agents:
@@ -492,19 +534,25 @@ def decoding_datasets(
             seat0.append(np.where(seat == 0, s, partner))
             seat1.append(np.where(seat == 0, partner, s))
             partner_of.append(partner)
-        record = ("messages", "embeddings") + (("memory",) if memory_at is not None else ())
+        record = ("messages",) + (("memory",) if memory_at is not None else ())
         log = run_episodes(bank, game, game_kwargs, np.concatenate(seat0), np.concatenate(seat1),
                            np.tile(e + int(episode_offset), chunk.size), seed=seed,
                            deterministic=deterministic, record=record,
                            max_batch=max_batch, progress=progress)
+        subs = [log.select(k * n + e) for k in range(chunk.size)]
+        chains = [sub.tokens_sent_by(seat, window=game in TALK_FROM_RENDEZVOUS) for sub in subs]
+        valid = [np.arange(t.shape[1])[None, :] < ln[:, None] for t, ln in chains]
+        # the receiver of the speaker's tokens in episode e is its partner there; one call for the chunk
+        flat = bank.embed_messages(np.concatenate([t[v] for (t, _), v in zip(chains, valid)]),
+                                   np.concatenate([np.broadcast_to(p[:, None], v.shape)[v]
+                                                   for p, v in zip(partner_of, valid)]))
+        offsets = np.cumsum([0] + [int(v.sum()) for v in valid])
         for k, s in enumerate(chunk):
-            rows = k * n + e
-            sub = log.select(rows)
-            window = game in TALK_FROM_RENDEZVOUS
-            tokens, lengths = sub.tokens_sent_by(seat, from_rendezvous=window)
+            sub, (tokens, lengths) = subs[k], chains[k]
+            embeddings = np.zeros(tokens.shape + (flat.shape[1],), dtype=np.float32)
+            embeddings[valid[k]] = flat[offsets[k]:offsets[k + 1]]
             out[int(s)] = {
-                "tokens": tokens, "lengths": lengths,
-                "embeddings": sub.embeddings_of(1 - seat, from_rendezvous=window),
+                "tokens": tokens, "lengths": lengths, "embeddings": embeddings,
                 "attributes": item_attributes(sub.semantics, seat, game),
                 "partner": partner_of[k], "seat": seat.copy(),
                 "vocab_size": log.vocab_size, "max_steps": log.max_steps,
@@ -534,8 +582,8 @@ def decoding_report(datasets: dict, n_train: int = 3500, n_test: int = 1500,
                     progress: Callable[[int], None] | None = None) -> dict:
     """Logistic-regression decoding per speaker, attribute and feature source.
 
-    Sources: ``"integer"`` (one-hot tokens the speaker sent), ``"embedding"`` (the receiver's
-    embeddings of what it received) and, where the datasets hold it, ``"memory"`` (the speaker's
+    Sources: ``"integer"`` (one-hot tokens the speaker sent), ``"embedding"`` (the same tokens
+    through the receiver's lookup table) and, where the datasets hold it, ``"memory"`` (the speaker's
     own LSTM state: what it knows, against what it says). ``n_jobs > 1`` decodes speakers in parallel processes
     (joblib). Returns ``{"per_agent": {i: {attr: {source: result}}}, "mean": {attr: {source:
     {"accuracy_mean", "accuracy_std", "chance_majority", "chance_uniform", "n_classes"}}}}``

@@ -8,7 +8,7 @@ import pytest
 from sb3_foraging.analysis import evaluation as ev
 from sb3_foraging.analysis.metrics import ic
 from sb3_foraging.analysis.rollouts import run_episodes
-from sb3_foraging.analysis.scripted import RandomAgents, SignallingAgents
+from sb3_foraging.analysis.scripted import ACTION_UP, RandomAgents, ScriptedAgents, SignallingAgents
 
 from eval_helpers import ReplayAgents, random_table
 
@@ -106,6 +106,85 @@ def test_ls_by_hand_on_disjoint_tokens():
     assert language_similarity(log.sent[:, 0], log.sent[:, 0]) == 1.0
 
 
+def hand_result(chains: dict, n_agents: int, n_episodes: int, t_max: int = 4) -> ev.PairMatrixResult:
+    """A TemporalG pair matrix built by hand: ``chains[(i, j)][e]`` is agent ``i``'s windowed chain
+    in episode ``e`` of the ordered pair ``(i, j)`` (``[]``: never in range); missing pairs say
+    nothing. Item ``s`` of every episode lies at ``(s, e)`` and spawns at step ``e + 1``."""
+    from sb3_foraging.analysis.rollouts import EpisodeLog
+
+    ii, jj = np.meshgrid(np.arange(n_agents), np.arange(n_agents), indexing="ij")
+    pairs = np.stack([ii.reshape(-1), jj.reshape(-1)], axis=1)
+    lay = ev.pair_layout(pairs, n_episodes)
+    m = lay["pair"].size
+    sent = np.zeros((m, 2, t_max), dtype=np.int8)
+    talk = np.full(m, -1, dtype=np.int64)
+    for row in range(m):
+        chain = chains.get((int(lay["agent_i"][row]), int(lay["agent_j"][row])), [[]] * n_episodes)[lay["episode"][row]]
+        if chain:
+            talk[row] = t_max - len(chain)
+            sent[row, lay["seat_i"][row], talk[row]:] = chain
+    e = lay["episode_ids"]
+    semantics = {"seen_item": np.tile([0, 1], (m, 1)),
+                 "item_cells": np.stack([np.stack([np.zeros(m, int), e], 1), np.stack([np.ones(m, int), e], 1)], 1),
+                 "spawn_times": np.stack([e + 1, e + 1], 1)}
+    log = EpisodeLog(seat_ids=np.stack([lay["seat0"], lay["seat1"]], 1), episode_ids=e, success=np.zeros(m, bool),
+                     outcome=np.zeros(m, np.int8), length=np.full(m, t_max), returns=np.zeros((m, 2)),
+                     bumps=np.zeros((m, 2), int), rendezvous_step=np.full(m, -1), rendezvous_cells=np.full((m, 2, 2), -1),
+                     semantics=semantics, sent=sent, talk_start=talk, vocab_size=4, max_steps=t_max, grid_size=5)
+    pair_index = np.arange(n_agents * n_agents).reshape(n_agents, n_agents)
+    nan = np.full((n_agents, n_agents), np.nan)
+    return ev.PairMatrixResult(n_agents=n_agents, n_episodes=n_episodes, game="TemporalG", game_kwargs={}, pairs=pairs,
+                               sr=nan, summary={}, mean_length_success=nan, bumps=nan, outcome_counts=None, stats={},
+                               log=log, agent_i=lay["agent_i"], agent_j=lay["agent_j"], seat_i=lay["seat_i"],
+                               episode=lay["episode"], pair_index=pair_index)
+
+
+def test_ls_report_leaves_out_episodes_where_nothing_was_said():
+    """N = 3 by hand. With reference 2, agents 0 and 1 never come in range in episode 0 and say
+    [0, 1, 2] / [0, 1, 3] in episode 1: LS 2/3 (counting the silent episode as identical would give
+    5/6). With reference 1, agents 0 and 2 say [1, 1] / [1, 1], then [2] / nothing: LS 1/2. With
+    reference 0, agents 1 and 2 never say anything: NaN (not 1). Population LS = the mean of the
+    finite pairs, (2/3 + 1/2) / 2 = 7/12."""
+    chains = {(0, 2): [[], [0, 1, 2]], (1, 2): [[], [0, 1, 3]],
+              (0, 1): [[1, 1], [2]], (2, 1): [[1, 1], []]}
+    out = ev.ls_report(hand_result(chains, 3, 2))
+    ls = out["ls"]
+    assert ls[0, 1] == pytest.approx(2 / 3) and ls[1, 0] == pytest.approx(2 / 3)
+    assert ls[0, 2] == pytest.approx(0.5) and np.isnan(ls[1, 2]) and np.isnan(ls[2, 1])
+    assert np.all(np.diag(ls) == 1.0)
+    assert out["population_ls"] == pytest.approx(7 / 12)
+    assert out["silent_share"] == pytest.approx(0.5)  # 1/2 of the episodes with ref 2, none with 1, all with 0
+    # N = 2: the references are both agents; a reference with nothing said is left out of the mean
+    two = ev.ls_report(hand_result({(0, 1): [[3], [0, 0]], (1, 1): [[3], [0, 1]]}, 2, 2))
+    assert np.isnan(two["ls_per_reference"][0, 0, 1]) and two["ls_per_reference"][1, 0, 1] == pytest.approx(0.75)
+    assert two["ls"][0, 1] == pytest.approx(0.75) and two["population_ls"] == pytest.approx(0.75)
+    silent = ev.ls_report(hand_result({}, 2, 2))
+    assert np.isnan(silent["ls"][0, 1]) and np.isnan(silent["population_ls"]) and silent["silent_share"] == 1.0
+
+
+def test_topsim_report_leaves_out_empty_chains():
+    """Speaker 0 talks in 4 of 6 episodes (partners 1 and 2 in turn): only those 4 enter topsim,
+    PosDis and BosDis, so its values are those of the 4 messages alone."""
+    from sb3_foraging.analysis import language
+
+    said = [[0, 1], [], [1, 1], [2, 3], [], [3, 0]]
+    chains = {(0, 1): [said[e] if e % 2 == 0 else [] for e in range(6)],
+              (0, 2): [said[e] if e % 2 == 1 else [] for e in range(6)]}
+    rep = ev.topsim_report(hand_result(chains, 3, 6), n_topsim=6)
+    entry = rep["per_agent"][0]
+    assert entry["n"] == 4 and entry["n_episodes"] == 6
+    kept = [0, 2, 3, 5]
+    meanings = np.array([[e + 1, 0, e] for e in kept])  # spawn time, row, col of item 0 (seat 0) / 1 (seat 1)
+    meanings[:, 1] = np.array(kept) % 2
+    messages = [said[e] for e in kept]
+    assert entry["topsim"] == pytest.approx(language.topsim(meanings, messages))
+    assert entry["posdis"] == pytest.approx(language.posdis(meanings, messages, vocab_size=4))
+    assert entry["bosdis"] == pytest.approx(language.bosdis(meanings, messages, vocab_size=4))
+    for k in (1, 2):  # silent speakers: nothing to measure
+        assert rep["per_agent"][k]["n"] == 0
+        assert all(np.isnan(rep["per_agent"][k][name]) for name in ("topsim", "posdis", "bosdis"))
+
+
 def test_topsim_report_of_the_scripted_language(dialect_matrix):
     rep = ev.topsim_report(dialect_matrix, n_topsim=150)
     assert rep["attributes"] == ["score_bin", "row", "col"]
@@ -153,6 +232,75 @@ def test_decoding_pipeline_spelled_vs_random():
     one = ev.decoding_report(small, n_train=100, n_test=50, seeds=(0,))
     two = ev.decoding_report(small, n_train=100, n_test=50, seeds=(0,), n_jobs=2)
     assert one == two and one["speakers"] == [0, 1]
+
+
+class LastWordAgents(ScriptedAgents):
+    """ScoreG: token 0 at every step but the last (``T_max - 1``), where the agent says whether its
+    item lies on the bottom row (1) or the top one (0); it only ever moves up, so no item is lifted
+    and every episode runs to ``T_max``. All it tells sits in its last token."""
+
+    state_width = 2
+
+    def __init__(self, n_agents: int, max_steps: int = 10) -> None:
+        super().__init__(n_agents)
+        self.max_steps = max_steps
+        self._eyes = SignallingAgents(1)
+
+    def _policy(self, obs, ids, state, starts, deterministic):
+        st = state.copy()
+        if starts.any():
+            r0 = np.flatnonzero(starts)
+            st[r0, 0] = 0
+            st[r0, 1] = self._eyes._perceive(obs, r0)[1][:, 0] > 0
+        token = np.where(st[:, 0] == self.max_steps - 1, st[:, 1], 0)
+        st[:, 0] += 1
+        return np.stack([np.full(st.shape[0], ACTION_UP), token], axis=1).astype(np.int64), st
+
+
+def test_both_decoding_sources_hold_the_same_tokens():
+    """A speaker whose information sits only in its last token decodes equally from the integer
+    chain and from the embedding chain: the embedding chain is the receiver's table applied to
+    the very tokens of the integer chain (not what the receiver read, one step behind)."""
+    bank = LastWordAgents(2)
+    data = ev.decoding_datasets(bank, 2, "ScoreG", ev.condition_kwargs("ScoreG"), n_episodes=300, seed=1)
+    for s, d in data.items():
+        assert (d["lengths"] == 10).all()
+        assert np.array_equal(d["tokens"][:, 9], (d["attributes"]["row"] > 0).astype(np.int64))
+        assert not d["tokens"][:, :9].any()
+        assert np.array_equal(d["embeddings"], np.eye(16, dtype=np.float32)[d["tokens"]])
+        assert np.array_equal(d["embeddings"].reshape(-1, 16), bank.embed_messages(d["tokens"].reshape(-1),
+                                                                                  d["partner"].repeat(10)))
+    rep = ev.decoding_report(data, n_train=200, n_test=100, seeds=(0,))
+    row = rep["mean"]["row"]
+    assert row["integer"]["accuracy_mean"] == row["embedding"]["accuracy_mean"] == 1.0
+    col = rep["mean"]["col"]
+    assert col["integer"]["accuracy_mean"] == col["embedding"]["accuracy_mean"]  # the same tokens, no column
+    with pytest.raises(ValueError, match="embed_messages"):
+        ev.decoding_datasets(ReplayAgents(random_table(4)), 1, "ScoreG", {}, n_episodes=4)
+
+
+@pytest.mark.parametrize("env_id", ["ScoreG-v0", "TemporalG-v0"])
+def test_embedding_chains_are_the_receivers_table_at_the_speakers_tokens(env_id):
+    """Fresh networks: position by position, ``embeddings[e, t] = table_of(partner[e])[tokens[e, t]]``
+    within the chain's length (TemporalG: the window), zeros after."""
+    from sb3_foraging.agents import PolicyBank
+
+    from eval_helpers import make_models
+
+    models = make_models(3, env_id)
+    bank = PolicyBank(models, seed=0)
+    game = env_id.split("-")[0]
+    tables = np.stack([m.policy.features_extractor.message_embedding.weight.detach().numpy() for m in models])
+    data = ev.decoding_datasets(bank, 3, game, ev.condition_kwargs(game), n_episodes=24, seed=0,
+                                deterministic=False)
+    for s, d in data.items():
+        tokens, lengths, emb = d["tokens"], d["lengths"], d["embeddings"]
+        valid = np.arange(tokens.shape[1])[None, :] < lengths[:, None]
+        assert valid.any() and set(d["partner"].tolist()) == {0, 1, 2} - {s}
+        receiver = np.broadcast_to(d["partner"][:, None], tokens.shape)
+        assert np.allclose(emb[valid], tables[receiver[valid], tokens[valid]], atol=1e-6)
+        assert not emb[~valid].any()
+        assert not np.allclose(emb[valid], tables[s, tokens[valid]])  # the receiver's table, not the speaker's
 
 
 def test_condition_kwargs():
@@ -244,21 +392,27 @@ def test_decoding_from_the_speakers_memory_beside_its_tokens():
                              memory_at=6)
 
 
-def test_temporal_chains_start_at_the_first_adjacency_for_ls_topsim_and_decoding():
+def test_temporal_chains_start_at_the_first_heard_token_for_ls_topsim_and_decoding():
     """TemporalG's tokens sent out of range never arrive: the paper collects its messages from the
-    agents' first adjacency on, and so do LS, topsim and decoding here (ScoreG: whole episodes)."""
+    agents' first adjacency on, and so do LS, topsim and decoding here, from the first token the
+    partner received (``talk_start``: with range 1, the token of the move into the first adjacency;
+    ScoreG: whole episodes)."""
     bank = RandomAgents(3, seed=1)
     pm = ev.pair_matrix(bank, 3, "TemporalG", {}, n_episodes=60, seed=2, record=("messages",))
     tokens, lengths = ev.messages_with_reference(pm, 0)
     rows = pm.pair_rows(1, 0)
-    start = np.where(pm.log.rendezvous_step[rows] >= 0, pm.log.rendezvous_step[rows], pm.log.length[rows])
+    talk = pm.log.talk_start[rows]
+    start = np.where(talk >= 0, talk, pm.log.length[rows])
     assert lengths[1].tolist() == (pm.log.length[rows] - start).tolist()
     met = pm.log.rendezvous_step[rows] >= 0
     assert met.any() and (~met).any()  # random walkers meet in some episodes only
-    assert (lengths[1][met] <= pm.log.length[rows][met] - 7).all()  # frozen on opposite rows for 6 steps
+    assert np.array_equal(talk[met], pm.log.rendezvous_step[rows][met] - 1) and (talk[~met] == -1).all()
+    assert (lengths[1][met] <= pm.log.length[rows][met] - 6).all()  # frozen on opposite rows for 6 steps
     first = rows[lengths[1] > 0][0]
-    k = pm.log.rendezvous_step[first]
-    assert tokens[1, np.flatnonzero(rows == first)[0], 0] == pm.log.sent[first, pm.seat_i[first], k]
+    k, seat = pm.log.talk_start[first], pm.seat_i[first]
+    assert tokens[1, np.flatnonzero(rows == first)[0], 0] == pm.log.sent[first, seat, k]
+    if k + 1 < pm.log.length[first]:
+        assert pm.log.received[first, 1 - seat, k + 1] == pm.log.sent[first, seat, k]
     assert 0.0 <= ev.ls_report(pm)["population_ls"] <= 1.0
     data = ev.decoding_datasets(bank, 3, "TemporalG", ev.condition_kwargs("TemporalG"), n_episodes=40, seed=1,
                                 speakers=[0])[0]
