@@ -120,6 +120,11 @@ def main(argv=None) -> list:
     out = args.out or os.path.join(HERE, "results", f"time_to_solve_{tag}.csv")
     if args.trained_agent:
         _adopt(args.trained_agent, folder)
+    from sb3_foraging.suite.runner import _resume_point
+
+    if os.path.isfile(out) and _resume_point(folder) is None:  # a new run would write over that curve
+        parser.error(f"{out} holds the curve of another run and {folder} has no population to go on from: "
+                     "pass --out for this run's curve (or --log-path of the run that curve belongs to)")
     install_stop_handlers()
     print(f"{spec.setting.name} ({args.env}), seed {args.seed}: budget {int(args.budget)} env steps, "
           f"target Cross-SR {args.target}; run folder {folder}")

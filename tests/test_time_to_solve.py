@@ -72,6 +72,12 @@ def test_clashing_flags_are_errors_and_unsaved_rows_are_dropped(tmp_path, capsys
                  "--log-path", str(tmp_path / "b"), "--out", str(tmp_path / "b.csv"), *TINY])
     assert [r["total_env_steps"] for r in more] == [4096, 6144, 8192]  # a new curve starts where it took over
     assert PopulationManifest.load(str(tmp_path / "b" / "population")).steps_per_agent == [4096, 4096]
+    # a new run never writes over the curve of another (a committed result, say)
+    before = open(out, encoding="utf-8").read()
+    with pytest.raises(SystemExit) as info:
+        main(["--budget", "4096", "--seed", "3", "--log-path", str(tmp_path / "new"), "--out", out, *TINY])
+    assert info.value.code == 2 and "holds the curve of another run" in capsys.readouterr().err
+    assert open(out, encoding="utf-8").read() == before
 
 
 def test_sigterm_saves_the_population_and_exits_143(tmp_path, start_process):
