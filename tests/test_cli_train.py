@@ -55,6 +55,14 @@ def test_a_budget_below_one_step_is_an_error_not_the_full_yaml_budget(tmp_path, 
     assert not os.listdir(tmp_path)
 
 
+def test_a_budget_is_written_as_the_docs_write_it_and_must_be_whole(tmp_path, capsys):
+    assert cli_train.build_parser().parse_args(["-n", "2e5"]).n_timesteps == 200_000
+    assert cli_train.build_parser().parse_args(["-n", "4096"]).n_timesteps == 4096
+    err = error_of(["-f", str(tmp_path), "-n", "1.5e0", *TINY], capsys)
+    assert_one_line(err)
+    assert "'1.5e0' is not a whole number of env steps" in err
+
+
 def test_no_n_takes_the_yaml_budget():
     args = cli_train.build_parser().parse_args([])
     assert args.n_timesteps is None

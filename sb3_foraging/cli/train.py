@@ -31,7 +31,8 @@ import os
 import sys
 from typing import Optional, Sequence
 
-from sb3_foraging.utils.cli import ArgumentParser, add_num_threads_arg, device_arg, print_error, set_num_threads
+from sb3_foraging.utils.cli import (ArgumentParser, add_num_threads_arg, device_arg, print_error, set_num_threads,
+                                    step_count)
 from sb3_foraging.utils.signals import install_stop_handlers, stop_exit_status
 
 __all__ = ["build_parser", "config_from_args", "main", "resolve_run_flags", "show_progress"]
@@ -66,9 +67,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="xp: partners are other agents; xpsp: the learner's own snapshot too (default xp)")
     p.add_argument("--network", type=str, default=None, choices=list(NETWORKS), help="Social network (default fc)")
     p.add_argument("--network-seed", type=int, default=None, help="Seed of the ws network (default: --seed)")
-    p.add_argument("-n", "--n-timesteps", type=int, default=None,
-                   help="Env steps PER AGENT, >= 1, rounded up to whole rollouts (default: the YAML n_timesteps; "
-                        "with -i: additional steps)")
+    p.add_argument("-n", "--n-timesteps", type=step_count, default=None,
+                   help="Env steps PER AGENT, >= 1 (2e5 or 200000), rounded up to whole rollouts (default: the YAML "
+                        "n_timesteps; with -i: the rest of the saved run's budget, and -n that many more)")
     p.add_argument("--seed", type=int, default=None,
                    help="Random seed (default or -1: draw one and record it; with -i: the saved run's)")
     p.add_argument("-f", "--log-folder", type=str, default="logs", help="Log folder")

@@ -11,10 +11,11 @@ cores: minutes instead of seconds), while several seeds side by side are the com
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from typing import NoReturn, Optional
 
-__all__ = ["ArgumentParser", "DEFAULT_NUM_THREADS", "add_num_threads_arg", "device_arg", "int_at_least", "positive_float",
+__all__ = ["ArgumentParser", "DEFAULT_NUM_THREADS", "add_num_threads_arg", "device_arg", "int_at_least", "positive_float", "step_count",
            "print_error", "set_num_threads"]
 
 #: torch threads per population unless ``--num-threads`` asks for more
@@ -76,6 +77,17 @@ def positive_float(value: str) -> float:
     if not number > 0:
         raise argparse.ArgumentTypeError(f"must be > 0, got {value}")
     return number
+
+
+def step_count(value: str) -> int:
+    """argparse type of an env-step count: a whole number, also written as ``2e5`` as the docs do."""
+    try:
+        number = float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{value!r} is not a number of env steps") from None
+    if not math.isfinite(number) or number != int(number):
+        raise argparse.ArgumentTypeError(f"{value!r} is not a whole number of env steps")
+    return int(number)
 
 
 def int_at_least(least: int):
