@@ -132,6 +132,10 @@ class ForagingExtractor(BaseFeaturesExtractor):
 
     def forward_with_embedding(self, observations: dict[str, th.Tensor]) -> tuple[th.Tensor, th.Tensor]:
         """Features ``(B, features_dim)`` and the received-message embedding ``(B, embed_dim)``."""
+        if self.own_message and "own_message" not in observations:
+            raise ValueError("this agent was trained with own_message=True (its input holds its own previous token), "
+                             "and the observation has no 'own_message': make its env with own_message=True, e.g. "
+                             "gym.make('ScoreG-v0', own_message=True)")
         grid = observations["grid"].reshape(observations["grid"].shape[0], -1)
         position = observations["position"].reshape(-1, 2)
         embedding = self.message_embedding_of(observations["message"])

@@ -75,3 +75,15 @@ def test_central_critic_reads_both_scores_and_the_actor_does_not():
     _, _, _, values = bank.act(seat, np.zeros(4, dtype=np.int64), bank.initial_state(4), np.ones(4, bool),
                                return_extras=True)
     np.testing.assert_allclose(values, a.values.numpy(), atol=1e-5)
+
+
+def test_an_agent_played_in_an_env_without_its_own_token_says_which_env_to_make():
+    import gymnasium as gym
+    from sb3_contrib import RecurrentPPO
+
+    from sb3_foraging.agents.policy import ForagingLstmPolicy
+
+    model = RecurrentPPO(ForagingLstmPolicy, gym.make("ScoreG-v0", own_message=True), n_steps=8, batch_size=8)
+    obs, _ = gym.make("ScoreG-v0").reset(seed=0)  # the paper's observation: no own token
+    with pytest.raises(ValueError, match=r"trained with own_message=True.*gym.make\('ScoreG-v0', own_message=True\)"):
+        model.predict(obs)
