@@ -49,8 +49,8 @@ def build_parser():
     p.add_argument("--suite", default=None, help="suite YAML (default: the packaged sb3_foraging/suite/paper.yml)")
     p.add_argument("-conf", "--conf-file", default=None, help="hyperparameter YAML (default hyperparams/rppo.yml)")
     mode = p.add_mutually_exclusive_group()  # each one replaces the training; together they would be ambiguous
-    mode.add_argument("--dry-run", action="store_true", help="list the runs and estimate the core-hours; run "
-                      "nothing, write nothing")
+    mode.add_argument("--dry-run", action="store_true", help="list the runs and estimate the core-hours; write "
+                      "nothing (a game with no run in --out yet is timed over one short training turn)")
     mode.add_argument("--report", action="store_true", help="rebuild runs.csv and the report only")
     mode.add_argument("--export-pretrained", nargs="?", const="pretrained", default=None, metavar="DIR",
                       help="copy the best finished seed of each selected setting to DIR/<setting>/ as policy "
@@ -234,6 +234,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         for spec in specs:
             env = spec.setting.env_id
             if env not in rates:
+                print(f"measuring {env} now, since {args.out} has no run of it: one training turn per agent on one "
+                      "thread (seconds; nothing is written)", flush=True)
                 rates[env] = measure_rate(spec, args.conf_file)
                 sources[env] = ("measured now: one turn per agent, one thread, no evaluation; no run of "
                                 "this game yet, and full runs go slower")

@@ -8,11 +8,12 @@ so ``scripts/evaluate.py`` and ``scripts/enjoy.py`` read the folder as any run f
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 from typing import Optional
 
-from sb3_foraging.utils.io import atomic_save_model
+from sb3_foraging.utils.io import atomic_save_model, atomic_write_text
 from sb3_foraging.utils.run_folder import PopulationManifest, agent_filename
 
 __all__ = ["best_finished_run", "export_population", "exported_seed"]
@@ -40,8 +41,11 @@ def export_population(population: str, target: str, report: Optional[str] = None
             policy.optimizer = policy.optimizer_class(policy.parameters(), lr=lr, **policy.optimizer_kwargs)
             atomic_save_model(model, os.path.join(staging, agent_filename(i)))
         manifest.save(staging)
-        if report and os.path.isfile(report):
-            shutil.copyfile(report, os.path.join(staging, "report.json"))
+        if report and os.path.isfile(report):  # its "run" names the shipped folder, not the exporting machine's
+            with open(report, encoding="utf-8") as handle:
+                data = json.load(handle)
+            data["run"] = os.path.basename(os.path.normpath(target))
+            atomic_write_text(os.path.join(staging, "report.json"), json.dumps(data, indent=1))
         if os.path.exists(target):
             old = f"{target.rstrip(os.sep)}.replaced-{os.getpid()}"
             os.rename(target, old)

@@ -1,6 +1,7 @@
 """A finished run shipped as policy weights only: smaller zips with the same weights, loadable
 with plain RecurrentPPO.load and evaluable as any run folder."""
 
+import json
 import os
 
 import pytest
@@ -32,6 +33,8 @@ def test_export_pretrained_keeps_the_weights_and_drops_the_optimizer_state(tmp_p
     assert main(["--suite", str(path), "--out", out, "--export-pretrained", target]) == 0
     shipped = os.path.join(target, "ScoreG-P2-FC-XP")
     assert sorted(os.listdir(shipped)) == ["agent_0.zip", "agent_1.zip", "population.yml", "report.json"]
+    with open(os.path.join(shipped, "report.json"), encoding="utf-8") as handle:
+        assert json.load(handle)["run"] == "ScoreG-P2-FC-XP"  # the shipped folder, not this machine's path
     for i in range(2):
         original = os.path.join(spec.folder(out), "population", f"agent_{i}.zip")
         small = os.path.join(shipped, f"agent_{i}.zip")
