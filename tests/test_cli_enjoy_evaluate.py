@@ -210,3 +210,18 @@ def test_a_recording_checks_its_fps_first_and_makes_its_folder(own_run, tmp_path
     gif = tmp_path / "new" / "sub" / "x.gif"
     assert enjoy.main(["-f", logs, "-n", "2", "--gif", str(gif)]) == 0
     assert gif.stat().st_size > 0
+
+
+@pytest.mark.parametrize("command", ["enjoy", "evaluate"])
+def test_a_zip_from_another_vocabulary_in_a_population_is_named(own_run, tmp_path, capsys, command):
+    from eval_helpers import make_models
+
+    _, run = own_run
+    mixed = str(tmp_path / "mixed")
+    shutil.copytree(run, mixed)
+    make_models(1, "ScoreG-v0", own_message=True, vocab_size=7)[0].save(os.path.join(mixed, "agent_1.zip"))
+    main, argv = ((enjoy.main, ["-f", mixed, "-n", "2"]) if command == "enjoy"
+                  else (evaluate.main, [mixed, "--n-episodes", "2", "--no-progress", "--output", str(tmp_path / "e")]))
+    code = main(argv)
+    err = one_error_line(capsys)
+    assert code == 2 and "agent_1.zip has vocab_size=7, and agent_0.zip has vocab_size=4" in err, err

@@ -116,8 +116,27 @@ def load_population(folder: str, device: str = "cpu"):
         if not os.path.isfile(path):
             raise ValueError(f"folder: {folder!r} lacks the agent file {name!r} listed in population.yml")
         models.append(RecurrentPPO.load(check_agent_zip(folder, name), device=device))
+    _check_one_game(folder, manifest.agent_files, models)
     bank = PolicyBank(models, device=device, seed=manifest.seed)
     return manifest, models, bank
+
+
+def _check_one_game(folder: str, names: Sequence[str], models: Sequence) -> None:
+    """Every zip of a folder was built for the first one's game (a zip copied in from another run
+    is named here, before a bank would compare raw spaces)."""
+    from sb3_foraging.envs.compat import vocab_size_of
+
+    first = models[0]
+    for name, model in zip(names[1:], models[1:]):
+        if model.observation_space == first.observation_space and model.action_space == first.action_space:
+            continue
+        mine = vocab_size_of(model.observation_space, model.action_space)
+        theirs = vocab_size_of(first.observation_space, first.action_space)
+        what = (f"vocab_size={mine}, and {names[0]} has vocab_size={theirs}" if mine != theirs
+                else f"the observation {model.observation_space} / actions {model.action_space}, and {names[0]} has "
+                     f"{first.observation_space} / {first.action_space}")
+        raise ValueError(f"{os.path.join(folder, name)} has {what}: the agents of a population play one game "
+                         "(replace that zip, or evaluate it in a folder of its own)")
 
 
 def check_population_fits(models: Sequence, manifest: Any, game: str, kwargs: dict, folder: str,

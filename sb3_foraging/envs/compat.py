@@ -13,13 +13,14 @@ from typing import Any, Optional
 
 from gymnasium import spaces
 
-__all__ = ["OPTIONAL_KEYS", "space_mismatch"]
+__all__ = ["OPTIONAL_KEYS", "space_mismatch", "vocab_size_of"]
 
 #: observation keys that a game kwarg of the same name switches on
 OPTIONAL_KEYS = ("own_message", "critic_scores")
 
 
-def _vocab(observation_space: Any, action_space: Any) -> Optional[int]:
+def vocab_size_of(observation_space: Any, action_space: Any) -> Optional[int]:
+    """The vocabulary an agent's (or a game's) spaces were made for; ``None`` if they have none."""
     if isinstance(action_space, spaces.MultiDiscrete) and len(action_space.nvec) == 2:
         return int(action_space.nvec[1])
     if isinstance(observation_space, spaces.Dict) and isinstance(observation_space.spaces.get("message"), spaces.Discrete):
@@ -31,7 +32,7 @@ def space_mismatch(agent_obs: Any, agent_act: Any, env_obs: Any, env_act: Any) -
     """``None`` when the agent's spaces are the env's, else why not and the kwarg to pass."""
     if agent_obs == env_obs and agent_act == env_act:
         return None
-    agent_vocab, env_vocab = _vocab(agent_obs, agent_act), _vocab(env_obs, env_act)
+    agent_vocab, env_vocab = vocab_size_of(agent_obs, agent_act), vocab_size_of(env_obs, env_act)
     if agent_vocab != env_vocab:
         return (f"the agent has vocab_size={agent_vocab}, the game vocab_size={env_vocab}: "
                 f"pass vocab_size={agent_vocab} (e.g. --env-kwargs vocab_size:{agent_vocab})")
