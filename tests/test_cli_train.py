@@ -97,6 +97,7 @@ def test_every_argument_error_is_one_line(tmp_path, capsys):
     ("--regime", "xpsp", "regime=xp"),
     ("--network", "ring", "network=fc"),
     ("--seed", "3", "seed=7"),
+    ("--env", "TemporalG-v0", "which is a ScoreG-v0 run: pass --env ScoreG-v0"),
 ])
 def test_a_continued_run_refuses_a_clashing_flag_naming_both_values(saved_run, capsys, flag, value, saved):
     folder, run, _ = saved_run

@@ -160,6 +160,9 @@ def resolve_run_flags(args: argparse.Namespace) -> None:
     from sb3_foraging.utils.run_folder import PopulationManifest
 
     saved = PopulationManifest.load(args.trained_agent)
+    if saved.env_id and args.env != saved.env_id:
+        raise ValueError(f"--env {args.env} clashes with the continued run {args.trained_agent!r}, which is a "
+                         f"{saved.env_id} run: pass --env {saved.env_id} (or train a new run)")
     for name, field, flag in RESUME_FIXED:
         given, kept = getattr(args, name), getattr(saved, field)
         if name == "network_seed" and kept is None:
