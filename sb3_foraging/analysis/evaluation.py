@@ -25,8 +25,9 @@ mean over references (NaN when every reference is).
 
 topsim / PosDis / BosDis (:func:`topsim_report`): per speaker ``i``, episodes ``e < n_topsim`` of
 the pairs ``(i, r)``, the partner cycling over the references other than ``i`` (``r =
-refs[e % R]``), so each of the ``n_topsim`` distinct initial states appears once. Meanings: the
-attributes of the item the speaker sees (:data:`ATTRIBUTES`).
+refs[(e // 2) % R]``, so that partner and seat ``e % 2`` vary apart), each of the ``n_topsim``
+distinct initial states once. Meanings: the attributes of the item the speaker sees
+(:data:`ATTRIBUTES`).
 
 Decoding (:func:`decoding_datasets`): per speaker, ``n_train + n_test`` new episodes (ids from
 ``episode_offset``), speaker in seat ``e % 2``, partner cycling over the others
@@ -449,7 +450,7 @@ def topsim_report(result: PairMatrixResult, n_topsim: int = 1000, references=Non
     for i in range(result.n_agents):
         partners = refs[refs != i] if (refs != i).any() else refs
         e = np.arange(n_ep)
-        pidx = result.pair_index[i, partners[e % partners.size]]
+        pidx = result.pair_index[i, partners[(e // 2) % partners.size]]  # not tied to the seat (e % 2)
         if (pidx < 0).any():
             raise ValueError(f"result: pairs of agent {i} with its references were not all played")
         rows = pidx * result.n_episodes + e

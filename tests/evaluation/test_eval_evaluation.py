@@ -163,13 +163,15 @@ def test_ls_report_leaves_out_episodes_where_nothing_was_said():
 
 
 def test_topsim_report_leaves_out_empty_chains():
-    """Speaker 0 talks in 4 of 6 episodes (partners 1 and 2 in turn): only those 4 enter topsim,
-    PosDis and BosDis, so its values are those of the 4 messages alone."""
+    """Speaker 0 talks in 4 of 6 episodes (partners 1, 1, 2, 2, 1, 1: the partner changes every
+    second episode, so it does not go with the seat, e % 2): only those 4 enter topsim, PosDis and
+    BosDis, so its values are those of the 4 messages alone."""
     from sb3_foraging.analysis import language
 
     said = [[0, 1], [], [1, 1], [2, 3], [], [3, 0]]
-    chains = {(0, 1): [said[e] if e % 2 == 0 else [] for e in range(6)],
-              (0, 2): [said[e] if e % 2 == 1 else [] for e in range(6)]}
+    partner = [1, 1, 2, 2, 1, 1]
+    chains = {(0, 1): [said[e] if partner[e] == 1 else [] for e in range(6)],
+              (0, 2): [said[e] if partner[e] == 2 else [] for e in range(6)]}
     rep = ev.topsim_report(hand_result(chains, 3, 6), n_topsim=6)
     entry = rep["per_agent"][0]
     assert entry["n"] == 4 and entry["n_episodes"] == 6
