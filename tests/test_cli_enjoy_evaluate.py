@@ -225,3 +225,15 @@ def test_a_zip_from_another_vocabulary_in_a_population_is_named(own_run, tmp_pat
     code = main(argv)
     err = one_error_line(capsys)
     assert code == 2 and "agent_1.zip has vocab_size=7, and agent_0.zip has vocab_size=4" in err, err
+
+
+def test_an_interrupted_evaluation_says_nothing_was_written(own_run, tmp_path, capsys, monkeypatch):
+    import sb3_foraging.analysis.report as report
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(report, "evaluate_run", interrupted)
+    _, run = own_run
+    assert evaluate.main([run, "--no-progress", "--output", str(tmp_path / "e")]) == 130
+    assert "interrupted; nothing was written" in capsys.readouterr().err and not (tmp_path / "e").exists()

@@ -113,7 +113,9 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         )
     except ValueError as exc:
         return print_error(parser.prog, exc)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt:  # evaluate_run writes its folder only once everything is measured
+        print("evaluate: interrupted; nothing was written (a shorter evaluation: --n-episodes, "
+              "--no-decoding)", file=sys.stderr, flush=True)
         return 130
     print("\n".join(summary_lines(report)))
     return 0
