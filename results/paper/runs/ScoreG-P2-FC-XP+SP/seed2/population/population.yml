@@ -15,10 +15,10 @@ n_steps: 32
 turn_timesteps: 4096
 total_timesteps_per_agent: 8003584
 steps_per_agent:
-- 2699264
-- 2691072
-turns: 657
-wall_time_s: 2329.294
+- 8003584
+- 8003584
+turns: 1954
+wall_time_s: 9095.301
 agent_files:
 - agent_0.zip
 - agent_1.zip
@@ -31,5 +31,5 @@ versions:
   numpy: 2.4.6
   python: 3.11.7
   machine: AMD EPYC, 2 cores, no native bf16 (fp32 fallback)
-updated: '2026-12-24T01:59:58'
+updated: '2026-12-24T04:18:56'
 format_version: 1

@@ -19,11 +19,11 @@ n_steps: 32
 turn_timesteps: 4096
 total_timesteps_per_agent: 6000640
 steps_per_agent:
-- 2387968
-- 2387968
-- 2387968
-turns: 581
-wall_time_s: 3393.241
+- 6000640
+- 6000640
+- 6000640
+turns: 1463
+wall_time_s: 10092.107
 agent_files:
 - agent_0.zip
 - agent_1.zip
@@ -37,5 +37,5 @@ versions:
   numpy: 2.4.6
   python: 3.11.7
   machine: AMD EPYC, 2 cores, no native bf16 (fp32 fallback)
-updated: '2026-12-24T01:59:58'
+updated: '2026-12-24T04:17:28'
 format_version: 1
