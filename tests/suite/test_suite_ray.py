@@ -17,6 +17,8 @@ import time
 import pytest
 import yaml
 
+from sb3_foraging.suite.table import BELOW_BUDGET
+
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 SCRIPT = os.path.join(ROOT, "scripts", "reproduce.py")
 TINY = {"n_envs": 8, "n_steps": 8, "batch_size": 32, "n_epochs": 1}
@@ -181,7 +183,10 @@ def test_a_stopped_suite_goes_on_from_its_checkpoints(tmp_path, start_process):
     row = _rows(out)[("ScoreG-P2-FC-XP", 0)]
     # a stop inside a rollout counts the steps collected so far (SB3's num_timesteps), so each stopped
     # leg may leave an agent up to one rollout (8 envs x 8 steps) off the budget
-    assert row["status"] == "done" and abs(int(row["env_steps"]) - 2 * budget) <= 2 * 2 * 64
+    assert _json(os.path.join(run, "result.json"))["status"] == "done"
+    # the report judges a run against the suite file's budget, not the last command's --budget
+    assert row["status"] == ("done" if budget >= 65536 else BELOW_BUDGET)
+    assert abs(int(row["env_steps"]) - 2 * budget) <= 2 * 2 * 64
     with open(os.path.join(run, "curve.csv"), newline="", encoding="utf-8") as handle:
         steps = [int(r["steps_per_agent"]) for r in csv.DictReader(handle)]
     assert steps == sorted(steps) and len(set(steps)) == len(steps)  # no rows of a lost stretch twice
