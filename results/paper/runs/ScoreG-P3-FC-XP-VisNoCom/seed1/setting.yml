@@ -10,7 +10,7 @@ seeds:
 - 0
 - 1
 - 2
-budget: 2000000
+budget: 6000000
 eval_every: 200000
 eval_episodes: 100
 checkpoint_every: 200000
