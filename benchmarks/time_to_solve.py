@@ -102,7 +102,7 @@ def _adopt(population: str, folder: str) -> None:
 def main(argv=None) -> list:
     parser = build_parser()
     args = parser.parse_args(argv)
-    from sb3_foraging.suite.runner import read_curve, run_setting
+    from sb3_foraging.suite.runner import read_curve, run_setting, trained_steps
     from sb3_foraging.utils.cli import set_num_threads
     from sb3_foraging.utils.machine import machine_description
     from sb3_foraging.utils.signals import install_stop_handlers, stop_exit_status
@@ -120,9 +120,7 @@ def main(argv=None) -> list:
     out = args.out or os.path.join(HERE, "results", f"time_to_solve_{tag}.csv")
     if args.trained_agent:
         _adopt(args.trained_agent, folder)
-    from sb3_foraging.suite.runner import _resume_point
-
-    if os.path.isfile(out) and _resume_point(folder) is None:  # a new run would write over that curve
+    if os.path.isfile(out) and trained_steps(folder) is None:  # a new run would write over that curve
         parser.error(f"{out} holds the curve of another run and {folder} has no population to go on from: "
                      "pass --out for this run's curve (or --log-path of the run that curve belongs to)")
     install_stop_handlers()
