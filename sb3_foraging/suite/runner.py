@@ -43,7 +43,7 @@ from sb3_foraging.utils.io import atomic_write_text, atomic_write_yaml
 from sb3_foraging.utils.signals import raise_if_stop_requested
 
 __all__ = ["CURVE_FILE", "RESULT_FILE", "STATUS_FILE", "SOLVED_CROSS_SR", "load_result", "print_line", "read_csv",
-           "read_curve", "read_status", "run_lock", "run_setting", "write_status", "RunBusyError"]
+           "read_curve", "read_status", "run_is_held", "run_lock", "run_setting", "write_status", "RunBusyError"]
 
 POPULATION = "population"
 CURVE_FILE = "curve.csv"
@@ -489,17 +489,22 @@ class RunBusyError(RuntimeError):
 @contextlib.contextmanager
 def run_lock(folder: str):
     """Hold ``<folder>/.lock`` (``flock``, released by the OS when the process ends, so a killed
-    run leaves no stale lock) while a run trains or evaluates; raises :class:`RunBusyError` at
-    once when another process holds it. On a cluster the lock is only as good as the shared
+    run leaves no stale lock) while a run trains or evaluates; raises :class:`RunBusyError` when
+    another process holds it (after three tries a tenth of a second apart). On a cluster the lock is only as good as the shared
     file system's ``flock``."""
     import fcntl
 
     path = os.path.join(folder, LOCK_FILE)
     handle = open(path, "a+", encoding="utf-8")
     try:
-        try:
-            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
+        for attempt in range(3):  # a report's :func:`run_is_held` holds it for a moment
+            try:
+                fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                break
+            except BlockingIOError:
+                if attempt < 2:
+                    time.sleep(0.1)
+        else:
             handle.seek(0)
             holder = handle.read().strip() or "another process"
             raise RunBusyError(f"{folder} is being trained by {holder}; it is left to that process") from None
@@ -510,6 +515,24 @@ def run_lock(folder: str):
         yield
     finally:
         handle.close()
+
+
+def run_is_held(folder: str) -> bool:
+    """Whether a process holds the run's lock now, so that a ``running`` status is true; a run
+    whose process was killed (``kill -9``, a lost node) still reads ``running`` in its
+    ``status.json``, and nobody holds its lock."""
+    import fcntl
+
+    path = os.path.join(folder, LOCK_FILE)
+    if not os.path.isfile(path):
+        return False
+    with open(path, encoding="utf-8") as handle:
+        try:
+            fcntl.flock(handle, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return True
+        fcntl.flock(handle, fcntl.LOCK_UN)
+        return False
 
 
 def run_setting(spec: RunSpec, folder: str, *, hyperparams_file: Optional[str] = None, device: str = "cpu",

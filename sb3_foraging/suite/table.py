@@ -12,7 +12,8 @@ import io
 import os
 from typing import Iterable
 
-from sb3_foraging.suite.runner import CURVE_FILE, _resume_point, load_result, read_csv, read_curve, read_status
+from sb3_foraging.suite.runner import (CURVE_FILE, _resume_point, load_result, read_csv, read_curve, read_status,
+                                       run_is_held)
 from sb3_foraging.suite.settings import RunSpec
 from sb3_foraging.utils.io import atomic_write_text
 
@@ -50,6 +51,9 @@ def collect_row(spec: RunSpec, out: str) -> dict:
         return {**row, "status": "missing"}
     row.update(status=status.get("status"), node=status.get("node"), legs=status.get("legs"),
                error=status.get("error"))
+    if row["status"] in ("running", "evaluating") and not run_is_held(folder):
+        # its process is gone without a word (killed, or its node lost): it goes on from its checkpoint
+        row.update(status="stopped", error=f"no process holds it (it read {row['status']}); the same command goes on")
     try:  # the checkpoint the run would resume from; another process may be swapping it in right now
         resume = _resume_point(folder)
         if resume is not None:

@@ -10,7 +10,7 @@ import yaml
 
 from sb3_foraging.suite import cli
 from sb3_foraging.suite.report import build_report
-from sb3_foraging.suite.runner import RunBusyError, run_lock, run_setting, trained_steps
+from sb3_foraging.suite.runner import RunBusyError, run_is_held, run_lock, run_setting, trained_steps, write_status
 from sb3_foraging.suite.settings import load_suite
 from sb3_foraging.suite.table import BELOW_BUDGET, collect_row, read_runs
 from sb3_foraging.utils.run_folder import PopulationManifest
@@ -147,6 +147,24 @@ def test_a_checkpoint_swapped_away_while_read_leaves_the_row_without_steps(finis
     monkeypatch.setattr(PopulationManifest, "load", staticmethod(vanished))
     row = collect_row(spec, out)
     assert row["status"] == "done" and "env_steps" not in row  # read again next time; no crash
+
+
+def test_a_running_run_whose_process_is_gone_reads_stopped(finished_run, tmp_path):
+    out = str(tmp_path / "out")
+    spec = _suite(tmp_path).select()[0]
+    folder = spec.folder(out)
+    shutil.copytree(finished_run, folder)
+    os.remove(os.path.join(folder, "result.json"))
+    write_status(folder, "running", pid=999999)  # what a run killed with SIGKILL leaves behind
+    with run_lock(folder):  # a live process holds it: running is true
+        assert run_is_held(folder) and collect_row(spec, out)["status"] == "running"
+    row = collect_row(spec, out)
+    assert not run_is_held(folder)
+    assert row["status"] == "stopped" and "no process holds it" in row["error"] and row["env_steps"] == 256
+    assert _status(folder)["status"] == "running"  # the table reads; it never rewrites a run's status
+    spec_again = _suite(tmp_path, budget=192).select()[0]
+    assert run_setting(spec_again, folder)["status"] == "done"  # and the same command goes on from the checkpoint
+    assert trained_steps(folder) == 192
 
 
 def test_groups_and_named_seeds_add_up_and_repeated_flags_extend(tmp_path):
