@@ -28,10 +28,14 @@ MISSING = "missing"
 
 
 def mean_std(values) -> Optional[tuple[float, float, int]]:
-    """``(mean, std, n)`` of the finite values, or ``None`` when there is none."""
-    vals = [float(v) for v in values if v is not None and np.isfinite(float(v))]
+    """``(mean, std, n)`` of the values that are numbers, or ``None`` when there is none. NaN is
+    left out (nothing measured); infinity is kept (an IC of inf: every cross pair failed while a
+    self pair succeeded), so the mean is inf and its spread NaN."""
+    vals = [float(v) for v in values if v is not None and not np.isnan(float(v))]
     if not vals:
         return None
+    if not np.all(np.isfinite(vals)):
+        return float(np.mean(vals)), float("nan"), len(vals)
     return float(np.mean(vals)), float(np.std(vals)), len(vals)
 
 
@@ -40,7 +44,7 @@ def format_cell(stats: Optional[tuple], planned: Optional[int] = None) -> str:
     if stats is None:
         return MISSING
     mean, std, n = stats
-    text = f"{mean:.3f}" if n == 1 else f"{mean:.3f} +- {std:.3f}"
+    text = f"{mean:.3f}" if n == 1 or not np.isfinite(std) else f"{mean:.3f} +- {std:.3f}"
     return text + (f" ({n}/{planned})" if planned else "")
 
 
@@ -158,7 +162,7 @@ def _popsize_figure(suite: Suite, by_setting: dict, path: str) -> Optional[str]:
         done = _done(by_setting.get(name, []))
         for metric in ("topsim", "ic", "ls"):
             stats = mean_std(r.get(metric) for r in done)
-            if stats is not None:
+            if stats is not None and np.isfinite(stats[0]):  # an IC of inf has no point to draw
                 points[metric][s.regime][s.n_agents] = stats
     if not any(points[m] for m in points):
         return None

@@ -458,6 +458,10 @@ def _metrics(report: dict, suffix: str = "") -> dict:
     """The runs.csv numbers of one report (``suffix`` ``@<tag>`` for an extra condition)."""
     pm = report.get("pair_matrix", {})
     out = {"cross_sr": pm.get("cross_sr"), "self_sr": pm.get("self_sr"), "ic": pm.get("ic")}
+    if out["ic"] is None and out["cross_sr"] == 0 and (out["self_sr"] or 0) > 0:
+        # report.json writes an IC of inf as null (plain JSON); the run's row keeps it, since
+        # IC = Self-SR / Cross-SR and a null would read like a seed that never finished
+        out["ic"] = float("inf")
     episodes = pm.get("episodes", {})
     group = episodes.get("cross") or episodes.get("all") or {}
     out["mean_length_success"] = group.get("mean_length_success")

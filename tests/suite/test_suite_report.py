@@ -4,6 +4,7 @@ import csv
 import json
 import os
 
+import numpy as np
 import yaml
 
 from sb3_foraging.suite.cli import main, plan_lines, rates_from_runs
@@ -45,6 +46,18 @@ def test_mean_std_and_cells():
     assert mean_std([0.9, None, 0.8, float("nan")]) == (0.8500000000000001, 0.04999999999999999, 2)
     assert format_cell(mean_std([0.9, 0.8]), 3) == "0.850 +- 0.050 (2/3)"
     assert format_cell(None, 3) == "missing" and format_cell(mean_std([0.5]), 3) == "0.500 (1/3)"
+
+
+def test_an_ic_of_infinity_is_kept_in_the_row_and_the_mean():
+    from sb3_foraging.suite.runner import _metrics
+
+    # every cross pair failed, self pairs half succeeded: IC = Self-SR / Cross-SR = inf (null in report.json)
+    assert _metrics({"pair_matrix": {"cross_sr": 0.0, "self_sr": 0.5, "ic": None}})["ic"] == float("inf")
+    # every pair failed: IC is undefined and stays missing
+    assert _metrics({"pair_matrix": {"cross_sr": 0.0, "self_sr": 0.0, "ic": None}})["ic"] is None
+    mean, std, n = mean_std([1.0, float("inf"), None])
+    assert mean == float("inf") and np.isnan(std) and n == 2
+    assert format_cell((mean, std, n), 3) == "inf (2/3)"
 
 
 def test_report_puts_our_numbers_beside_the_papers_and_missing_runs_as_missing(tmp_path):
