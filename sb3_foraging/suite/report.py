@@ -22,7 +22,7 @@ from sb3_foraging.suite.settings import RunSpec, Suite
 from sb3_foraging.suite.table import BELOW_BUDGET, collect_rows, write_runs
 from sb3_foraging.utils.io import atomic_write_bytes, atomic_write_text
 
-__all__ = ["build_report", "mean_std", "format_cell", "report_specs"]
+__all__ = ["build_report", "curve_band", "mean_std", "format_cell", "report_specs"]
 
 MISSING = "missing"
 
@@ -265,6 +265,23 @@ def _decoding_figure(suite: Suite, by_setting: dict, path: str) -> Optional[str]
     return path
 
 
+def curve_band(curves: list, points: int = 200) -> tuple:
+    """``(grid, mean, low, high)`` of seeds' curves ``[(env_steps, cross_sr), ...]`` on a common
+    grid up to the longest one. Each seed counts up to its own last point, so a seed still running
+    cuts nobody short; ``low`` / ``high`` (the band, lowest to highest seed) are NaN where fewer
+    than two seeds reached the step."""
+    grid = np.linspace(0.0, max(float(x[-1]) for x, _ in curves), points)
+    ys = np.full((len(curves), grid.size), np.nan)
+    for i, (x, y) in enumerate(curves):
+        reached = grid <= x[-1]
+        ys[i, reached] = np.interp(grid[reached], x, y)
+    several = np.sum(~np.isnan(ys), axis=0) > 1
+    with np.errstate(invalid="ignore"):
+        low = np.where(several, np.nanmin(ys, axis=0), np.nan)
+        high = np.where(several, np.nanmax(ys, axis=0), np.nan)
+    return grid, np.nanmean(ys, axis=0), low, high
+
+
 def _curves_figure(suite: Suite, by_setting: dict, out: str, path: str) -> Optional[str]:
     series = []
     for name in suite.settings:
@@ -283,12 +300,10 @@ def _curves_figure(suite: Suite, by_setting: dict, out: str, path: str) -> Optio
     plt = _plt()
     fig, ax = plt.subplots(figsize=(7, 4))
     for name, curves in series:
-        end = min(c[0][-1] for c in curves) if len(curves) > 1 else curves[0][0][-1]
-        grid = np.linspace(0, end, 100)
-        ys = np.array([np.interp(grid, x, y) for x, y in curves])
-        line, = ax.plot(grid, ys.mean(axis=0), label=f"{name} ({len(curves)} seeds)")
-        if len(curves) > 1:  # the band: min to max over seeds, up to the shortest curve
-            ax.fill_between(grid, ys.min(axis=0), ys.max(axis=0), color=line.get_color(), alpha=0.2)
+        grid, mean, low, high = curve_band(curves)
+        line, = ax.plot(grid, mean, label=f"{name} ({len(curves)} seeds)")
+        if np.isfinite(low).any():
+            ax.fill_between(grid, low, high, color=line.get_color(), alpha=0.2)
     ax.set_xlabel("env steps (population)")
     ax.set_ylabel("Cross-SR (held-out test scores)")
     ax.set_ylim(0, 1)
@@ -391,7 +406,7 @@ def build_report(suite: Suite, out: str, specs: Optional[list[RunSpec]] = None) 
         "decoding": ("Decoding", "Accuracy of one-vs-rest logistic regression decoding item attributes from the "
                      "integer message chains, against the majority-class chance level (paper: Fig. decoding)."),
         "curves": ("Learning curves", "Cross-SR on held-out test scores during training: the mean over seeds, "
-                   "the band from the lowest to the highest seed (up to the shortest curve)."),
+                   "the band from the lowest to the highest seed; each seed counts up to its own last point."),
     }
     for key, (title, caption) in captions.items():
         lines += [f"## {title}", "", caption, ""]

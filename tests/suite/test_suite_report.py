@@ -8,7 +8,7 @@ import numpy as np
 import yaml
 
 from sb3_foraging.suite.cli import main, plan_lines, rates_from_runs
-from sb3_foraging.suite.report import build_report, format_cell, mean_std
+from sb3_foraging.suite.report import build_report, curve_band, format_cell, mean_std
 from sb3_foraging.suite.settings import load_suite
 
 TINY = {"n_envs": 8, "n_steps": 8, "batch_size": 32, "n_epochs": 1}
@@ -46,6 +46,17 @@ def test_mean_std_and_cells():
     assert mean_std([0.9, None, 0.8, float("nan")]) == (0.8500000000000001, 0.04999999999999999, 2)
     assert format_cell(mean_std([0.9, 0.8]), 3) == "0.850 +- 0.050 (2/3)"
     assert format_cell(None, 3) == "missing" and format_cell(mean_std([0.5]), 3) == "0.500 (1/3)"
+
+
+def test_the_curve_band_counts_each_seed_up_to_its_own_end():
+    finished = (np.array([0.0, 100.0]), np.array([0.0, 1.0]))
+    running = (np.array([0.0, 50.0]), np.array([0.5, 0.5]))
+    grid, mean, low, high = curve_band([finished, running], points=5)  # grid 0, 25, 50, 75, 100
+    np.testing.assert_allclose(grid, [0, 25, 50, 75, 100])
+    np.testing.assert_allclose(mean, [0.25, 0.375, 0.5, 0.75, 1.0])  # past 50 only the finished seed
+    np.testing.assert_allclose(low[:3], [0.0, 0.25, 0.5])
+    np.testing.assert_allclose(high[:3], [0.5, 0.5, 0.5])
+    assert np.isnan(low[3:]).all() and np.isnan(high[3:]).all()  # one seed: no band
 
 
 def test_an_ic_of_infinity_is_kept_in_the_row_and_the_mean():
