@@ -743,8 +743,10 @@ def run_experiment(
 def final_evaluation(plan: ExperimentPlan, driver: TurnDriver) -> dict:
     """:func:`evaluate_population` of the trained population, written to ``final_evaluation.yml``."""
     cfg, log_path = plan.config, plan.log_path
-    final = evaluate_population(driver.models, cfg.env_id, driver.manifest.env_kwargs, cfg.eval_episodes,
-                                plan.eval_seed, device=str(driver.bank_device))
+    final = _periodic_result_now(plan, driver)
+    if final is None:
+        final = evaluate_population(driver.models, cfg.env_id, driver.manifest.env_kwargs, cfg.eval_episodes,
+                                    plan.eval_seed, device=str(driver.bank_device))
     if log_path:
         atomic_write_yaml(os.path.join(log_path, "final_evaluation.yml"), _json_safe({
             "steps_per_agent": driver.steps_per_agent, "score_split": "test", **final,
@@ -756,6 +758,18 @@ def final_evaluation(plan: ExperimentPlan, driver: TurnDriver) -> dict:
             f"Cross-SR {final['cross_sr']:.3f}, Self-SR {final['self_sr']:.3f}, IC {format_number(final['ic'])}"
         )
     return final
+
+
+def _periodic_result_now(plan: ExperimentPlan, driver: TurnDriver) -> Optional[dict]:
+    """The periodic evaluation's result when it ran at the last step on the final evaluation's
+    episodes (same game, episodes and seed; argmax actions): the same evaluation, not run twice."""
+    for cb in getattr(driver, "turn_callbacks", ()):
+        if (isinstance(cb, PopulationEvalCallback) and cb.last_result is not None and cb.history
+                and cb.history[-1]["steps_per_agent"] == driver.min_steps and cb.deterministic
+                and cb.env_id == plan.config.env_id and cb.env_kwargs == dict(driver.manifest.env_kwargs)
+                and cb.n_episodes == plan.config.eval_episodes and cb.seed == plan.eval_seed):
+            return cb.last_result
+    return None
 
 
 # --------------------------------------------------------------------------- Optuna

@@ -185,3 +185,28 @@ def test_checkpoints_are_resumable_population_folders(tmp_path):
     driver.learn()
     assert driver.steps_per_agent == [4 * ROLLOUT] * 2 and driver.turn == 4
     del result
+
+
+def test_the_final_evaluation_at_a_periodic_point_is_that_evaluation_not_a_second_run(tmp_path, monkeypatch):
+    import sb3_foraging.population.experiment as experiment
+    from sb3_foraging.population import PopulationEvalCallback
+
+    calls = []
+    real = experiment.evaluate_population
+
+    def counted(*args, **kwargs):
+        calls.append(1)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(experiment, "evaluate_population", counted)
+    # the last periodic evaluation falls on the last step: the final one takes its result
+    result = run_experiment(tiny_config(tmp_path / "a", n_timesteps=4 * ROLLOUT, eval_freq=2 * ROLLOUT))
+    assert calls == []  # the callback's evaluations go through its own import; the final one ran none
+    history = [cb for cb in result.driver.turn_callbacks if isinstance(cb, PopulationEvalCallback)][0].history
+    assert [row["steps_per_agent"] for row in history] == [2 * ROLLOUT, 4 * ROLLOUT]
+    again = real(result.driver.models, "ScoreG-v0", result.driver.manifest.env_kwargs, 8, result.plan.eval_seed)
+    assert result.final_evaluation["cross_sr"] == again["cross_sr"] == history[-1]["cross_sr"]
+    np.testing.assert_array_equal(result.final_evaluation["sr_ordered"], again["sr_ordered"])
+    # no periodic point at the last step (3 is not a multiple of 2): the final evaluation runs
+    run_experiment(tiny_config(tmp_path / "b", n_timesteps=3 * ROLLOUT, eval_freq=2 * ROLLOUT))
+    assert calls == [1]
