@@ -237,12 +237,26 @@ def optimize_from_args(args: argparse.Namespace, train_fn: TrainFn,
     return OptimizeResult(study, log_dir, report, best, interrupted, exit_status)
 
 
+def _storage_file(storage: str) -> Optional[str]:
+    """The file behind a journal (``*.log``) or SQLite storage; ``None`` for a database server."""
+    storage = storage.strip()
+    if "://" not in storage:
+        return storage
+    if storage.startswith("sqlite:///"):
+        path = storage[len("sqlite:///"):].split("?")[0]
+        return path if path and path != ":memory:" else None
+    return None
+
+
 def replay_from_args(args: argparse.Namespace, base_hyperparams: Mapping[str, Any] | None,
                      space: RppoSearchSpace = DEFAULT_RPPO_SPACE) -> dict:
     """``--trial-id N``: trial N's hyperparameters of the stored study merged over the base."""
     storage = getattr(args, "storage", None)
     if not storage:
         raise ValueError("--trial-id needs --storage (and --study-name) of a stored study")
+    stored_file = _storage_file(storage)
+    if stored_file is not None and not os.path.isfile(stored_file):  # opening it would leave an empty study file
+        raise ValueError(f"--storage {storage!r}: no such file {stored_file!r}; --trial-id replays a study stored there")
     storage_obj = make_storage(storage, heartbeat_interval=None)
     study_name = default_study_name(args)
     names = [s.study_name for s in optuna.get_all_study_summaries(storage_obj)]

@@ -238,6 +238,10 @@ def test_optimize_from_args_then_replay_trial(tmp_path):
         replay_from_args(parse(["--trial-id", "0", "--storage", storage, "--study-name", "x"]), BASE)
     with pytest.raises(ValueError, match="needs --storage"):
         replay_from_args(parse(["--trial-id", "0"]), BASE)
+    for missing in (str(tmp_path / "typo.log"), f"sqlite:///{tmp_path / 'typo.db'}"):  # a mistyped path
+        with pytest.raises(ValueError, match="no such file"):
+            replay_from_args(parse(["--trial-id", "0", "--storage", missing]), BASE)
+    assert not (tmp_path / "typo.log").exists() and not (tmp_path / "typo.db").exists()  # nothing left behind
 
     # rerunning the same command resumes the same study
     again = optimize_from_args(args, fake.train, BASE, verbose=0)
