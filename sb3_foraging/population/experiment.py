@@ -766,9 +766,9 @@ def _periodic_result_now(plan: ExperimentPlan, driver: TurnDriver) -> Optional[d
     for cb in getattr(driver, "turn_callbacks", ()):
         if (isinstance(cb, PopulationEvalCallback) and cb.last_result is not None and cb.history
                 and cb.history[-1]["steps_per_agent"] == driver.min_steps and cb.deterministic
-                and cb.env_id == plan.config.env_id and cb.env_kwargs == dict(driver.manifest.env_kwargs)
+                and cb.env_id == plan.config.env_id and _json_safe(cb.env_kwargs) == _json_safe(driver.manifest.env_kwargs)
                 and cb.n_episodes == plan.config.eval_episodes and cb.seed == plan.eval_seed):
-            return cb.last_result
+            return dict(cb.last_result)
     return None
 
 

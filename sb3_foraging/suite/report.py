@@ -161,8 +161,9 @@ def _popsize_figure(suite: Suite, by_setting: dict, path: str) -> Optional[str]:
         s = suite.settings[name]
         done = _done(by_setting.get(name, []))
         for metric in ("topsim", "ic", "ls"):
-            stats = mean_std(r.get(metric) for r in done)
-            if stats is not None and np.isfinite(stats[0]):  # an IC of inf has no point to draw
+            # an IC of inf has no place on an axis: the figure leaves such seeds out, the tables show them
+            stats = mean_std(v for v in (r.get(metric) for r in done) if v is None or np.isfinite(float(v)))
+            if stats is not None:
                 points[metric][s.regime][s.n_agents] = stats
     if not any(points[m] for m in points):
         return None
@@ -400,7 +401,8 @@ def build_report(suite: Suite, out: str, specs: Optional[list[RunSpec]] = None) 
                   "Fig. ablation_all for zero and noise; silence is ours).", ""] + ablations + [""]
     captions = {
         "popsize": ("Population size", "topsim, IC and LS against population size (paper: Fig. comparison, "
-                    "panels topsim_vs_pop, ic_vs_pop, ls_vs_pop; the paper gives these as figures only)."),
+                    "panels topsim_vs_pop, ic_vs_pop, ls_vs_pop; the paper gives these as figures only). A seed "
+                    "whose IC is inf (every cross pair failed) is left out of the figure; the tables show it."),
         "networks": ("Social networks (N=15)", "LS and SR against shortest-path distance in the network "
                      "(paper: Fig. ring_ls_sr and ls_vs_dis / sr_vs_dis)."),
         "decoding": ("Decoding", "Accuracy of one-vs-rest logistic regression decoding item attributes from the "

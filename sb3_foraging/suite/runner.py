@@ -43,7 +43,8 @@ from sb3_foraging.utils.io import atomic_write_text, atomic_write_yaml
 from sb3_foraging.utils.signals import raise_if_stop_requested
 
 __all__ = ["CURVE_FILE", "RESULT_FILE", "STATUS_FILE", "SOLVED_CROSS_SR", "load_result", "print_line", "read_csv",
-           "read_curve", "read_status", "run_is_held", "run_lock", "run_setting", "write_status", "RunBusyError"]
+           "read_curve", "read_status", "run_is_held", "run_lock", "run_setting", "with_infinite_ic", "write_status",
+           "RunBusyError"]
 
 POPULATION = "population"
 CURVE_FILE = "curve.csv"
@@ -454,14 +455,24 @@ def _evaluate(spec: RunSpec, folder: str, population: str, quick: Optional[dict]
     return reports
 
 
+def with_infinite_ic(row: dict) -> dict:
+    """``row`` with an IC of inf where it reads null next to Cross-SR 0 and Self-SR > 0 (also for
+    each ``ic@<tag>``). IC = Self-SR / Cross-SR is infinite when every cross pair fails while a
+    self pair succeeds; report.json writes that as null (plain JSON), which would read like a
+    seed that never finished. ``result.json`` then holds ``Infinity`` (Python's JSON reads it;
+    strict readers do not) and runs.csv ``inf``."""
+    for key in [k for k in row if k == "ic" or k.startswith("ic@")]:
+        tag = key[2:]
+        cross, self_ = row.get("cross_sr" + tag), row.get("self_sr" + tag)
+        if row[key] is None and cross == 0 and (self_ or 0) > 0:
+            row[key] = float("inf")
+    return row
+
+
 def _metrics(report: dict, suffix: str = "") -> dict:
     """The runs.csv numbers of one report (``suffix`` ``@<tag>`` for an extra condition)."""
     pm = report.get("pair_matrix", {})
-    out = {"cross_sr": pm.get("cross_sr"), "self_sr": pm.get("self_sr"), "ic": pm.get("ic")}
-    if out["ic"] is None and out["cross_sr"] == 0 and (out["self_sr"] or 0) > 0:
-        # report.json writes an IC of inf as null (plain JSON); the run's row keeps it, since
-        # IC = Self-SR / Cross-SR and a null would read like a seed that never finished
-        out["ic"] = float("inf")
+    out = with_infinite_ic({"cross_sr": pm.get("cross_sr"), "self_sr": pm.get("self_sr"), "ic": pm.get("ic")})
     episodes = pm.get("episodes", {})
     group = episodes.get("cross") or episodes.get("all") or {}
     out["mean_length_success"] = group.get("mean_length_success")
@@ -494,8 +505,9 @@ class RunBusyError(RuntimeError):
 def run_lock(folder: str):
     """Hold ``<folder>/.lock`` (``flock``, released by the OS when the process ends, so a killed
     run leaves no stale lock) while a run trains or evaluates; raises :class:`RunBusyError` when
-    another process holds it (after three tries a tenth of a second apart). On a cluster the lock is only as good as the shared
-    file system's ``flock``."""
+    another process holds it (after three tries a tenth of a second apart: a report's
+    :func:`run_is_held` holds it for a moment). On a cluster the lock is only as good as the
+    shared file system's ``flock``."""
     import fcntl
 
     path = os.path.join(folder, LOCK_FILE)

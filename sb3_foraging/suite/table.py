@@ -10,10 +10,11 @@ from __future__ import annotations
 import csv
 import io
 import os
+import socket
 from typing import Iterable
 
 from sb3_foraging.suite.runner import (CURVE_FILE, _resume_point, load_result, read_csv, read_curve, read_status,
-                                       run_is_held)
+                                       run_is_held, with_infinite_ic)
 from sb3_foraging.suite.settings import RunSpec
 from sb3_foraging.utils.io import atomic_write_text
 
@@ -31,13 +32,28 @@ RUN_COLUMNS = ["setting", "seed", "status", "env_steps", "wall_s", "cross_sr", "
                "error", "folder"]
 
 
+def _gone(folder: str, status: dict) -> bool:
+    """Whether the process of a run that reads ``running`` is gone: it ran on this machine (a lock
+    taken on another node may not show here: some shared file systems keep flocks node-local)
+    and nobody holds its lock, with its status read again, as a run may have just finished."""
+    if status.get("host") != socket.gethostname():
+        return False
+    try:
+        if run_is_held(folder):
+            return False
+    except OSError:  # a file system without flock: nothing to tell
+        return False
+    again = read_status(folder) or {}
+    return load_result(folder) is None and again.get("status") in ("running", "evaluating")
+
+
 def collect_row(spec: RunSpec, out: str) -> dict:
     """The row of one run as its folder stands (status ``missing`` when it never started)."""
     folder = spec.folder(out)
     rel = os.path.relpath(folder, out)
     result = load_result(folder)
     if result is not None:
-        row = {**result, "folder": rel}
+        row = with_infinite_ic({**result, "folder": rel})
         per_agent = (row.get("env_steps") or 0) / max(int(row.get("n_agents") or spec.setting.n_agents), 1)
         if row.get("status") == "done" and per_agent < spec.setting.budget:
             # trained to a budget below the one the suite asks now: not a result of this setting
@@ -51,8 +67,8 @@ def collect_row(spec: RunSpec, out: str) -> dict:
         return {**row, "status": "missing"}
     row.update(status=status.get("status"), node=status.get("node"), legs=status.get("legs"),
                error=status.get("error"))
-    if row["status"] in ("running", "evaluating") and not run_is_held(folder):
-        # its process is gone without a word (killed, or its node lost): it goes on from its checkpoint
+    if row["status"] in ("running", "evaluating") and _gone(folder, status):
+        # its process is gone without a word (killed): it goes on from its checkpoint
         row.update(status="stopped", error=f"no process holds it (it read {row['status']}); the same command goes on")
     try:  # the checkpoint the run would resume from; another process may be swapping it in right now
         resume = _resume_point(folder)

@@ -238,14 +238,21 @@ def optimize_from_args(args: argparse.Namespace, train_fn: TrainFn,
 
 
 def _storage_file(storage: str) -> Optional[str]:
-    """The file behind a journal (``*.log``) or SQLite storage; ``None`` for a database server."""
+    """The file behind a journal (``*.log``) or SQLite storage; ``None`` for a database server or
+    a string that :func:`make_storage` refuses with its own message."""
     storage = storage.strip()
     if "://" not in storage:
-        return storage
-    if storage.startswith("sqlite:///"):
-        path = storage[len("sqlite:///"):].split("?")[0]
-        return path if path and path != ":memory:" else None
-    return None
+        return storage if storage.endswith(".log") else None
+    from sqlalchemy.engine import make_url
+    from sqlalchemy.exc import ArgumentError
+
+    try:
+        url = make_url(storage)
+    except (ArgumentError, ValueError):
+        return None
+    if url.get_backend_name() != "sqlite" or url.database in (None, "", ":memory:"):
+        return None
+    return url.database
 
 
 def replay_from_args(args: argparse.Namespace, base_hyperparams: Mapping[str, Any] | None,

@@ -205,8 +205,13 @@ def test_the_final_evaluation_at_a_periodic_point_is_that_evaluation_not_a_secon
     history = [cb for cb in result.driver.turn_callbacks if isinstance(cb, PopulationEvalCallback)][0].history
     assert [row["steps_per_agent"] for row in history] == [2 * ROLLOUT, 4 * ROLLOUT]
     again = real(result.driver.models, "ScoreG-v0", result.driver.manifest.env_kwargs, 8, result.plan.eval_seed)
-    assert result.final_evaluation["cross_sr"] == again["cross_sr"] == history[-1]["cross_sr"]
-    np.testing.assert_array_equal(result.final_evaluation["sr_ordered"], again["sr_ordered"])
+    final = result.final_evaluation
+    assert final["cross_sr"] == again["cross_sr"] == history[-1]["cross_sr"]
+    np.testing.assert_array_equal(final["sr_ordered"], again["sr_ordered"])
+    assert final["mean_return"] == again["mean_return"] == history[-1]["mean_return"]
+    assert final["outcome_shares"] == again["outcome_shares"]
+    callback = [cb for cb in result.driver.turn_callbacks if isinstance(cb, PopulationEvalCallback)][0]
+    assert final == callback.last_result and final is not callback.last_result  # its result, as a copy
     # no periodic point at the last step (3 is not a multiple of 2): the final evaluation runs
     run_experiment(tiny_config(tmp_path / "b", n_timesteps=3 * ROLLOUT, eval_freq=2 * ROLLOUT))
     assert calls == [1]

@@ -60,12 +60,16 @@ def test_the_curve_band_counts_each_seed_up_to_its_own_end():
 
 
 def test_an_ic_of_infinity_is_kept_in_the_row_and_the_mean():
-    from sb3_foraging.suite.runner import _metrics
+    from sb3_foraging.suite.runner import _metrics, with_infinite_ic
 
     # every cross pair failed, self pairs half succeeded: IC = Self-SR / Cross-SR = inf (null in report.json)
     assert _metrics({"pair_matrix": {"cross_sr": 0.0, "self_sr": 0.5, "ic": None}})["ic"] == float("inf")
     # every pair failed: IC is undefined and stays missing
     assert _metrics({"pair_matrix": {"cross_sr": 0.0, "self_sr": 0.0, "ic": None}})["ic"] is None
+    # a result.json written before, with its null, reads the same
+    row = with_infinite_ic({"cross_sr": 0.0, "self_sr": 0.4, "ic": None, "cross_sr@zero": 0.0, "self_sr@zero": 0.2,
+                            "ic@zero": None})
+    assert row["ic"] == row["ic@zero"] == float("inf")
     mean, std, n = mean_std([1.0, float("inf"), None])
     assert mean == float("inf") and np.isnan(std) and n == 2
     assert format_cell((mean, std, n), 3) == "inf (2/3)"

@@ -4,6 +4,7 @@ judged on every agent, a report that cannot stop training and reads the same who
 import json
 import os
 import shutil
+import socket
 
 import pytest
 import yaml
@@ -162,9 +163,24 @@ def test_a_running_run_whose_process_is_gone_reads_stopped(finished_run, tmp_pat
     assert not run_is_held(folder)
     assert row["status"] == "stopped" and "no process holds it" in row["error"] and row["env_steps"] == 256
     assert _status(folder)["status"] == "running"  # the table reads; it never rewrites a run's status
+    write_status(folder, "running", host="another-node")  # its lock may not show here: left as it reads
+    assert collect_row(spec, out)["status"] == "running"
+    write_status(folder, "running", host=socket.gethostname())
     spec_again = _suite(tmp_path, budget=192).select()[0]
     assert run_setting(spec_again, folder)["status"] == "done"  # and the same command goes on from the checkpoint
     assert trained_steps(folder) == 192
+
+
+def test_a_run_starting_while_a_report_reads_its_lock_still_starts(finished_run, tmp_path):
+    import fcntl
+    import threading
+
+    folder = _copy(finished_run, tmp_path)
+    handle = open(os.path.join(folder, ".lock"), encoding="utf-8")
+    fcntl.flock(handle, fcntl.LOCK_SH | fcntl.LOCK_NB)  # what run_is_held takes for a moment
+    threading.Timer(0.12, handle.close).start()
+    with run_lock(folder):  # waits out the reader instead of calling the run busy
+        assert run_is_held(folder)
 
 
 def test_groups_and_named_seeds_add_up_and_repeated_flags_extend(tmp_path):
