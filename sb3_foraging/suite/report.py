@@ -22,16 +22,20 @@ from sb3_foraging.suite.settings import RunSpec, Suite
 from sb3_foraging.suite.table import BELOW_BUDGET, collect_rows, write_runs
 from sb3_foraging.utils.io import atomic_write_bytes, atomic_write_text
 
-__all__ = ["build_report", "mean_std", "format_cell", "report_specs"]
+__all__ = ["build_report", "curve_band", "mean_std", "format_cell", "report_specs"]
 
 MISSING = "missing"
 
 
 def mean_std(values) -> Optional[tuple[float, float, int]]:
-    """``(mean, std, n)`` of the finite values, or ``None`` when there is none."""
-    vals = [float(v) for v in values if v is not None and np.isfinite(float(v))]
+    """``(mean, std, n)`` of the values that are numbers, or ``None`` when there is none. NaN is
+    left out (nothing measured); infinity is kept (an IC of inf: every cross pair failed while a
+    self pair succeeded), so the mean is inf and its spread NaN."""
+    vals = [float(v) for v in values if v is not None and not np.isnan(float(v))]
     if not vals:
         return None
+    if not np.all(np.isfinite(vals)):
+        return float(np.mean(vals)), float("nan"), len(vals)
     return float(np.mean(vals)), float(np.std(vals)), len(vals)
 
 
@@ -40,7 +44,7 @@ def format_cell(stats: Optional[tuple], planned: Optional[int] = None) -> str:
     if stats is None:
         return MISSING
     mean, std, n = stats
-    text = f"{mean:.3f}" if n == 1 else f"{mean:.3f} +- {std:.3f}"
+    text = f"{mean:.3f}" if n == 1 or not np.isfinite(std) else f"{mean:.3f} +- {std:.3f}"
     return text + (f" ({n}/{planned})" if planned else "")
 
 
@@ -157,7 +161,8 @@ def _popsize_figure(suite: Suite, by_setting: dict, path: str) -> Optional[str]:
         s = suite.settings[name]
         done = _done(by_setting.get(name, []))
         for metric in ("topsim", "ic", "ls"):
-            stats = mean_std(r.get(metric) for r in done)
+            # an IC of inf has no place on an axis: the figure leaves such seeds out, the tables show them
+            stats = mean_std(v for v in (r.get(metric) for r in done) if v is None or np.isfinite(float(v)))
             if stats is not None:
                 points[metric][s.regime][s.n_agents] = stats
     if not any(points[m] for m in points):
@@ -261,6 +266,23 @@ def _decoding_figure(suite: Suite, by_setting: dict, path: str) -> Optional[str]
     return path
 
 
+def curve_band(curves: list, points: int = 200) -> tuple:
+    """``(grid, mean, low, high)`` of seeds' curves ``[(env_steps, cross_sr), ...]`` on a common
+    grid up to the longest one. Each seed counts up to its own last point, so a seed still running
+    cuts nobody short; ``low`` / ``high`` (the band, lowest to highest seed) are NaN where fewer
+    than two seeds reached the step."""
+    grid = np.linspace(0.0, max(float(x[-1]) for x, _ in curves), points)
+    ys = np.full((len(curves), grid.size), np.nan)
+    for i, (x, y) in enumerate(curves):
+        reached = grid <= x[-1]
+        ys[i, reached] = np.interp(grid[reached], x, y)
+    several = np.sum(~np.isnan(ys), axis=0) > 1
+    with np.errstate(invalid="ignore"):
+        low = np.where(several, np.nanmin(ys, axis=0), np.nan)
+        high = np.where(several, np.nanmax(ys, axis=0), np.nan)
+    return grid, np.nanmean(ys, axis=0), low, high
+
+
 def _curves_figure(suite: Suite, by_setting: dict, out: str, path: str) -> Optional[str]:
     series = []
     for name in suite.settings:
@@ -279,12 +301,10 @@ def _curves_figure(suite: Suite, by_setting: dict, out: str, path: str) -> Optio
     plt = _plt()
     fig, ax = plt.subplots(figsize=(7, 4))
     for name, curves in series:
-        end = min(c[0][-1] for c in curves) if len(curves) > 1 else curves[0][0][-1]
-        grid = np.linspace(0, end, 100)
-        ys = np.array([np.interp(grid, x, y) for x, y in curves])
-        line, = ax.plot(grid, ys.mean(axis=0), label=f"{name} ({len(curves)} seeds)")
-        if len(curves) > 1:  # the band: min to max over seeds, up to the shortest curve
-            ax.fill_between(grid, ys.min(axis=0), ys.max(axis=0), color=line.get_color(), alpha=0.2)
+        grid, mean, low, high = curve_band(curves)
+        line, = ax.plot(grid, mean, label=f"{name} ({len(curves)} seeds)")
+        if np.isfinite(low).any():
+            ax.fill_between(grid, low, high, color=line.get_color(), alpha=0.2)
     ax.set_xlabel("env steps (population)")
     ax.set_ylabel("Cross-SR (held-out test scores)")
     ax.set_ylim(0, 1)
@@ -381,13 +401,14 @@ def build_report(suite: Suite, out: str, specs: Optional[list[RunSpec]] = None) 
                   "Fig. ablation_all for zero and noise; silence is ours).", ""] + ablations + [""]
     captions = {
         "popsize": ("Population size", "topsim, IC and LS against population size (paper: Fig. comparison, "
-                    "panels topsim_vs_pop, ic_vs_pop, ls_vs_pop; the paper gives these as figures only)."),
+                    "panels topsim_vs_pop, ic_vs_pop, ls_vs_pop; the paper gives these as figures only). A seed "
+                    "whose IC is inf (every cross pair failed) is left out of the figure; the tables show it."),
         "networks": ("Social networks (N=15)", "LS and SR against shortest-path distance in the network "
                      "(paper: Fig. ring_ls_sr and ls_vs_dis / sr_vs_dis)."),
         "decoding": ("Decoding", "Accuracy of one-vs-rest logistic regression decoding item attributes from the "
                      "integer message chains, against the majority-class chance level (paper: Fig. decoding)."),
         "curves": ("Learning curves", "Cross-SR on held-out test scores during training: the mean over seeds, "
-                   "the band from the lowest to the highest seed (up to the shortest curve)."),
+                   "the band from the lowest to the highest seed; each seed counts up to its own last point."),
     }
     for key, (title, caption) in captions.items():
         lines += [f"## {title}", "", caption, ""]

@@ -4,10 +4,11 @@ import csv
 import json
 import os
 
+import numpy as np
 import yaml
 
 from sb3_foraging.suite.cli import main, plan_lines, rates_from_runs
-from sb3_foraging.suite.report import build_report, format_cell, mean_std
+from sb3_foraging.suite.report import build_report, curve_band, format_cell, mean_std
 from sb3_foraging.suite.settings import load_suite
 
 TINY = {"n_envs": 8, "n_steps": 8, "batch_size": 32, "n_epochs": 1}
@@ -45,6 +46,33 @@ def test_mean_std_and_cells():
     assert mean_std([0.9, None, 0.8, float("nan")]) == (0.8500000000000001, 0.04999999999999999, 2)
     assert format_cell(mean_std([0.9, 0.8]), 3) == "0.850 +- 0.050 (2/3)"
     assert format_cell(None, 3) == "missing" and format_cell(mean_std([0.5]), 3) == "0.500 (1/3)"
+
+
+def test_the_curve_band_counts_each_seed_up_to_its_own_end():
+    finished = (np.array([0.0, 100.0]), np.array([0.0, 1.0]))
+    running = (np.array([0.0, 50.0]), np.array([0.5, 0.5]))
+    grid, mean, low, high = curve_band([finished, running], points=5)  # grid 0, 25, 50, 75, 100
+    np.testing.assert_allclose(grid, [0, 25, 50, 75, 100])
+    np.testing.assert_allclose(mean, [0.25, 0.375, 0.5, 0.75, 1.0])  # past 50 only the finished seed
+    np.testing.assert_allclose(low[:3], [0.0, 0.25, 0.5])
+    np.testing.assert_allclose(high[:3], [0.5, 0.5, 0.5])
+    assert np.isnan(low[3:]).all() and np.isnan(high[3:]).all()  # one seed: no band
+
+
+def test_an_ic_of_infinity_is_kept_in_the_row_and_the_mean():
+    from sb3_foraging.suite.runner import _metrics, with_infinite_ic
+
+    # every cross pair failed, self pairs half succeeded: IC = Self-SR / Cross-SR = inf (null in report.json)
+    assert _metrics({"pair_matrix": {"cross_sr": 0.0, "self_sr": 0.5, "ic": None}})["ic"] == float("inf")
+    # every pair failed: IC is undefined and stays missing
+    assert _metrics({"pair_matrix": {"cross_sr": 0.0, "self_sr": 0.0, "ic": None}})["ic"] is None
+    # a result.json written before, with its null, reads the same
+    row = with_infinite_ic({"cross_sr": 0.0, "self_sr": 0.4, "ic": None, "cross_sr@zero": 0.0, "self_sr@zero": 0.2,
+                            "ic@zero": None})
+    assert row["ic"] == row["ic@zero"] == float("inf")
+    mean, std, n = mean_std([1.0, float("inf"), None])
+    assert mean == float("inf") and np.isnan(std) and n == 2
+    assert format_cell((mean, std, n), 3) == "inf (2/3)"
 
 
 def test_report_puts_our_numbers_beside_the_papers_and_missing_runs_as_missing(tmp_path):
