@@ -21,11 +21,11 @@ n_steps: 32
 turn_timesteps: 4096
 total_timesteps_per_agent: 6000640
 steps_per_agent:
-- 3100672
-- 3092480
-- 3092480
-turns: 755
-wall_time_s: 5216.017
+- 4124672
+- 4116480
+- 4116480
+turns: 1004
+wall_time_s: 6576.911
 agent_files:
 - agent_0.zip
 - agent_1.zip
@@ -39,5 +39,5 @@ versions:
   numpy: 2.4.6
   python: 3.11.7
   machine: AMD EPYC, 2 cores, no native bf16 (fp32 fallback)
-updated: '2026-12-24T05:51:05'
+updated: '2026-12-24T08:20:23'
 format_version: 1
