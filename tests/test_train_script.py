@@ -2,6 +2,7 @@
 
 import csv
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -152,9 +153,18 @@ def test_optimize_without_a_seed_draws_one_and_runs(tmp_path, monkeypatch, capsy
                   "--population-size", "2", "--eval-episodes", "2", "--no-optim-plots", "--verbose", "1", *TINY])
     out = capsys.readouterr().out
     assert code == 0
-    seed = int(out.split("Seed ", 1)[1].split()[0])
-    assert 0 <= seed < 2**31 and f"--seed {seed}" in out
+    drawn = re.search(r"seed (\d+) \(pass --seed (\d+) to repeat this sweep\)", out)
+    assert drawn and drawn[1] == drawn[2] and 0 <= int(drawn[1]) < 2**31
     assert (tmp_path / "logs" / "rppo").is_dir()
+
+
+def test_the_command_line_is_built_without_torch_sb3_or_ray():
+    """``--help`` stays quick: the flags' choices come from light modules."""
+    code = ("import sys; import sb3_foraging.cli.train as t; t.build_parser(); "
+            "print(sorted({m.split('.')[0] for m in sys.modules} & {'torch', 'stable_baselines3', 'sb3_contrib', 'ray'}))")
+    proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "[]"
 
 
 def _main(argv):

@@ -53,7 +53,7 @@ RESUME_FIXED = (
 def build_parser() -> argparse.ArgumentParser:
     """The zoo-style flags (``-optimize`` flags are added by :mod:`sb3_foraging.tuning.cli`)."""
     from sb3_foraging.envs.registration import ENV_IDS
-    from sb3_foraging.population.experiment import ALGOS
+    from sb3_foraging.utils.hyperparams import ALGOS
     from sb3_foraging.population.networks import NETWORKS
     from sb3_foraging.population.sampling import REGIMES
     from sb3_foraging.tuning.cli import add_optimize_args
@@ -230,7 +230,7 @@ def _optimize(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     from sb3_foraging.tuning.study import AllTrialsFailedError
     from sb3_foraging.utils.hyperparams import parse_key_values
 
-    args.seed = sweep_seed(args.seed, verbose=args.verbose)
+    args.seed = sweep_seed(args.seed)
     try:
         cfg = dataclasses.replace(config_from_args(args, log_path=None), verbose=max(0, args.verbose - 1))
         make_plan(cfg)

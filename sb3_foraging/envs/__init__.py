@@ -7,12 +7,12 @@ import the game core or PettingZoo. PettingZoo-style factories live in the modul
 
 from __future__ import annotations
 
-import importlib
 from typing import Any
 
 import gymnasium as gym
 
 from sb3_foraging.envs.registration import ENV_IDS, game_name, register_envs
+from sb3_foraging.utils.lazy import lazy_attributes
 
 _LAZY = {
     "ForagingSeatEnv": "sb3_foraging.envs.seat_env",
@@ -33,11 +33,4 @@ def make_env(env_id: str, **kwargs: Any) -> gym.Env:
     return gym.make(env_id, **kwargs)
 
 
-def __getattr__(name: str) -> Any:
-    if name in _LAZY:
-        return getattr(importlib.import_module(_LAZY[name]), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_LAZY))
+__getattr__, __dir__ = lazy_attributes(__name__, _LAZY)

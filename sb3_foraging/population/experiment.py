@@ -77,6 +77,7 @@ from sb3_foraging.population.turn_callbacks import (
 )
 from sb3_foraging.population.vec_env import MONITOR_KEYWORDS, PartnerVecEnv
 from sb3_foraging.utils.hyperparams import (
+    ALGOS,
     ResolvedHyperparams,
     changed_algo_kwargs,
     load_hyperparams_file,
@@ -118,9 +119,6 @@ __all__ = [
     "final_evaluation",
     "make_train_fn",
 ]
-
-#: ``--algo`` names; ``ppo_lstm`` is the zoo's name for RecurrentPPO.
-ALGOS = {"rppo": "ForagingRPPO", "ppo_lstm": "ForagingRPPO"}
 
 #: ``rounds`` -> the driver's entry point (``module:attribute``, as gymnasium's env entry points):
 #: the parallel driver lives on the floor above (it brings Ray) and is imported only when asked for,

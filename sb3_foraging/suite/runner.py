@@ -127,7 +127,8 @@ def _set_aside_result(folder: str, log: Callable[[str], None], name: str) -> Non
 
 def read_csv(path: str, ints: tuple = (), texts: tuple = ()) -> list[dict]:
     """The rows of a CSV with numbers parsed: ``ints`` columns as ints, ``texts`` kept as text, the
-    rest as floats where they parse; an empty cell is ``None`` (missing, never zero)."""
+    rest as floats where they parse; an empty cell is ``None`` (missing, never zero). An int column
+    written as ``10.0`` (pandas, or an older curve) reads as 10."""
     if not os.path.isfile(path):
         return []
     with open(path, newline="", encoding="utf-8") as handle:
@@ -142,7 +143,7 @@ def read_csv(path: str, ints: tuple = (), texts: tuple = ()) -> list[dict]:
                 parsed[key] = value
             else:
                 try:
-                    parsed[key] = int(value) if key in ints else float(value)
+                    parsed[key] = int(float(value)) if key in ints else float(value)
                 except ValueError:
                     parsed[key] = value
         out.append(parsed)
@@ -150,8 +151,8 @@ def read_csv(path: str, ints: tuple = (), texts: tuple = ()) -> list[dict]:
 
 
 def read_curve(path: str) -> list[dict]:
-    """The rows of a curve CSV (numbers as floats; ``turn`` / steps as ints)."""
-    return read_csv(path, ints=("turn", "steps_per_agent", "total_env_steps"), texts=("machine", "rounds"))
+    """The rows of a curve CSV (numbers as floats; ``turn``, steps and ``max_steps`` as ints)."""
+    return read_csv(path, ints=("turn", "steps_per_agent", "total_env_steps", "max_steps"), texts=("machine", "rounds"))
 
 
 def _write_curve(path: str, rows: list[dict]) -> None:

@@ -32,6 +32,7 @@ from sb3_foraging.tuning.study import (
     make_sampler,
     make_storage,
     run_study,
+    storage_file,
 )
 
 __all__ = ["add_optimize_args", "optimize_from_args", "replay_from_args", "OptimizeResult",
@@ -77,15 +78,13 @@ def add_optimize_args(parser: argparse.ArgumentParser) -> argparse.ArgumentParse
     return parser
 
 
-def sweep_seed(seed: Optional[int], verbose: int = 1) -> int:
-    """``seed`` when given (``>= 0``), else a drawn one (the sampler's and every trial's), printed so
-    that the sweep can be repeated (rl-zoo draws and reports a seed too)."""
+def sweep_seed(seed: Optional[int]) -> int:
+    """``seed`` when given (``>= 0``), else a drawn one (the sampler's and every trial's).
+    :func:`optimize_from_args` prints it once the study is open, so that the sweep can be repeated
+    (rl-zoo draws and reports a seed too) and a refused storage prints no seed first."""
     if seed is not None and seed >= 0:
         return int(seed)
-    seed = draw_seed()
-    if verbose:
-        print(f"Seed {seed} (drawn; pass --seed {seed} to repeat this sweep)", flush=True)
-    return seed
+    return draw_seed()
 
 
 def default_study_name(args: argparse.Namespace) -> Optional[str]:
@@ -204,10 +203,12 @@ def optimize_from_args(args: argparse.Namespace, train_fn: TrainFn,
         for params in enqueue:
             study.enqueue_trial(dict(params))
     if verbose:
+        seed = getattr(args, "seed", None)
+        repeat = f"seed {seed} (pass --seed {seed} to repeat this sweep), " if seed is not None and seed >= 0 else ""
         print(f"Optuna study '{study.study_name}' on {describe_storage(getattr(args, 'storage', None))}: "
               f"sampler {getattr(args, 'sampler', 'tpe')}, pruner {getattr(args, 'pruner', 'median')}, "
               f"{n_evaluations} evaluations per trial, "
-              f"report in {log_dir}")
+              f"{repeat}report in {log_dir}")
     interrupted, exit_status = False, 0
     try:
         run_study(objective, n_trials=getattr(args, "n_trials", None),
@@ -237,31 +238,13 @@ def optimize_from_args(args: argparse.Namespace, train_fn: TrainFn,
     return OptimizeResult(study, log_dir, report, best, interrupted, exit_status)
 
 
-def _storage_file(storage: str) -> Optional[str]:
-    """The file behind a journal (``*.log``) or SQLite storage; ``None`` for a database server or
-    a string that :func:`make_storage` refuses with its own message."""
-    storage = storage.strip()
-    if "://" not in storage:
-        return storage if storage.endswith(".log") else None
-    from sqlalchemy.engine import make_url
-    from sqlalchemy.exc import ArgumentError
-
-    try:
-        url = make_url(storage)
-    except (ArgumentError, ValueError):
-        return None
-    if url.get_backend_name() != "sqlite" or url.database in (None, "", ":memory:"):
-        return None
-    return url.database
-
-
 def replay_from_args(args: argparse.Namespace, base_hyperparams: Mapping[str, Any] | None,
                      space: RppoSearchSpace = DEFAULT_RPPO_SPACE) -> dict:
     """``--trial-id N``: trial N's hyperparameters of the stored study merged over the base."""
     storage = getattr(args, "storage", None)
     if not storage:
         raise ValueError("--trial-id needs --storage (and --study-name) of a stored study")
-    stored_file = _storage_file(storage)
+    stored_file = storage_file(storage)
     if stored_file is not None and not os.path.isfile(stored_file):  # opening it would leave an empty study file
         raise ValueError(f"--storage {storage!r}: no such file {stored_file!r}; --trial-id replays a study stored there")
     storage_obj = make_storage(storage, heartbeat_interval=None)

@@ -32,6 +32,7 @@ __all__ = [
     "make_sampler",
     "make_pruner",
     "make_storage",
+    "storage_file",
     "describe_storage",
     "create_study",
     "run_study",
@@ -153,6 +154,29 @@ def _resolve_url(storage: str):
     return url
 
 
+def _is_journal_file(storage: str) -> bool:
+    return storage.endswith(".log") and "://" not in storage
+
+
+def storage_file(storage: str) -> Optional[str]:
+    """The file behind a journal (``*.log``) or SQLite storage string, so a caller can check it
+    exists before :func:`make_storage` creates it; ``None`` for a database server or a string that
+    :func:`make_storage` refuses with its own message."""
+    storage = storage.strip()
+    if "://" not in storage:
+        return storage if _is_journal_file(storage) else None
+    from sqlalchemy.engine import make_url
+    from sqlalchemy.exc import ArgumentError
+
+    try:
+        url = make_url(storage)
+    except (ArgumentError, ValueError):
+        return None
+    if url.get_backend_name() != "sqlite" or url.database in (None, "", ":memory:"):
+        return None
+    return url.database
+
+
 def make_storage(storage: Optional[str], heartbeat_interval: Optional[int] = 60,
                  grace_period: Optional[int] = None) -> Optional[optuna.storages.BaseStorage]:
     """Build the Optuna storage for ``storage`` (see the module docstring); None = in-memory.
@@ -167,7 +191,7 @@ def make_storage(storage: Optional[str], heartbeat_interval: Optional[int] = 60,
     if not isinstance(storage, str):
         raise ValueError(f"storage must be a string or None, got {type(storage).__name__}")
     storage = storage.strip()
-    if storage.endswith(".log") and "://" not in storage:
+    if _is_journal_file(storage):
         parent = os.path.dirname(os.path.abspath(storage))
         if os.path.exists(parent) and not os.path.isdir(parent):
             raise ValueError(f"storage {storage!r}: {parent!r} is not a directory")

@@ -27,6 +27,7 @@ from typing import Any, Iterable, Mapping, Optional
 import yaml
 
 __all__ = [
+    "ALGOS",
     "safe_eval",
     "parse_key_values",
     "load_hyperparams_file",
@@ -39,6 +40,10 @@ __all__ = [
     "SCHEDULE_KEYS",
     "SPECIAL_KEYS",
 ]
+
+#: ``--algo`` names -> the agent class of :mod:`sb3_foraging.agents`; ``ppo_lstm`` is rl-zoo's name for
+#: RecurrentPPO. Kept here, away from torch, so that building the command line stays fast.
+ALGOS = {"rppo": "ForagingRPPO", "ppo_lstm": "ForagingRPPO"}
 
 #: Keys that may hold a ``lin_<x>`` schedule string.
 SCHEDULE_KEYS = ("learning_rate", "clip_range", "clip_range_vf", "action_ent_coef", "message_ent_coef")

@@ -36,3 +36,14 @@ def test_curve_records_evaluation_and_checkpoint_seconds_across_legs(tmp_path):
     last = curve[-1]
     share = (last["eval_s"] + last["diagnostics_s"]) / last["wall_s"]
     assert 0 < share < 1 and abs(row["overhead_share"] - round(share, 4)) < 1e-9
+
+
+def test_a_curve_reads_its_int_columns_as_ints_even_when_written_as_floats(tmp_path):
+    path = tmp_path / "curve.csv"
+    path.write_text("turn,steps_per_agent,total_env_steps,wall_s,cross_sr,max_steps,machine\n"
+                    "0,0,0,0.0,0.0,,cpu\n4.0,128,256.0,1.5,0.25,10.0,cpu\n", encoding="utf-8")
+    first, second = read_curve(str(path))
+    assert first["max_steps"] is None and first["machine"] == "cpu"  # an empty cell is missing, not 0
+    assert (second["turn"], second["total_env_steps"], second["max_steps"]) == (4, 256, 10)
+    assert all(type(second[k]) is int for k in ("turn", "steps_per_agent", "total_env_steps", "max_steps"))
+    assert second["wall_s"] == 1.5 and second["cross_sr"] == 0.25

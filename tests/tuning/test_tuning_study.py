@@ -27,7 +27,7 @@ from sb3_foraging.tuning import (
     write_report,
 )
 from sb3_foraging.tuning.space import parse_policy_kwargs
-from sb3_foraging.tuning.study import AllTrialsFailedError
+from sb3_foraging.tuning.study import AllTrialsFailedError, storage_file
 from sb3_foraging.utils.hyperparams import parse_key_values
 
 optuna.logging.set_verbosity(optuna.logging.WARNING)
@@ -376,3 +376,21 @@ def test_a_trial_of_a_sweep_with_held_values_replays_in_that_sweeps_space(tmp_pa
     replayed = replay_from_args(parse(["--trial-id", "0", "--storage", storage]), BASE)
     assert replayed == json.loads(result.study.trials[0].user_attrs["hyperparams_json"])
     assert replayed["learning_rate"] == 1e-3 and "turn_timesteps" not in replayed
+
+
+def test_storage_file_names_the_file_a_journal_or_sqlite_storage_would_create():
+    assert storage_file(" runs/study.log ") == "runs/study.log"
+    assert storage_file("sqlite:///runs/study.db") == "runs/study.db"
+    assert storage_file("sqlite:////abs/study.db") == "/abs/study.db"
+    for no_file in ("sqlite:///:memory:", "postgresql://user:pw@host/db", "study.db", "not a url://"):
+        assert storage_file(no_file) is None  # a server, or a string make_storage refuses itself
+
+
+def test_the_sweep_seed_is_printed_once_the_study_is_open(tmp_path, capsys):
+    argv = ["-optimize", "--n-trials", "1", "--sampler", "random", "--pruner", "none", "--n-evaluations", "1",
+            "--no-optim-plots", "-f", str(tmp_path / "logs")]
+    with pytest.raises(ValueError, match="neither a journal"):
+        optimize_from_args(parse([*argv, "--seed", "11", "--storage", "typo.db"]), fake.train, BASE, verbose=1)
+    assert "seed" not in capsys.readouterr().out  # a refused storage: no seed to repeat
+    optimize_from_args(parse([*argv, "--seed", "11"]), fake.train, BASE, verbose=1)
+    assert "seed 11 (pass --seed 11 to repeat this sweep)" in capsys.readouterr().out
