@@ -29,6 +29,7 @@ import contextlib
 import csv
 import io
 import json
+import math
 import os
 import shutil
 import socket
@@ -65,8 +66,20 @@ CURVE_DIAGNOSTICS = ("mi_bin", "mi_bin_first", "mi_bin_chance", "mi_goal", "mi_g
 
 
 # --------------------------------------------------------------------------- small files
+def _strict(value: Any) -> Any:
+    """``value`` with every inf / NaN float as None, so that the file is strict JSON (jq, JavaScript)."""
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _strict(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_strict(v) for v in value]
+    return value
+
+
 def _write_json(path: str, data: dict) -> None:
-    atomic_write_text(path, json.dumps(data, indent=1, default=str) + "\n")
+    """Strict JSON: a NaN reads back as missing, and an infinite IC as inf again (:func:`with_infinite_ic`)."""
+    atomic_write_text(path, json.dumps(_strict(data), indent=1, default=str, allow_nan=False) + "\n")
 
 
 def _read_json(path: str) -> Optional[dict]:
@@ -94,8 +107,9 @@ def write_status(folder: str, status: str, **fields: Any) -> dict:
 
 
 def load_result(folder: str) -> Optional[dict]:
-    """The finished run's row (``result.json``), or ``None`` if the run has not finished."""
-    return _read_json(os.path.join(folder, RESULT_FILE))
+    """The finished run's row (``result.json``, an infinite IC as inf), or ``None`` if the run has not finished."""
+    result = _read_json(os.path.join(folder, RESULT_FILE))
+    return None if result is None else with_infinite_ic(result)
 
 
 def trained_steps(folder: str) -> Optional[int]:
@@ -459,9 +473,8 @@ def _evaluate(spec: RunSpec, folder: str, population: str, quick: Optional[dict]
 def with_infinite_ic(row: dict) -> dict:
     """``row`` with an IC of inf where it reads null next to Cross-SR 0 and Self-SR > 0 (also for
     each ``ic@<tag>``). IC = Self-SR / Cross-SR is infinite when every cross pair fails while a
-    self pair succeeds; report.json writes that as null (plain JSON), which would read like a
-    seed that never finished. ``result.json`` then holds ``Infinity`` (Python's JSON reads it;
-    strict readers do not) and runs.csv ``inf``."""
+    self pair succeeds; report.json and result.json write that as null (strict JSON), which would
+    read like a seed that never finished. runs.csv holds ``inf``."""
     for key in [k for k in row if k == "ic" or k.startswith("ic@")]:
         tag = key[2:]
         cross, self_ = row.get("cross_sr" + tag), row.get("self_sr" + tag)

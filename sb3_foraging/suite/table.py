@@ -14,7 +14,7 @@ import socket
 from typing import Iterable
 
 from sb3_foraging.suite.runner import (CURVE_FILE, _resume_point, load_result, read_csv, read_curve, read_status,
-                                       run_is_held, with_infinite_ic)
+                                       run_is_held)
 from sb3_foraging.suite.settings import RunSpec
 from sb3_foraging.utils.io import atomic_write_text
 
@@ -53,7 +53,7 @@ def collect_row(spec: RunSpec, out: str) -> dict:
     rel = os.path.relpath(folder, out)
     result = load_result(folder)
     if result is not None:
-        row = with_infinite_ic({**result, "folder": rel})
+        row = {**result, "folder": rel}
         per_agent = (row.get("env_steps") or 0) / max(int(row.get("n_agents") or spec.setting.n_agents), 1)
         if row.get("status") == "done" and per_agent < spec.setting.budget:
             # trained to a budget below the one the suite asks now: not a result of this setting

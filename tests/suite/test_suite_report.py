@@ -5,6 +5,7 @@ import json
 import os
 
 import numpy as np
+import pytest
 import yaml
 
 from sb3_foraging.suite.cli import main, plan_lines, rates_from_runs
@@ -59,7 +60,7 @@ def test_the_curve_band_counts_each_seed_up_to_its_own_end():
     assert np.isnan(low[3:]).all() and np.isnan(high[3:]).all()  # one seed: no band
 
 
-def test_an_ic_of_infinity_is_kept_in_the_row_and_the_mean():
+def test_an_ic_of_infinity_is_kept_in_the_row_and_the_mean(tmp_path):
     from sb3_foraging.suite.runner import _metrics, with_infinite_ic
 
     # every cross pair failed, self pairs half succeeded: IC = Self-SR / Cross-SR = inf (null in report.json)
@@ -70,6 +71,15 @@ def test_an_ic_of_infinity_is_kept_in_the_row_and_the_mean():
     row = with_infinite_ic({"cross_sr": 0.0, "self_sr": 0.4, "ic": None, "cross_sr@zero": 0.0, "self_sr@zero": 0.2,
                             "ic@zero": None})
     assert row["ic"] == row["ic@zero"] == float("inf")
+    # result.json is strict JSON (null for inf and NaN) and reads back with its inf
+    from sb3_foraging.suite.runner import RESULT_FILE, _write_json, load_result
+
+    _write_json(os.path.join(str(tmp_path), RESULT_FILE), {"cross_sr": 0.0, "self_sr": 0.4, "ic": float("inf"),
+                                                            "ls": float("nan"), "curve": [1.0, float("-inf")]})
+    text = (tmp_path / RESULT_FILE).read_text(encoding="utf-8")
+    json.loads(text, parse_constant=lambda name: pytest.fail(f"{name} in result.json"))
+    assert load_result(str(tmp_path)) == {"cross_sr": 0.0, "self_sr": 0.4, "ic": float("inf"), "ls": None,
+                                          "curve": [1.0, None]}
     mean, std, n = mean_std([1.0, float("inf"), None])
     assert mean == float("inf") and np.isnan(std) and n == 2
     assert format_cell((mean, std, n), 3) == "inf (2/3)"
