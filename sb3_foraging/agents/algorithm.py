@@ -11,6 +11,10 @@ What differs from ``RecurrentPPO`` (no SB3 code is copied):
 * ``precision="bf16"``: bf16 autocast around the update's forward passes (:mod:`.precision`);
 * ``message_explore`` / ``message_explore_steps``: the message head mixed with the uniform
   distribution, annealed over the agent's first env steps (``ForagingLstmPolicy.actor_logits``);
+* ``learning_rate_after`` / ``learning_rate_after_steps``: from the agent's
+  ``learning_rate_after_steps``-th env step on, the learning rate is ``learning_rate_after``
+  (a high rate forms the code and leaves the plateau sooner, a lower one climbs the last
+  points faster: docs/plateau.md); counted in env steps like the exploration, not in budget;
 
 * ``_setup_model`` swaps the stock Dict buffer for :class:`FastRecurrentDictRolloutBuffer`
   (sb3-contrib's ``RecurrentPPO`` takes no ``rollout_buffer_class``);
@@ -58,7 +62,7 @@ from sb3_contrib import RecurrentPPO
 from sb3_contrib.common.recurrent.buffers import RecurrentDictRolloutBuffer
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.save_util import load_from_zip_file
-from stable_baselines3.common.utils import explained_variance, obs_as_tensor
+from stable_baselines3.common.utils import explained_variance, obs_as_tensor, update_learning_rate
 
 from sb3_foraging.agents.biases import bias_loss
 from sb3_foraging.agents.buffer import (
@@ -117,6 +121,8 @@ class ForagingRPPO(RecurrentPPO):
         precision: str = "fp32",
         message_explore: float = 0.0,
         message_explore_steps: int | None = None,
+        learning_rate_after: float | None = None,
+        learning_rate_after_steps: int | None = None,
         **kwargs: Any,
     ) -> None:
         policy_class = self.policy_aliases.get(policy, policy) if isinstance(policy, str) else policy
@@ -141,6 +147,19 @@ class ForagingRPPO(RecurrentPPO):
             raise ValueError(f"message_explore must be a number in [0, 1], got {message_explore!r}")
         if message_explore_steps is not None and (isinstance(message_explore_steps, bool) or int(message_explore_steps) < 1):
             raise ValueError(f"message_explore_steps must be None or an integer >= 1, got {message_explore_steps!r}")
+        if (learning_rate_after is None) != (learning_rate_after_steps is None):
+            raise ValueError("learning_rate_after and learning_rate_after_steps go together, got "
+                             f"learning_rate_after={learning_rate_after!r}, "
+                             f"learning_rate_after_steps={learning_rate_after_steps!r}")
+        if learning_rate_after is not None and (isinstance(learning_rate_after, bool)
+                                                or not isinstance(learning_rate_after, (int, float))
+                                                or not 0.0 < learning_rate_after < float("inf")):
+            raise ValueError(f"learning_rate_after must be a number > 0, got {learning_rate_after!r}")
+        if learning_rate_after_steps is not None and (isinstance(learning_rate_after_steps, bool)
+                                                      or int(learning_rate_after_steps) < 0):
+            raise ValueError(f"learning_rate_after_steps must be an integer >= 0, got {learning_rate_after_steps!r}")
+        self.learning_rate_after = None if learning_rate_after is None else float(learning_rate_after)
+        self.learning_rate_after_steps = None if learning_rate_after_steps is None else int(learning_rate_after_steps)
         self.message_explore = float(message_explore)
         self.message_explore_steps = None if message_explore_steps is None else int(message_explore_steps)
         if not isinstance(clip_per_head, (bool, np.bool_)):
@@ -189,6 +208,15 @@ class ForagingRPPO(RecurrentPPO):
             self._current_progress_remaining = max(0.0, 1.0 - float(num_timesteps) / float(self.progress_total_timesteps))
         else:
             super()._update_current_progress_remaining(num_timesteps, total_timesteps)
+
+    def _update_learning_rate(self, optimizers: Any) -> None:
+        """SB3's schedule, or ``learning_rate_after`` once this agent has ``learning_rate_after_steps`` env steps."""
+        after = getattr(self, "learning_rate_after", None)
+        if after is None or self.num_timesteps < self.learning_rate_after_steps:
+            return super()._update_learning_rate(optimizers)
+        self.logger.record("train/learning_rate", after)
+        for optimizer in optimizers if isinstance(optimizers, (list, tuple)) else [optimizers]:
+            update_learning_rate(optimizer, after)
 
     def message_mix_now(self) -> float:
         """Uniform-message weight for the next rollout: ``message_explore`` annealed linearly to 0 over

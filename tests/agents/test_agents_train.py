@@ -170,6 +170,26 @@ def test_message_explore_anneals_over_its_steps_and_reaches_the_bank():
         make_model(message_explore=1.5)
 
 
+def test_the_learning_rate_switches_at_its_env_step_and_keeps_the_switch_in_the_zip(tmp_path):
+    model = make_model(learning_rate=1e-3, learning_rate_after=2.5e-4, learning_rate_after_steps=128)
+    model.learn(64)  # one rollout of 4 envs x 16 steps: updated at 64 env steps, before the switch
+    assert model.policy.optimizer.param_groups[0]["lr"] == pytest.approx(1e-3)
+    assert model.logger.name_to_value["train/learning_rate"] == pytest.approx(1e-3)
+    model.learn(64, reset_num_timesteps=False)  # updated at 128: the switch
+    assert model.policy.optimizer.param_groups[0]["lr"] == pytest.approx(2.5e-4)
+    assert model.logger.name_to_value["train/learning_rate"] == pytest.approx(2.5e-4)
+    model.save(tmp_path / "agent.zip")
+    loaded = ForagingRPPO.load(tmp_path / "agent.zip", env=make_vec_env(CueEnv, n_envs=4, seed=0))
+    assert (loaded.learning_rate_after, loaded.learning_rate_after_steps) == (2.5e-4, 128)
+    loaded.learn(64, reset_num_timesteps=False)
+    assert loaded.policy.optimizer.param_groups[0]["lr"] == pytest.approx(2.5e-4)
+    RecurrentPPO.load(tmp_path / "agent.zip")  # still a plain RecurrentPPO zip
+    with pytest.raises(ValueError, match="learning_rate_after_steps"):
+        make_model(learning_rate_after=2.5e-4)
+    with pytest.raises(ValueError, match="learning_rate_after must be a number > 0, got 0"):
+        make_model(learning_rate_after=0, learning_rate_after_steps=10)
+
+
 def test_zip_without_message_mix_loads():
     model = make_model()
     state = {k: v for k, v in model.policy.state_dict().items() if k != "message_mix"}
