@@ -53,10 +53,10 @@ RESUME_FIXED = (
 def build_parser() -> argparse.ArgumentParser:
     """The zoo-style flags (``-optimize`` flags are added by :mod:`sb3_foraging.tuning.cli`)."""
     from sb3_foraging.envs.registration import ENV_IDS
-    from sb3_foraging.utils.hyperparams import ALGOS
     from sb3_foraging.population.networks import NETWORKS
     from sb3_foraging.population.sampling import REGIMES
     from sb3_foraging.tuning.cli import add_optimize_args
+    from sb3_foraging.utils.hyperparams import ALGOS
 
     p = ArgumentParser(description=__doc__.split("\n\n")[0], formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--algo", type=str, default="rppo", choices=sorted(ALGOS), help="RL algorithm (ppo_lstm = rppo)")
