@@ -21,11 +21,11 @@ n_steps: 32
 turn_timesteps: 4096
 total_timesteps_per_agent: 6000640
 steps_per_agent:
-- 4124672
-- 4116480
-- 4116480
-turns: 1004
-wall_time_s: 6576.911
+- 6000640
+- 6000640
+- 6000640
+turns: 1464
+wall_time_s: 9135.668
 agent_files:
 - agent_0.zip
 - agent_1.zip
@@ -39,5 +39,5 @@ versions:
   numpy: 2.4.6
   python: 3.11.7
   machine: AMD EPYC, 2 cores, no native bf16 (fp32 fallback)
-updated: '2026-12-24T08:20:23'
+updated: '2026-12-24T10:41:31'
 format_version: 1
