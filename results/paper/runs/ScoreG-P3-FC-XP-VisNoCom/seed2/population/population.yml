@@ -1,0 +1,43 @@
+n_agents: 3
+regime: xp
+network: fc
+network_edges:
+- - 0
+  - 1
+- - 0
+  - 2
+- - 1
+  - 2
+env_id: ScoreG-v0
+seed: 2
+network_seed: 2
+env_kwargs:
+  own_message: true
+  talk: false
+  partner_visible: true
+algo: rppo
+n_envs: 128
+n_steps: 32
+turn_timesteps: 4096
+total_timesteps_per_agent: 6000640
+steps_per_agent:
+- 532480
+- 528384
+- 528384
+turns: 129
+wall_time_s: 748.901
+agent_files:
+- agent_0.zip
+- agent_1.zip
+- agent_2.zip
+versions:
+  sb3_foraging: 0.1.0
+  stable_baselines3: 2.9.2
+  sb3_contrib: 2.9.2
+  torch: 2.13.0+cpu
+  gymnasium: 1.4.0
+  numpy: 2.4.6
+  python: 3.11.7
+  machine: AMD EPYC, 2 cores, no native bf16 (fp32 fallback)
+updated: '2026-12-24T10:59:07'
+format_version: 1
