@@ -158,6 +158,15 @@ def test_optimize_without_a_seed_draws_one_and_runs(tmp_path, monkeypatch, capsy
     assert (tmp_path / "logs" / "rppo").is_dir()
 
 
+def test_a_refused_storage_prints_no_drawn_seed_first(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit):
+        _main(["--env", "ScoreG-v0", "-optimize", "--n-trials", "1", "--storage", "typo.db", "-n", "64",
+               "--population-size", "2", "--verbose", "1", *TINY])
+    captured = capsys.readouterr()
+    assert "neither a journal" in captured.err and "seed" not in captured.out.lower()
+
+
 def test_the_command_line_is_built_without_torch_sb3_or_ray():
     """``--help`` stays quick: the flags' choices come from light modules."""
     code = ("import sys; import sb3_foraging.cli.train as t; t.build_parser(); "
