@@ -206,10 +206,10 @@ def _manifest(folder: str) -> tuple[Optional[int], Optional[str]]:
     path = os.path.join(folder, "population.yml")
     if not os.path.isfile(path):
         return None, None
-    import yaml
+    from sb3_foraging.utils.io import load_yaml
 
     with open(path, encoding="utf-8") as handle:
-        data = yaml.safe_load(handle) or {}
+        data = load_yaml(handle) or {}
     n = data.get("n_agents")
     return (int(n) if isinstance(n, int) else None), _game_of(str(data.get("env_id", "")))
 

@@ -40,7 +40,7 @@ from typing import Any, Callable, Optional
 from sb3_foraging.population.turn_callbacks import EveryNSteps, PopulationEvalCallback, TurnCallback
 from sb3_foraging.suite.code_version import load_package, source_changed
 from sb3_foraging.suite.settings import RunSpec
-from sb3_foraging.utils.io import atomic_write_text, atomic_write_yaml
+from sb3_foraging.utils.io import atomic_write_text, atomic_write_yaml, load_yaml
 from sb3_foraging.utils.signals import raise_if_stop_requested
 
 __all__ = ["CURVE_FILE", "RESULT_FILE", "STATUS_FILE", "SOLVED_CROSS_SR", "load_result", "print_line", "read_csv",
@@ -253,10 +253,8 @@ def _saved_setting(folder: str) -> dict:
     path = os.path.join(folder, "setting.yml")
     if not os.path.isfile(path):
         return {}
-    import yaml
-
     with open(path, encoding="utf-8") as handle:
-        return yaml.safe_load(handle) or {}
+        return load_yaml(handle) or {}
 
 
 def _started_entry(spec: RunSpec, folder: str, hyperparams_file: Optional[str],

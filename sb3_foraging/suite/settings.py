@@ -30,6 +30,8 @@ from typing import Any, Iterable, Optional, Sequence
 
 import yaml
 
+from sb3_foraging.utils.io import load_yaml
+
 __all__ = [
     "NETWORK_NAMES",
     "REGIME_NAMES",
@@ -276,7 +278,7 @@ def load_suite(path: Optional[str] = None) -> Suite:
         raise ValueError(f"suite file {path!r} does not exist")
     try:
         with open(path, encoding="utf-8") as handle:
-            data = yaml.safe_load(handle)
+            data = load_yaml(handle)
     except yaml.YAMLError as exc:
         raise ValueError(f"suite file {path!r} is not valid YAML: {exc}") from None
     if not isinstance(data, dict):

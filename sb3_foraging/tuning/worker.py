@@ -21,6 +21,7 @@ import yaml
 from sb3_foraging.tuning.cli import add_optimize_args, optimize_from_args, replay_from_args
 from sb3_foraging.tuning.objective import TrainFn
 from sb3_foraging.utils.cli import ArgumentParser, add_num_threads_arg, set_num_threads
+from sb3_foraging.utils.io import load_yaml
 from sb3_foraging.utils.signals import install_stop_handlers
 
 __all__ = ["main", "load_callable"]
@@ -66,7 +67,7 @@ def main(argv: Optional[list[str]] = None) -> int:
     try:
         if args.hyperparams_file:
             with open(args.hyperparams_file, encoding="utf-8") as handle:
-                table = yaml.safe_load(handle) or {}
+                table = load_yaml(handle) or {}
             if args.env not in table:
                 raise ValueError(f"env {args.env!r} not in {args.hyperparams_file!r} (keys: {sorted(table)})")
             base = table[args.env]

@@ -26,6 +26,8 @@ from typing import Any, Iterable, Mapping, Optional
 
 import yaml
 
+from sb3_foraging.utils.io import load_yaml
+
 __all__ = [
     "ALGOS",
     "safe_eval",
@@ -170,7 +172,7 @@ def load_hyperparams_file(path: str | os.PathLike) -> dict[str, dict[str, Any]]:
         raise ValueError(f"hyperparameter file {path!r} does not exist")
     try:
         with open(path, encoding="utf-8") as handle:
-            data = yaml.safe_load(handle)
+            data = load_yaml(handle)
     except yaml.YAMLError as exc:
         raise ValueError(f"hyperparameter file {path!r} is not valid YAML: {exc}") from None
     if not isinstance(data, dict):

@@ -1,4 +1,5 @@
-"""Atomic file writes: a crash or Ctrl-C never leaves a half-written checkpoint or manifest.
+"""Atomic file writes (a crash or Ctrl-C never leaves a half-written checkpoint or manifest), and
+the one YAML reader of the package.
 
 Every writer here writes to a temporary file in the destination's own folder (so the final
 ``os.replace`` is a same-filesystem rename, which POSIX makes atomic) and renames it over the
@@ -12,12 +13,36 @@ from __future__ import annotations
 
 import io
 import os
+import re
 import tempfile
 from typing import Any
 
 import yaml
 
-__all__ = ["to_plain", "file_mode", "atomic_write_bytes", "atomic_write_text", "atomic_write_yaml", "atomic_save_model"]
+__all__ = ["to_plain", "file_mode", "atomic_write_bytes", "atomic_write_text", "atomic_write_yaml", "atomic_save_model",
+           "YamlLoader", "load_yaml"]
+
+
+class YamlLoader(yaml.SafeLoader):
+    """``yaml.SafeLoader`` that also reads ``5e-4`` and ``1e6`` as floats.
+
+    PyYAML follows YAML 1.1, where a float needs a dot (``5.0e-4``); YAML 1.2 and every other
+    reader a researcher uses (Python, JSON) take ``5e-4`` as a number. Without this, a learning
+    rate written ``5e-4`` arrived as the string ``"5e-4"``. ``!!float 5e-4`` (rl-zoo's spelling)
+    still works.
+    """
+
+
+YamlLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?[0-9][0-9_]*[eE][-+]?[0-9]+$"),
+    list("-+0123456789"),
+)
+
+
+def load_yaml(stream: Any) -> Any:
+    """Parse YAML text or an open file safely, with :class:`YamlLoader`'s number rule."""
+    return yaml.load(stream, Loader=YamlLoader)  # noqa: S506 - YamlLoader is a SafeLoader
 
 
 def file_mode() -> int:

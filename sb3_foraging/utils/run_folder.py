@@ -26,7 +26,7 @@ from typing import Any, Optional
 
 import yaml
 
-from sb3_foraging.utils.io import atomic_write_yaml
+from sb3_foraging.utils.io import atomic_write_yaml, load_yaml
 from sb3_foraging.utils.machine import machine_description
 
 __all__ = [
@@ -166,7 +166,7 @@ class PopulationManifest:
             raise ValueError(f"{folder!r} is not a population folder: {path!r} does not exist")
         with open(path, encoding="utf-8") as handle:
             try:
-                data = yaml.safe_load(handle)
+                data = load_yaml(handle)
             except yaml.YAMLError as exc:
                 raise ValueError(f"{path!r} is not valid YAML: {exc}") from None
         if not isinstance(data, dict):

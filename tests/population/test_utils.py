@@ -16,7 +16,7 @@ from sb3_foraging.utils.hyperparams import (
     safe_eval,
     select_entry,
 )
-from sb3_foraging.utils.io import atomic_save_model, atomic_write_bytes, atomic_write_yaml
+from sb3_foraging.utils.io import atomic_save_model, atomic_write_bytes, atomic_write_yaml, load_yaml
 
 
 def test_safe_eval_accepts_zoo_policy_kwargs():
@@ -118,6 +118,31 @@ def test_bad_yaml_files(tmp_path):
     with pytest.raises(ValueError, match="no entry 'X'"):
         select_entry({"A": {}}, "X")
 
+
+
+def test_exponent_numbers_without_a_dot_are_floats_in_every_yaml_file(tmp_path):
+    """PyYAML reads ``5e-4`` as a string; a hyperparameter file written that way must train at 5e-4."""
+    text = ("ScoreG-v0:\n  learning_rate: 5e-4\n  learning_rate_after: 1E-4\n  n_timesteps: 2e5\n"
+            "  message_explore_steps: +1e6\n  gamma: 0.99\n  clip_range: lin_1e-1\n  note: \"5e-4\"\n"
+            "  tagged: !!float 3e-4\n  policy: MultiInputLstmPolicy\n")
+    assert yaml.safe_load(text)["ScoreG-v0"]["learning_rate"] == "5e-4"  # the YAML 1.1 rule this fixes
+    path = tmp_path / "hp.yml"
+    path.write_text(text)
+    entry = load_hyperparams_file(str(path))["ScoreG-v0"]
+    assert entry["learning_rate"] == 5e-4 and type(entry["learning_rate"]) is float
+    assert entry["learning_rate_after"] == 1e-4
+    assert entry["n_timesteps"] == 2e5 and entry["message_explore_steps"] == 1e6
+    assert entry["gamma"] == 0.99 and entry["tagged"] == 3e-4
+    # strings stay strings: schedules, quoted numbers, names
+    assert entry["clip_range"] == "lin_1e-1" and entry["note"] == "5e-4" and entry["policy"] == "MultiInputLstmPolicy"
+    kept = {k: entry[k] for k in ("learning_rate", "n_timesteps", "gamma", "clip_range", "policy")}
+    resolved = resolve_hyperparams(kept | {"n_steps": 8, "batch_size": 8}, ForagingRPPO, where="hp.yml [ScoreG-v0]")
+    assert resolved.algo_kwargs["learning_rate"] == 5e-4
+    assert resolved.n_timesteps == 200_000 and type(resolved.n_timesteps) is int
+    # the same rule in the other YAML files the package reads (manifests, suites, saved settings)
+    assert load_yaml("a: 5e-4\nb: 1e6\nc: 12\nd: e5\ne: 1e\nf: .inf\n") == {
+        "a": 5e-4, "b": 1e6, "c": 12, "d": "e5", "e": "1e", "f": float("inf")}
+    assert yaml.safe_load("a: 5e-4") == {"a": "5e-4"}, "the loader must not change PyYAML's own SafeLoader"
 
 def test_atomic_writes_replace_and_leave_no_temp_files(tmp_path):
     target = tmp_path / "sub" / "f.bin"
