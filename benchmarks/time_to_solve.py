@@ -18,6 +18,9 @@ seconds, Cross-SR, Self-SR, outcome shares, the machine and the rounds mode) is 
     python benchmarks/time_to_solve.py ... --max-wall-s 5400      # the same command: goes on
     python benchmarks/time_to_solve.py -i logs/old_population --log-path logs/tts ...
                                          # go on from a population folder of train.py
+
+A curve that goes on from ``-i`` starts at the source's env steps and wall seconds, so it reads as
+a time to solve from scratch; the summary line also gives the branch's own steps and seconds.
 """
 
 from __future__ import annotations
@@ -145,6 +148,10 @@ def main(argv=None) -> list:
         best = max(rows, key=lambda r: float(r["cross_sr"]))
         print(f"Not solved within {row['env_steps']} env steps ({row['wall_s']:.0f} s of training); "
               f"best Cross-SR {best['cross_sr']:.3f} at {best['total_env_steps']} env steps")
+    if rows and rows[0]["total_env_steps"] > 0:  # a branch (-i): its own cost is what came after its first row
+        print(f"This curve took over at {rows[0]['total_env_steps']} env steps and {rows[0]['wall_s']:.0f} s "
+              f"(the source's); since then {rows[-1]['total_env_steps'] - rows[0]['total_env_steps']} env steps, "
+              f"{rows[-1]['wall_s'] - rows[0]['wall_s']:.0f} s")
     print(f"Curve written to {out}")
     return rows
 

@@ -71,6 +71,7 @@ def test_clashing_flags_are_errors_and_unsaved_rows_are_dropped(tmp_path, capsys
     more = main(["-i", os.path.join(run, "population"), "--budget", "8192", "--seed", "3",
                  "--log-path", str(tmp_path / "b"), "--out", str(tmp_path / "b.csv"), *TINY])
     assert [r["total_env_steps"] for r in more] == [4096, 6144, 8192]  # a new curve starts where it took over
+    assert "This curve took over at 4096 env steps" in capsys.readouterr().out  # and says what is its own
     assert PopulationManifest.load(str(tmp_path / "b" / "population")).steps_per_agent == [4096, 4096]
     # a new run never writes over the curve of another (a committed result, say)
     before = open(out, encoding="utf-8").read()
