@@ -482,8 +482,9 @@ def summary_lines(report: dict) -> list[str]:
                f"mean length (success) {_fmt(pm['episodes']['all'].get('mean_length_success'))}")
     episodes = pm["episodes"]["all"]
     outcomes = episodes["outcomes"]
-    out.append(f"outcomes: correct {_fmt(outcomes['correct'])}  wrong {_fmt(outcomes['wrong'])}  "
-               f"no pick-up {_fmt(outcomes['no_pickup'])};  bumps/episode success "
+    # the words of the training lines (success/wrong/timeout); report.json keeps the paper's keys
+    out.append(f"outcomes: success {_fmt(outcomes['correct'])}  wrong {_fmt(outcomes['wrong'])}  "
+               f"timeout (no pick-up) {_fmt(outcomes['no_pickup'])};  bumps/episode success "
                f"{_fmt(episodes.get('bumps_success'))} failure {_fmt(episodes.get('bumps_failure'))}")
     if "language" in report:
         lang = report["language"]

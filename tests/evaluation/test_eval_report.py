@@ -167,6 +167,11 @@ def test_a_silent_population_reports_no_language(tmp_path):
     assert "language" not in data and "decoding" not in data
     assert np.array(data["pair_matrix"]["sr_matrix"]).shape == (2, 2)
     assert data["pair_matrix"]["game_kwargs"]["talk"] is False
+    # the outcome line speaks the training lines' words (success / wrong / timeout)
+    outcomes = data["pair_matrix"]["episodes"]["all"]["outcomes"]
+    line = next(line for line in summary_lines(data) if line.startswith("outcomes: "))
+    assert (f"success {outcomes['correct']:.3f}  wrong {outcomes['wrong']:.3f}  "
+            f"timeout (no pick-up) {outcomes['no_pickup']:.3f}") in line
 
 
 def test_a_population_never_in_range_reports_ls_as_missing(tmp_path):
