@@ -21,11 +21,11 @@ n_steps: 32
 turn_timesteps: 4096
 total_timesteps_per_agent: 6000640
 steps_per_agent:
-- 532480
-- 528384
-- 528384
-turns: 129
-wall_time_s: 748.901
+- 6000640
+- 6000640
+- 6000640
+turns: 1465
+wall_time_s: 8089.856
 agent_files:
 - agent_0.zip
 - agent_1.zip
@@ -39,5 +39,5 @@ versions:
   numpy: 2.4.6
   python: 3.11.7
   machine: AMD EPYC, 2 cores, no native bf16 (fp32 fallback)
-updated: '2026-12-24T10:59:07'
+updated: '2026-12-24T13:49:40'
 format_version: 1
