@@ -119,7 +119,6 @@ def test_bad_yaml_files(tmp_path):
         select_entry({"A": {}}, "X")
 
 
-
 def test_exponent_numbers_without_a_dot_are_floats_in_every_yaml_file(tmp_path):
     """PyYAML reads ``5e-4`` as a string; a hyperparameter file written that way must train at 5e-4."""
     text = ("ScoreG-v0:\n  learning_rate: 5e-4\n  learning_rate_after: 1E-4\n  n_timesteps: 2e5\n"
@@ -143,6 +142,7 @@ def test_exponent_numbers_without_a_dot_are_floats_in_every_yaml_file(tmp_path):
     assert load_yaml("a: 5e-4\nb: 1e6\nc: 12\nd: e5\ne: 1e\nf: .inf\n") == {
         "a": 5e-4, "b": 1e6, "c": 12, "d": "e5", "e": "1e", "f": float("inf")}
     assert yaml.safe_load("a: 5e-4") == {"a": "5e-4"}, "the loader must not change PyYAML's own SafeLoader"
+
 
 def test_atomic_writes_replace_and_leave_no_temp_files(tmp_path):
     target = tmp_path / "sub" / "f.bin"
