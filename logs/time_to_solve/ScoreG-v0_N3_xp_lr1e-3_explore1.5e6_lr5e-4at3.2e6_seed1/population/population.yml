@@ -19,11 +19,11 @@ n_steps: 32
 turn_timesteps: 4096
 total_timesteps_per_agent: 8003584
 steps_per_agent:
-- 5423104
-- 5419008
-- 5419008
-turns: 1323
-wall_time_s: 6851.313
+- 6234112
+- 6230016
+- 6225920
+turns: 1520
+wall_time_s: 7850.152
 agent_files:
 - agent_0.zip
 - agent_1.zip
@@ -37,5 +37,5 @@ versions:
   numpy: 2.4.6
   python: 3.11.7
   machine: AMD EPYC, 2 cores, no native bf16 (fp32 fallback)
-updated: '2026-12-24T13:41:23'
+updated: '2026-12-24T14:21:36'
 format_version: 1
