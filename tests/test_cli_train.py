@@ -189,6 +189,7 @@ def test_the_sweep_worker_runs_one_torch_thread_and_one_line_errors(tmp_path, ca
     (["-optimize", "-params", "batch_size:64"], "needs n_steps held too"),
     (["-optimize", "-params", "n_envs:4", "n_steps:8", "batch_size:12"], "does not divide the rollout n_envs * n_steps = 32"),
     (["-optimize", "--trial-id", "3"], "--trial-id 3"),
+    (["-optimize", "--search-space", "wide"], "--search-space 'wide' is not one of ['default', 'language', 'speaker']"),
     (["-optimize", "--rounds", "parallel", "--n-jobs", "2"], "--n-jobs 2"),
     (["--rounds", "parallel", "--num-threads", "2"], "--num-threads 2"),
     (["--rounds", "parallel", "--turn-steps", "64", *PARAMS], "turn_timesteps=64"),

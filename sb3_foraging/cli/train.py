@@ -112,6 +112,10 @@ def build_parser() -> argparse.ArgumentParser:
                         "2: per-update tables")
     p.add_argument("--device", type=device_arg, default="auto", help="PyTorch device (cpu, cuda, auto)")
     add_optimize_args(p)
+    p.add_argument("--search-space", type=str, default="default", metavar="NAME",
+                   help="What -optimize samples (sb3_foraging.tuning.space.SEARCH_SPACES): 'default' (wide), "
+                        "'speaker' (the probe study's narrow space) or 'language' (the full game's time-to-language "
+                        "knobs, with the token-exploration anneal)")
     return p
 
 
@@ -226,7 +230,7 @@ def _optimize(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
     """``-optimize``: an Optuna sweep whose trials are population runs; returns the exit status."""
     from sb3_foraging.population.experiment import make_plan, make_train_fn
     from sb3_foraging.tuning.cli import optimize_from_args, sweep_seed
-    from sb3_foraging.tuning.space import DEFAULT_RPPO_SPACE, space_for_run, space_holding
+    from sb3_foraging.tuning.space import search_space, space_for_run, space_holding
     from sb3_foraging.tuning.study import AllTrialsFailedError
     from sb3_foraging.utils.hyperparams import parse_key_values
 
@@ -235,7 +239,7 @@ def _optimize(args: argparse.Namespace, parser: argparse.ArgumentParser) -> int:
         cfg = dataclasses.replace(config_from_args(args, log_path=None), verbose=max(0, args.verbose - 1))
         make_plan(cfg)
         # -params keys the space samples are held at their values (else every trial would draw its own)
-        space = space_holding(space_for_run(DEFAULT_RPPO_SPACE, args.rounds, args.turn_steps),
+        space = space_holding(space_for_run(search_space(args.search_space), args.rounds, args.turn_steps),
                               parse_key_values(args.hyperparams, "--hyperparams"), cfg.hyperparams.get("n_envs", 1))
         result = optimize_from_args(args, make_train_fn(cfg), base_hyperparams=cfg.hyperparams,
                                     space=space, verbose=args.verbose)

@@ -144,6 +144,17 @@ def _check_same_sweep(study: optuna.Study, signature: dict) -> None:
                          "go on with the same flags, or name a new study (--study-name)")
 
 
+def _check_same_space(study: optuna.Study, space: RppoSearchSpace) -> None:
+    """A stored study goes on only in the space its trials were drawn from (``--search-space``):
+    TPE would model values the new space cannot draw, and the report would mix two sweeps."""
+    stored = study.user_attrs.get("space")
+    if stored is None or _nothing_ran(study) or space_from_json(stored) == space:
+        return
+    differ = sorted(k for k, v in space_to_json(space).items() if stored.get(k) != v)
+    raise ValueError(f"study {study.study_name!r} was drawn from another search space (it differs in "
+                     f"{', '.join(differ)}); go on with the same --search-space, or name a new study (--study-name)")
+
+
 def _nothing_ran(study: optuna.Study) -> bool:
     """No trial has started (at most the baseline waits in the queue): nothing to compare against."""
     return all(t.state == optuna.trial.TrialState.WAITING for t in study.get_trials(deepcopy=False))
@@ -191,6 +202,7 @@ def optimize_from_args(args: argparse.Namespace, train_fn: TrainFn,
                          getattr(args, "pruner", "median"), getattr(args, "n_startup_trials", 10),
                          n_evaluations, getattr(args, "seed", None))
     _check_same_sweep(study, sweep_signature(args, n_evaluations))
+    _check_same_space(study, space)
     if "space" not in study.user_attrs or _nothing_ran(study):  # --trial-id replays a trial in its own space
         study.set_user_attr("space", space_to_json(space))
     trials_path = getattr(args, "optimization_log_path", None)

@@ -162,6 +162,28 @@ def test_speaker_space_holds_the_defaults_it_does_not_sweep():
         assert parse_policy_kwargs(hp["policy_kwargs"])["action_ent_coef"] == "0.01"
 
 
+def test_the_language_space_sweeps_the_anneal_and_holds_the_rollout_and_network():
+    from sb3_foraging.tuning.space import LANGUAGE_SPACE, SEARCH_SPACES, SPEAKER_SPACE, search_space
+
+    base = {**BASE, "message_explore": 1.0, "message_explore_steps": 3_000_000}
+    study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=2))
+    anneals = set()
+    for _ in range(20):
+        hp = sample_rppo_params(study.ask(), base, LANGUAGE_SPACE)
+        assert (hp["n_steps"], hp["gamma"], hp["gae_lambda"], hp["turn_timesteps"]) == (32, 0.99, 0.95, 128 * 32)
+        assert isinstance(hp["learning_rate"], float) and 2e-4 * 0.999 <= hp["learning_rate"] <= 2e-3 * 1.001
+        kwargs = parse_policy_kwargs(hp["policy_kwargs"])
+        assert kwargs["lstm_hidden_size"] == "128" and 3e-3 * 0.999 <= float(kwargs["action_ent_coef"]) <= 3e-2 * 1.001
+        assert hp["message_explore"] == 1.0
+        anneals.add(hp["message_explore_steps"])
+    assert anneals == {750_000, 1_500_000, 3_000_000}  # every anneal the full game ran with, never 0
+    assert (search_space("language"), search_space("speaker"), search_space("default")) == (
+        LANGUAGE_SPACE, SPEAKER_SPACE, DEFAULT_RPPO_SPACE)
+    with pytest.raises(ValueError, match=r"--search-space 'langauge' is not one of \['default', 'language', 'speaker'\]"):
+        search_space("langauge")
+    assert set(SEARCH_SPACES) == {"default", "language", "speaker"}
+
+
 def test_a_run_that_fixes_its_turn_length_is_swept_without_it():
     assert "turn_timesteps" in sample_rppo_params(fixed(), BASE)  # sequential turns: k rollouts
     for rounds, turn in (("parallel", None), ("sequential", 8192)):

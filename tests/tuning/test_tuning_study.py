@@ -305,6 +305,22 @@ def test_a_stored_study_goes_on_only_with_the_flags_it_started_with(tmp_path):
     assert len(again.study.trials) == 2
 
 
+def test_a_stored_study_goes_on_only_in_the_space_its_trials_were_drawn_from(tmp_path):
+    from sb3_foraging.tuning.space import DEFAULT_RPPO_SPACE, LANGUAGE_SPACE
+
+    storage = str(tmp_path / "study.log")
+    args = parse(["-optimize", "--n-trials", "1", "--sampler", "random", "--pruner", "none", "--storage", storage,
+                  "-f", str(tmp_path / "logs"), "--no-optim-plots", "--n-evaluations", "1"])
+    base = {**BASE, "n_steps": 32, "batch_size": 64, "message_explore": 1.0, "message_explore_steps": 3_000_000}
+    first = optimize_from_args(args, fake.train, base, space=LANGUAGE_SPACE, verbose=0)
+    assert first.study.trials[0].params["message_explore_steps"] in (750_000, 1_500_000, 3_000_000)
+    with pytest.raises(ValueError, match=r"another search space \(it differs in action_ent_coef, .*"
+                                         r"message_explore_steps.*\); go on with the same --search-space"):
+        optimize_from_args(args, fake.train, base, space=DEFAULT_RPPO_SPACE, verbose=0)
+    again = optimize_from_args(args, fake.train, base, space=LANGUAGE_SPACE, verbose=0)
+    assert len(again.study.trials) == 2
+
+
 def test_a_study_stopped_before_its_first_trial_takes_the_next_commands_flags(tmp_path):
     storage = f"sqlite:///{tmp_path}/study.db"
     opened = optuna.create_study(storage=storage, study_name="rppo_ScoreG-v0", direction="maximize")
