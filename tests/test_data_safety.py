@@ -134,3 +134,31 @@ def test_sigterm_stops_an_optuna_sweep_saving_the_running_trial(tmp_path, start_
     rows = list(csv.DictReader(io.StringIO(report.read_text())))
     assert [row["state"] for row in rows] == ["FAIL"]
     assert "stopped by SIGTERM" in ",".join(rows[0].values())
+
+
+def test_a_sweep_stopped_by_sigterm_goes_on_with_the_stopped_trial_when_run_again(tmp_path, start_process):
+    """Nothing a stopped sweep trained is lost: the same command again trains the stopped trial's
+    saved population on to its budget, in a new trial with the same parameters."""
+    trials = tmp_path / "trials"
+    command = [sys.executable, SCRIPT, "--population-size", "2", "-n", "4096", "-f", "logs", "--seed", "2",
+               "--eval-episodes", "2", "-optimize", "--n-trials", "1", "--n-evaluations", "2", "--sampler", "random",
+               "--pruner", "none", "--storage", str(tmp_path / "study.log"), "--study-name", "stop",
+               "--optimization-log-path", str(trials), "--no-optim-plots", *TINY]
+    proc = start_process(command, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    _wait_for(trials / "trial_0" / "agent_1.progress.csv")
+    proc.send_signal(signal.SIGTERM)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 143, err[-3000:]
+    saved = yaml.safe_load((trials / "trial_0" / "population.yml").read_text())
+    assert 0 < max(saved["steps_per_agent"]) < 4096
+    again = subprocess.run(command, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                           timeout=600)
+    assert again.returncode == 0, again.stderr[-3000:]
+    assert f"Trial 0 was stopped: a new trial goes on from its saved population ({trials / 'trial_0'})" in again.stdout
+    done = yaml.safe_load((trials / "trial_1" / "population.yml").read_text())
+    assert done["steps_per_agent"] == [4096, 4096] and done["seed"] == saved["seed"]
+    first_turn = int(next(csv.DictReader(open(trials / "trial_1" / "agent_0.progress.csv")))["time/total_timesteps"])
+    assert first_turn > saved["steps_per_agent"][0]  # trained on from the saved steps, not from 0
+    rows = list(csv.DictReader(open(tmp_path / "logs" / "rppo" / "ScoreG-v0_optuna_stop" / "trials.csv")))
+    assert [row["state"] for row in rows] == ["FAIL", "COMPLETE"]
+    assert float(rows[1]["user_attrs_resumes"]) == 0 and rows[1]["params_learning_rate"] == rows[0]["params_learning_rate"]

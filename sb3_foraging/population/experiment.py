@@ -801,17 +801,21 @@ def make_train_fn(base: ExperimentConfig):
     ``train_fn(hyperparams, reporter)`` trains with the trial's YAML-level hyperparameters (into
     ``reporter.log_dir`` when set), evaluates at ``reporter``'s evaluation points (on the
     evaluation episodes of ``base.eval_seed``, 0 when unset, the same for every trial) and
-    returns the last reported value.
+    returns the last reported value. A trial that goes on from a stopped one
+    (``reporter.resume_from``) trains on from that folder's saved population to its budget.
     """
 
     def train_fn(hyperparams: dict, reporter: Any) -> Optional[float]:
         cfg = dataclasses.replace(base, hyperparams=copy.deepcopy(dict(hyperparams)), log_path=reporter.log_dir,
                                   eval_freq=-1, save_freq=-1, progress=False, final_eval=False,
                                   env_kwargs=dict(base.env_kwargs))
+        if getattr(reporter, "resume_from", None):  # the saved budget, not n_timesteps more
+            cfg = dataclasses.replace(cfg, trained_agent=reporter.resume_from, n_timesteps=None)
         plan = make_plan(cfg)
         eval_seed = base.eval_seed if base.eval_seed is not None else 0
         callback = _ReporterCallback(reporter, cfg.env_id, cfg.eval_episodes, eval_seed)
         run_experiment(plan, extra_turn_callbacks=[callback], catch_interrupt=False)
         return reporter.last_value
 
+    train_fn.resumable = True  # the sweep queues a stopped trial to go on (tuning.objective)
     return train_fn

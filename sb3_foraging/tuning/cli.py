@@ -17,7 +17,7 @@ from typing import Any, Mapping, Optional, Sequence
 
 import optuna
 
-from sb3_foraging.tuning.objective import OBJECTIVES, TrainFn, make_objective
+from sb3_foraging.tuning.objective import OBJECTIVES, TrainFn, make_objective, queue_resumptions
 from sb3_foraging.tuning.report import replay_trial, write_report
 from sb3_foraging.tuning.space import DEFAULT_RPPO_SPACE, RppoSearchSpace, space_from_json, space_to_json
 from sb3_foraging.utils.seeding import draw_seed
@@ -214,6 +214,7 @@ def optimize_from_args(args: argparse.Namespace, train_fn: TrainFn,
     if not study.get_trials(deepcopy=False):  # a resumed or shared study already has its baseline
         for params in enqueue:
             study.enqueue_trial(dict(params))
+    resumed = queue_resumptions(study, trials_path) if getattr(train_fn, "resumable", False) else []
     if verbose:
         seed = getattr(args, "seed", None)
         repeat = f"seed {seed} (pass --seed {seed} to repeat this sweep), " if seed is not None and seed >= 0 else ""
@@ -221,6 +222,9 @@ def optimize_from_args(args: argparse.Namespace, train_fn: TrainFn,
               f"sampler {getattr(args, 'sampler', 'tpe')}, pruner {getattr(args, 'pruner', 'median')}, "
               f"{n_evaluations} evaluations per trial, "
               f"{repeat}report in {log_dir}")
+        for number in resumed:
+            print(f"Trial {number} was stopped: a new trial goes on from its saved population "
+                  f"({os.path.join(trials_path, f'trial_{number}')})")
     interrupted, exit_status = False, 0
     try:
         run_study(objective, n_trials=getattr(args, "n_trials", None),

@@ -7,9 +7,15 @@ The training code is plugged in through a small protocol so this module never im
 ``train_fn(hyperparams, reporter)`` trains a population with the YAML-level ``hyperparams``
 (see :mod:`sb3_foraging.tuning.space`), calls ``reporter.report(value, step)`` after each
 evaluation (``reporter.due(step, total)`` says when one is scheduled) and returns the final
-objective: the population's Cross-SR on held-out test scores (``reporter.objective ==
-"cross_sr"``) or its mean return (``"mean_return"``). ``report`` raises
+objective: the population's Cross-SR on fresh episodes of the training scores
+(``reporter.objective == "cross_sr"``) or its mean return (``"mean_return"``). ``report`` raises
 ``optuna.TrialPruned`` when the pruner stops the trial; ``train_fn`` must let it propagate.
+
+A trial stopped by Ctrl-C or SIGTERM saves its population into its trial folder and is marked
+FAIL. A ``train_fn`` with ``resumable = True`` can go on from there: the next run of the sweep
+queues a trial with the same parameters and ``user_attrs["resumes"]`` set to the stopped trial's
+number (:func:`queue_resumptions`); it replays the stopped trial's reports and gets the stopped
+folder as ``reporter.resume_from``, so an interrupted trial costs only the turn it was in.
 
 Intermediate values are reported at the *evaluation index* (0, 1, ..., n_evaluations - 1), as
 the zoo does: every trial has the same ``n_timesteps`` budget and evaluates at the same budget
@@ -29,10 +35,15 @@ import optuna
 
 from sb3_foraging.tuning.space import DEFAULT_RPPO_SPACE, RppoSearchSpace, sample_rppo_params
 
-__all__ = ["OBJECTIVES", "TrainFn", "TrialReporter", "make_objective", "evaluation_steps"]
+__all__ = ["OBJECTIVES", "TrainFn", "TrialReporter", "make_objective", "evaluation_steps", "queue_resumptions",
+           "RESUMES_ATTR"]
 
-#: Objective names: population Cross-SR on held-out test scores, or mean episode return.
+#: Objective names: population Cross-SR (on the training scores), or mean episode return.
 OBJECTIVES = ("cross_sr", "mean_return")
+#: User attribute of a trial that goes on from a stopped trial's saved population (its number).
+RESUMES_ATTR = "resumes"
+#: The file a saved population folder always has (``sb3_foraging.utils.run_folder.MANIFEST_NAME``).
+_SAVED_POPULATION = "population.yml"
 
 
 def evaluation_steps(total_timesteps: int, n_evaluations: int) -> list[int]:
@@ -50,11 +61,12 @@ class TrialReporter:
 
     Attributes: ``trial`` (the Optuna trial), ``n_evaluations``, ``objective``, ``number``
     (trial number), ``log_dir`` (per-trial folder under ``--optimization-log-path``, or None),
-    ``history`` (list of ``(index, step, value)`` reported so far).
+    ``history`` (list of ``(index, step, value)`` reported so far), ``resume_from`` (the saved
+    folder of the stopped trial this one goes on from, or None).
     """
 
     def __init__(self, trial: optuna.Trial, n_evaluations: int, objective: str = "cross_sr",
-                 log_dir: Optional[str] = None) -> None:
+                 log_dir: Optional[str] = None, resume_from: Optional[str] = None) -> None:
         if int(n_evaluations) < 1:
             raise ValueError(f"n_evaluations must be >= 1, got {n_evaluations!r}")
         if objective not in OBJECTIVES:
@@ -63,7 +75,20 @@ class TrialReporter:
         self.n_evaluations = int(n_evaluations)
         self.objective = objective
         self.log_dir = log_dir
+        self.resume_from = resume_from
         self.history: list[tuple[int, Optional[int], float]] = []
+
+    def replay(self, earlier: optuna.trial.FrozenTrial) -> None:
+        """Report the evaluations of the stopped trial this one goes on from (no pruning: they
+        passed then), so that the curve is whole and the next evaluation point is the next one."""
+        step = earlier.user_attrs.get("last_eval_step")
+        values = sorted(earlier.intermediate_values.items())
+        for k, (index, value) in enumerate(values):
+            self.trial.report(float(value), int(index))
+            self.history.append((int(index), int(step) if step is not None and k == len(values) - 1 else None,
+                                 float(value)))
+        if step is not None:
+            self.trial.set_user_attr("last_eval_step", int(step))
 
     @property
     def number(self) -> int:
@@ -173,13 +198,19 @@ def make_objective(
         log_dir = None
         if optimization_log_path:
             log_dir = os.path.join(optimization_log_path, f"trial_{trial.number}")
+        earlier = _resumed_trial(trial)
         try:
             if log_dir is not None:
                 if os.path.isdir(log_dir) and os.listdir(log_dir):  # another sweep's trial: never overwritten
                     raise ValueError(f"trial folder {log_dir!r} already holds a run (of another sweep); "
                                      "use another --optimization-log-path")
                 os.makedirs(log_dir, exist_ok=True)
-            reporter = TrialReporter(trial, n_evaluations, objective, log_dir)
+            resume_from = None
+            if earlier is not None and optimization_log_path:
+                resume_from = os.path.join(optimization_log_path, f"trial_{earlier.number}")
+            reporter = TrialReporter(trial, n_evaluations, objective, log_dir, resume_from=resume_from)
+            if earlier is not None:
+                reporter.replay(earlier)
             value = train_fn(hyperparams, reporter)
         except optuna.TrialPruned:
             raise
@@ -200,3 +231,36 @@ def make_objective(
         return value
 
     return _objective
+
+
+def _resumed_trial(trial: optuna.Trial) -> Optional[optuna.trial.FrozenTrial]:
+    """The stopped trial ``trial`` goes on from (its ``resumes`` attribute), or None."""
+    number = trial.user_attrs.get(RESUMES_ATTR)
+    if number is None:
+        return None
+    for earlier in trial.study.get_trials(deepcopy=False):
+        if earlier.number == int(number):
+            return earlier
+    raise ValueError(f"trial {trial.number} resumes trial {number}, which the study does not hold")
+
+
+def queue_resumptions(study: optuna.Study, optimization_log_path: Optional[str]) -> list[int]:
+    """Queue one trial for each trial stopped by Ctrl-C / SIGTERM whose folder holds its saved
+    population and that no other trial goes on from yet; return the stopped trials' numbers.
+
+    Two workers that start at the same instant may both queue one: the population then goes on
+    twice, in two folders, and nothing is lost.
+    """
+    if not optimization_log_path:
+        return []
+    trials = study.get_trials(deepcopy=False)
+    taken = {t.user_attrs.get(RESUMES_ATTR) for t in trials}
+    queued = []
+    for t in trials:
+        stopped = (t.state == optuna.trial.TrialState.FAIL
+                   and str(t.user_attrs.get("fail_reason", "")).startswith("stopped by"))
+        folder = os.path.join(optimization_log_path, f"trial_{t.number}")
+        if stopped and t.number not in taken and os.path.isfile(os.path.join(folder, _SAVED_POPULATION)):
+            study.enqueue_trial(dict(t.params), user_attrs={RESUMES_ATTR: t.number})
+            queued.append(t.number)
+    return queued

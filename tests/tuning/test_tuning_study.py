@@ -410,3 +410,63 @@ def test_the_sweep_seed_is_printed_once_the_study_is_open(tmp_path, capsys):
     assert "seed" not in capsys.readouterr().out  # a refused storage: no seed to repeat
     optimize_from_args(parse([*argv, "--seed", "11"]), fake.train, BASE, verbose=1)
     assert "seed 11 (pass --seed 11 to repeat this sweep)" in capsys.readouterr().out
+
+
+class _StopsOnce:
+    """A resumable ``TrainFn``: its first trial saves a "population" after one of three
+    evaluations and is stopped (as Ctrl-C would); every later call records what it was given."""
+
+    resumable = True
+
+    def __init__(self):
+        self.calls = []
+
+    def __call__(self, hyperparams, reporter):
+        self.calls.append({"resume_from": reporter.resume_from, "history": list(reporter.history),
+                           "lr": hyperparams["learning_rate"]})
+        points = reporter.evaluation_steps(300)
+        for k, step in enumerate(points):
+            if reporter.due(step, 300):
+                reporter.report(0.1 * (k + 1), step, 300)
+            if len(self.calls) == 1 and k == 0:
+                with open(os.path.join(reporter.log_dir, "population.yml"), "w") as f:
+                    f.write("steps_per_agent: [100]\n")
+                raise KeyboardInterrupt
+        return reporter.last_value
+
+
+def test_a_stopped_trial_goes_on_from_its_saved_population_when_the_sweep_runs_again(tmp_path):
+    storage, trials = str(tmp_path / "study.log"), tmp_path / "trials"
+    argv = ["-optimize", "--n-trials", "1", "--sampler", "random", "--pruner", "median", "--n-startup-trials", "0",
+            "--storage", storage, "-f", str(tmp_path / "logs"), "--no-optim-plots", "--n-evaluations", "3",
+            "--optimization-log-path", str(trials)]
+    train = _StopsOnce()
+    first = optimize_from_args(parse(argv), train, BASE, verbose=0)
+    assert first.interrupted and [t.state.name for t in first.study.trials] == ["FAIL"]
+    assert first.study.trials[0].intermediate_values == {0: 0.1}
+    again = optimize_from_args(parse(argv), train, BASE, verbose=0)
+    stopped, resumed = again.study.trials
+    assert resumed.state.name == "COMPLETE" and resumed.user_attrs["resumes"] == 0
+    assert resumed.params == stopped.params
+    assert train.calls[1] == {"resume_from": str(trials / "trial_0"), "history": [(0, 100, 0.1)],
+                              "lr": train.calls[0]["lr"]}
+    assert resumed.intermediate_values == {0: 0.1, 1: pytest.approx(0.2), 2: pytest.approx(0.3)}
+    assert resumed.value == pytest.approx(0.3)
+    # going on once is enough: a third run starts a new trial, not a second copy of trial 0
+    third = optimize_from_args(parse(argv), train, BASE, verbose=0)
+    assert "resumes" not in third.study.trials[2].user_attrs and train.calls[2]["resume_from"] is None
+
+
+def test_a_stopped_trial_is_not_resumed_without_a_saved_population_or_by_a_plain_train_fn(tmp_path):
+    storage, trials = str(tmp_path / "study.log"), tmp_path / "trials"
+    argv = ["-optimize", "--n-trials", "1", "--sampler", "random", "--pruner", "none", "--storage", storage,
+            "-f", str(tmp_path / "logs"), "--no-optim-plots", "--n-evaluations", "3",
+            "--optimization-log-path", str(trials)]
+    train = _StopsOnce()
+    optimize_from_args(parse(argv), train, BASE, verbose=0)
+    plain = lambda hyperparams, reporter: fake.train(hyperparams, reporter)  # noqa: E731 - no resumable flag
+    study = optimize_from_args(parse(argv), plain, BASE, verbose=0).study
+    assert [t.state.name for t in study.trials] == ["FAIL", "COMPLETE"] and "resumes" not in study.trials[1].user_attrs
+    os.remove(trials / "trial_0" / "population.yml")  # stopped before anything was saved
+    optimize_from_args(parse(argv), train, BASE, verbose=0)
+    assert train.calls[-1]["resume_from"] is None
