@@ -122,25 +122,11 @@ SPEAKER_SPACE = RppoSearchSpace(
 )
 
 
-#: What moved the full game's time to language (docs/plateau.md): the learning rate, epochs,
-#: minibatches and clip, both entropy bonuses, and the token-exploration anneal over the lengths the
-#: full game was run with (half, all and a quarter of the defaults' 3e6). The rest holds the
-#: ScoreG-v0 values. For population sweeps (``train.py -optimize --search-space language``).
-LANGUAGE_SPACE = RppoSearchSpace(
-    learning_rate=(2e-4, 2e-3),
-    lr_schedule=("constant",),
-    n_steps=(32,),
-    n_minibatches=(2, 4, 8),
-    n_epochs=(2, 4, 8),
-    clip_range=(0.1, 0.2, 0.3),
-    gamma=(0.99,),
-    gae_lambda=(0.95,),
-    action_ent_coef=(3e-3, 3e-2),
-    message_ent_coef=(1e-4, 1e-2),
-    lstm_hidden_size=(128,),
-    turn_rollouts=(1,),
-    message_explore_steps=(750_000, 1_500_000, 3_000_000),
-)
+#: What moved the full game's time to language (docs/plateau.md): the speaker's knobs, the action
+#: entropy too, and the token-exploration anneal over the lengths the full game was run with (a
+#: quarter, half and all of the defaults' 3e6). For population sweeps (``--search-space language``).
+LANGUAGE_SPACE = replace(SPEAKER_SPACE, action_ent_coef=(3e-3, 3e-2),
+                         message_explore_steps=(750_000, 1_500_000, 3_000_000))
 
 #: The spaces ``train.py -optimize --search-space NAME`` offers.
 SEARCH_SPACES = {"default": DEFAULT_RPPO_SPACE, "speaker": SPEAKER_SPACE, "language": LANGUAGE_SPACE}
