@@ -156,7 +156,9 @@ def test_a_sweep_stopped_by_sigterm_goes_on_with_the_stopped_trial_when_run_agai
     assert again.returncode == 0, again.stderr[-3000:]
     assert f"Trial 0 was stopped: a new trial goes on from its saved population ({trials / 'trial_0'})" in again.stdout
     done = yaml.safe_load((trials / "trial_1" / "population.yml").read_text())
-    assert done["steps_per_agent"] == [4096, 4096] and done["seed"] == saved["seed"]
+    # every agent reaches the budget, by less than one rollout more (n_envs 4 x n_steps 8) when it
+    # was stopped inside one
+    assert all(4096 <= steps < 4096 + 32 for steps in done["steps_per_agent"]) and done["seed"] == saved["seed"]
     first_turn = int(next(csv.DictReader(open(trials / "trial_1" / "agent_0.progress.csv")))["time/total_timesteps"])
     assert first_turn > saved["steps_per_agent"][0]  # trained on from the saved steps, not from 0
     rows = list(csv.DictReader(open(tmp_path / "logs" / "rppo" / "ScoreG-v0_optuna_stop" / "trials.csv")))
