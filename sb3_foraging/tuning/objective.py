@@ -34,7 +34,6 @@ from typing import Any, Callable, Mapping, Optional
 import optuna
 
 from sb3_foraging.tuning.space import DEFAULT_RPPO_SPACE, RppoSearchSpace, sample_rppo_params
-from sb3_foraging.utils.run_folder import MANIFEST_NAME
 
 __all__ = ["OBJECTIVES", "TrainFn", "TrialReporter", "make_objective", "evaluation_steps", "queue_resumptions",
            "RESUMES_ATTR"]
@@ -43,6 +42,8 @@ __all__ = ["OBJECTIVES", "TrainFn", "TrialReporter", "make_objective", "evaluati
 OBJECTIVES = ("cross_sr", "mean_return")
 #: User attribute of a trial that goes on from a stopped trial's saved population (its number).
 RESUMES_ATTR = "resumes"
+#: The file a saved population folder always has (``sb3_foraging.utils.run_folder.MANIFEST_NAME``).
+_SAVED_POPULATION = "population.yml"
 
 
 def evaluation_steps(total_timesteps: int, n_evaluations: int) -> list[int]:
@@ -259,7 +260,7 @@ def queue_resumptions(study: optuna.Study, optimization_log_path: Optional[str])
         stopped = (t.state == optuna.trial.TrialState.FAIL
                    and str(t.user_attrs.get("fail_reason", "")).startswith("stopped by"))
         folder = os.path.join(optimization_log_path, f"trial_{t.number}")
-        if stopped and t.number not in taken and os.path.isfile(os.path.join(folder, MANIFEST_NAME)):
+        if stopped and t.number not in taken and os.path.isfile(os.path.join(folder, _SAVED_POPULATION)):
             study.enqueue_trial(dict(t.params), user_attrs={RESUMES_ATTR: t.number})
             queued.append(t.number)
     return queued
