@@ -19,11 +19,11 @@ n_steps: 32
 turn_timesteps: 4096
 total_timesteps_per_agent: 4001792
 steps_per_agent:
-- 3043328
-- 3039232
-- 3039232
-turns: 741
-wall_time_s: 3655.107
+- 3805184
+- 3801088
+- 3801088
+turns: 927
+wall_time_s: 4969.33
 agent_files:
 - agent_0.zip
 - agent_1.zip
@@ -37,5 +37,5 @@ versions:
   numpy: 2.4.6
   python: 3.11.7
   machine: AMD EPYC, 2 cores, bf16 native
-updated: '2026-12-24T17:34:18'
+updated: '2026-12-24T18:21:24'
 format_version: 1
