@@ -17,13 +17,13 @@ algo: rppo
 n_envs: 128
 n_steps: 32
 turn_timesteps: 4096
-total_timesteps_per_agent: 4001792
+total_timesteps_per_agent: 5001216
 steps_per_agent:
-- 4001792
-- 4001792
-- 4001792
-turns: 977
-wall_time_s: 5283.399
+- 5001216
+- 5001216
+- 5001216
+turns: 1221
+wall_time_s: 6906.48
 agent_files:
 - agent_0.zip
 - agent_1.zip
@@ -37,5 +37,5 @@ versions:
   numpy: 2.4.6
   python: 3.11.7
   machine: AMD EPYC, 2 cores, bf16 native
-updated: '2026-12-24T19:39:41'
+updated: '2026-12-24T20:07:45'
 format_version: 1
