@@ -20,11 +20,11 @@ n_steps: 32
 turn_timesteps: 4096
 total_timesteps_per_agent: 17002496
 steps_per_agent:
-- 3137536
-- 3137536
-- 3137536
-turns: 764
-wall_time_s: 1928.834
+- 4243456
+- 4243456
+- 4239360
+turns: 1033
+wall_time_s: 2667.784
 agent_files:
 - agent_0.zip
 - agent_1.zip
@@ -38,5 +38,5 @@ versions:
   numpy: 2.4.6
   python: 3.11.7
   machine: AMD EPYC, 2 cores, bf16 native
-updated: '2026-12-24T18:10:47'
+updated: '2026-12-24T20:10:52'
 format_version: 1
