@@ -15,6 +15,7 @@ import yaml
 from sb3_contrib import RecurrentPPO
 
 from sb3_foraging.utils.io import atomic_save_model, atomic_write_text, atomic_write_yaml, file_mode
+from sb3_foraging.utils.machine import machine_description
 from sb3_foraging.utils.run_folder import PopulationManifest
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -164,3 +165,4 @@ def test_a_sweep_stopped_by_sigterm_goes_on_with_the_stopped_trial_when_run_agai
     rows = list(csv.DictReader(open(tmp_path / "logs" / "rppo" / "ScoreG-v0_optuna_stop" / "trials.csv")))
     assert [row["state"] for row in rows] == ["FAIL", "COMPLETE"]
     assert float(rows[1]["user_attrs_resumes"]) == 0 and rows[1]["params_learning_rate"] == rows[0]["params_learning_rate"]
+    assert rows[0]["user_attrs_machine"] == rows[1]["user_attrs_machine"] == machine_description()

@@ -86,6 +86,7 @@ from sb3_foraging.utils.hyperparams import (
     shown_value,
 )
 from sb3_foraging.utils.io import atomic_write_yaml
+from sb3_foraging.utils.machine import machine_description
 from sb3_foraging.utils.run_folder import BEST_FOLDER, PopulationManifest, check_agent_zip
 from sb3_foraging.utils.seeding import derived_seed, draw_seed, seed_sequence
 from sb3_foraging.utils.signals import raise_if_stop_requested
@@ -812,6 +813,8 @@ def make_train_fn(base: ExperimentConfig):
         if getattr(reporter, "resume_from", None):  # the saved budget, not n_timesteps more
             cfg = dataclasses.replace(cfg, trained_agent=reporter.resume_from, n_timesteps=None)
         plan = make_plan(cfg)
+        if getattr(reporter, "trial", None) is not None:  # wall times and bf16 compare only on one kind of CPU
+            reporter.trial.set_user_attr("machine", machine_description())
         eval_seed = base.eval_seed if base.eval_seed is not None else 0
         callback = _ReporterCallback(reporter, cfg.env_id, cfg.eval_episodes, eval_seed)
         run_experiment(plan, extra_turn_callbacks=[callback], catch_interrupt=False)
