@@ -52,16 +52,20 @@ ScoreG-v0:
   # bf16 autocast of the update (fp32 fallback on CPUs without bf16): same leader-probe curves,
   # 1.2x env steps/s at 1 thread (README speed table)
   precision: bf16
-  # uniform token exploration annealed over each agent's first 3e6 env steps (follower probe:
-  # 0.50 -> 0.56-0.59 at 3e6; docs/plateau.md)
+  # uniform token exploration annealed over each agent's first 1.5e6 env steps, the own previous
+  # token as an input, a constant learning rate, and the paper's network. The PPO values are the
+  # best trial of an Optuna study of the full game (N=2 XP, 3e6 env steps per agent, search space
+  # "language"): 8 epochs of 2 minibatches, clip 0.2, more action and less message entropy.
+  # ScoreG N=3 XP: Cross-SR 0.95 at 9.0e6 env steps on seed 0 (the previous defaults: 1.65e7),
+  # seed 1 off the plateau at 2.2e6 per agent (previously 3.4e6-3.6e6); N=2 XP 0.97 at 6e6
+  # (docs/plateau.md). Reward-only; the paper's network and schedule: ScoreG-v0-paper.
   message_explore: 1.0
-  message_explore_steps: 3000000
-  # constant learning rate 5e-4 (the paper's linear decay from 2.5e-4 runs over 2e9 steps, so it
-  # is near-constant at this scale) and the own previous token as an input. Follower probe at 3e6:
-  # 0.62 / 0.75 / 0.76 (seeds 0-2; 2.5e-4: 0.62 / 0.62). ScoreG N=3 XP solved at 1.65e7 env steps
-  # with 5e-4 (2.5e-4: 2.70e7), N=2 XP with 2.5e-4 at 1.46e7 / 1.52e7 (seeds 0 / 1); one N=3 seed
-  # each (docs/plateau.md). Reward-only; the paper's network and schedule: ScoreG-v0-paper.
-  learning_rate: !!float 5e-4
+  message_explore_steps: 1500000
+  learning_rate: !!float 5.125e-4
+  n_epochs: 8
+  batch_size: 2048
+  clip_range: 0.2
+  policy_kwargs: "dict(optimizer_kwargs=dict(eps=1e-5), action_ent_coef=0.01372, message_ent_coef=0.0003506, value_grad_to_lstm=True)"
   env_kwargs: "dict(own_message=True)"
 
 TemporalG-v0:

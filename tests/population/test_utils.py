@@ -54,13 +54,21 @@ def test_repository_yaml_has_every_game_and_the_paper_values():
             assert entry.pop("comm_range_schedule", None) == ("4->1@0.37" if name == "TemporalG-v0" else None)
             resolved = resolve_hyperparams(entry, ForagingRPPO, where=name)
             kw = resolved.algo_kwargs
-            assert resolved.n_envs == 128 and kw["n_steps"] == 32 and kw["batch_size"] == 1024 and kw["n_epochs"] == 4
+            # ScoreG-v0 holds the best trial of the full-game study: 8 epochs of 2 minibatches, clip 0.2,
+            # more action and less message entropy; every other entry the paper's PPO values
+            tuned = name == "ScoreG-v0"
+            assert resolved.n_envs == 128 and kw["n_steps"] == 32
+            assert (kw["batch_size"], kw["n_epochs"]) == ((2048, 8) if tuned else (1024, 4))
             # TemporalG-v0 trains undiscounted: under 0.99 a timeout cost less than a wrong-order lift
             gamma = 1.0 if name == "TemporalG-v0" else 0.99
-            assert (kw["gamma"], kw["gae_lambda"], kw["clip_range"], kw["clip_range_vf"]) == (gamma, 0.95, 0.1, 0.1)
+            clip = 0.2 if tuned else 0.1
+            assert (kw["gamma"], kw["gae_lambda"], kw["clip_range"], kw["clip_range_vf"]) == (gamma, 0.95, clip, 0.1)
             assert kw["normalize_advantage"] is True and kw["vf_coef"] == 0.5 and kw["max_grad_norm"] == 0.5
             if name in ("ScoreG-v0", "TemporalG-v0"):  # the fastest setting found: constant lr, the own token
-                assert kw["learning_rate"] == 5e-4 and resolved.env_kwargs == {"own_message": True}
+                assert kw["learning_rate"] == (5.125e-4 if tuned else 5e-4)
+                assert resolved.env_kwargs == {"own_message": True}
+                assert kw["message_explore"] == 1.0
+                assert kw["message_explore_steps"] == (1_500_000 if tuned else 3_000_000)
             else:  # the paper's: linear to 0 over the run, the paper's observation
                 assert isinstance(kw["learning_rate"], LinearSchedule) and kw["learning_rate"](1.0) == 2.5e-4
                 assert kw["learning_rate"](0.5) == pytest.approx(1.25e-4)
@@ -68,7 +76,7 @@ def test_repository_yaml_has_every_game_and_the_paper_values():
                 assert resolved.env_kwargs == {}
             pk = kw["policy_kwargs"]
             assert pk["optimizer_kwargs"] == {"eps": 1e-5}
-            assert (pk["action_ent_coef"], pk["message_ent_coef"]) == (0.01, 0.002)
+            assert (pk["action_ent_coef"], pk["message_ent_coef"]) == ((0.01372, 0.0003506) if tuned else (0.01, 0.002))
             assert resolved.policy == "ForagingLstmPolicy" and resolved.n_timesteps > 0
 
 
