@@ -46,7 +46,7 @@ def test_layout_of_a_run(trained):
     assert manifest["steps_per_agent"] == [128, 128] and manifest["env_kwargs"] == {"max_steps": 8, "own_message": True}
     assert yaml.safe_load(open(run / "args.yml"))["population_size"] == 2
     config = yaml.safe_load(open(run / "config.yml"))["ScoreG-v0"]
-    assert config["n_envs"] == 8 and config["learning_rate"] == 5e-4 and config["n_timesteps"] == 128
+    assert config["n_envs"] == 8 and config["learning_rate"] == 5.125e-4 and config["n_timesteps"] == 128
     assert len(list(csv.DictReader(open(run / "evaluations.csv")))) == 2
     assert "Cross-SR" in proc.stdout and "Self-SR" in proc.stdout
     model = RecurrentPPO.load(str(run / "agent_0.zip"), device="cpu")

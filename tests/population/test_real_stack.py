@@ -100,7 +100,7 @@ def test_a_continued_agent_takes_the_hyperparameters_asked_for_now(tmp_path):
     with warnings.catch_warnings():
         warnings.simplefilter("error", UserWarning)  # the same values: loaded as saved, nothing said
         driver, _ = build_driver(same)
-    assert driver.models[0].message_explore == 1.0 and driver.models[0].clip_range(1.0) == pytest.approx(0.1)
+    assert driver.models[0].message_explore == 1.0 and driver.models[0].clip_range(1.0) == pytest.approx(0.2)  # ScoreG-v0: clip 0.2
     asked = {"message_explore": 0.25, "clip_range": 0.3, "learning_rate": "lin_1e-3", "n_epochs": 1}
     other = tiny_config(n_timesteps=2 * ROLLOUT, trained_agent=str(tmp_path / "a"), final_eval=False, hyperparams=asked)
     with pytest.warns(UserWarning, match=r"message_explore=0.25 \(saved: 1.0\)"):
