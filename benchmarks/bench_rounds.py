@@ -15,6 +15,7 @@ The machine and its load average are printed too: timings compare only on the sa
 and only with its cores free.
 
     python benchmarks/bench_rounds.py [--env ScoreG-v0] [--agents 3] [--n-envs 128] [--n-steps 32]
+                                      [-params precision:fp32 n_epochs:4 batch_size:1024]
                                       [--rounds 2] [--repeats 5] [--warmup 1]
                                       [--modes sequential:1,sequential:2,parallel] [--csv PATH]
 """
@@ -46,6 +47,8 @@ def main(argv=None) -> list[dict]:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--env", default="ScoreG-v0")
     parser.add_argument("--conf-entry", default=None, help="YAML entry (default: the env id's, the defaults)")
+    parser.add_argument("-params", "--hyperparams", nargs="+", default=None, metavar="KEY:VALUE",
+                        help="override the entry's hyperparameters, as train.py's -params")
     parser.add_argument("--agents", type=int, default=3)
     parser.add_argument("--regime", default="xp")
     parser.add_argument("--n-envs", type=int, default=None, help="default: the entry's")
@@ -63,9 +66,11 @@ def main(argv=None) -> list[dict]:
     import torch
 
     from sb3_foraging.population.experiment import ExperimentConfig, build_driver, load_entry
+    from sb3_foraging.utils.hyperparams import parse_key_values
     from sb3_foraging.utils.machine import machine_description
 
     entry, where = load_entry(args.env, entry=args.conf_entry)
+    entry.update(parse_key_values(args.hyperparams, "--hyperparams"))
     if args.n_envs is not None:
         entry["n_envs"] = args.n_envs
     if args.n_steps is not None:
@@ -102,7 +107,8 @@ def main(argv=None) -> list[dict]:
             driver.close()
 
     print(f"{args.agents} agents, {args.env} {args.regime}, {entry['n_envs']} envs x {entry['n_steps']} steps "
-          f"({rollout * args.agents} env steps per round), diagnostics {not args.no_diagnostics}, "
+          f"({rollout * args.agents} env steps per round), {entry.get('n_epochs')} epochs of minibatches of "
+          f"{entry['batch_size']}, precision {entry.get('precision', 'auto')}, diagnostics {not args.no_diagnostics}, "
           f"{args.repeats} repeats of {args.rounds} rounds per mode")
     print(f"on {machine_description()}; 1-min load average during the timing: "
           f"{min(loads):.2f} .. {max(loads):.2f} (cores: {os.cpu_count()})")
