@@ -240,6 +240,8 @@ def evaluate_run(
         timing["language_s"] = time.perf_counter() - t0
     if game == "TemporalG":
         report["rendezvous"] = _rendezvous(pm)
+    if game in ("ScoreG", "ScoreRG"):
+        report["score_gap"] = _score_gap(pm)
 
     plot_files = []
     if plots:
@@ -394,6 +396,29 @@ def _rendezvous(pm: Any) -> dict:
             "cells": "both agents' cells at the first step within Chebyshev 1"}
 
 
+#: upper edges of the score-gap groups of :func:`_score_gap` (scores lie in 2..250)
+SCORE_GAP_EDGES = (10, 20, 40, 80, 250)
+
+
+def _score_gap(pm: Any) -> dict:
+    """ScoreG: the outcomes by the gap between the two items' scores, in the groups
+    :data:`SCORE_GAP_EDGES` (key: a group's upper edge; cross-play pairs when N > 1).
+
+    Why: a population near its ceiling fails where the two scores are close, if its messages
+    name the score coarsely; the share of wrong items by gap shows how fine they are."""
+    from sb3_foraging.analysis.metrics import outcomes_by_group
+
+    cross = np.flatnonzero(pm.agent_i != pm.agent_j) if pm.n_agents > 1 else slice(None)
+    scores = np.asarray(pm.log.semantics["scores"], dtype=np.float64)[cross]
+    gap = np.abs(scores[:, 0] - scores[:, 1])
+    edges = np.asarray(SCORE_GAP_EDGES)
+    group = edges[np.minimum(np.searchsorted(edges, gap, side="left"), edges.size - 1)]
+    return {"by_score_gap": outcomes_by_group(group, np.asarray(pm.log.outcome)[cross]),
+            "edges": list(SCORE_GAP_EDGES),
+            "groups": "gap <= key, above the next lower key",
+            "episodes": "cross-play pairs" if pm.n_agents > 1 else "self-play"}
+
+
 def _curves(folder: str, out_dir: str) -> list:
     """``learning_curves.png`` of the run's training CSVs (none without them)."""
     from sb3_foraging.analysis.curves import write_run_curves
@@ -501,6 +526,10 @@ def summary_lines(report: dict) -> list[str]:
     if by_gap:
         out.append("SR by spawn gap: " + "  ".join(f"{gap}: {_fmt(row['correct'])} ({row['episodes']})"
                                                   for gap, row in by_gap.items()))
+    by_score = (report.get("score_gap") or {}).get("by_score_gap")
+    if by_score:
+        out.append("SR (wrong item) by score gap up to: " + "  ".join(
+            f"{gap}: {_fmt(row['correct'])} ({_fmt(row['wrong'])}, {row['episodes']})" for gap, row in by_score.items()))
     out.append(f"wrote {report['report_path']}" + (f" and {len(report['plots'])} plots" if report["plots"] else ""))
     return out
 

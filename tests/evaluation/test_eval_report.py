@@ -196,3 +196,36 @@ def test_a_population_never_in_range_reports_ls_as_missing(tmp_path):
     assert set(saved["decoding"]["mean"]) == {"spawn_time", "row", "col"}
     assert _metrics(saved)["ls"] is None
     assert format_cell(mean_std([_metrics(saved)["ls"]]), 1) == "missing"
+
+
+def test_score_gap_groups_cross_play_episodes_by_the_gap_between_the_two_scores():
+    """Hand-made episodes: the gap |score 0 - score 1| puts each in the group of the first edge >= it."""
+    from types import SimpleNamespace
+
+    from sb3_foraging.analysis.report import SCORE_GAP_EDGES, _score_gap
+    from sb3_foraging.games.core import OUTCOME_SUCCESS as S, OUTCOME_TIMEOUT as T, OUTCOME_WRONG_ITEM as W
+
+    scores = np.array([[100, 102], [100, 104], [50, 60], [60, 72], [10, 250], [200, 10], [30, 34]])
+    outcome = np.array([W, S, W, S, S, T, S])
+    agent_i, agent_j = np.array([0, 0, 1, 1, 0, 1, 0]), np.array([1, 1, 0, 0, 1, 0, 0])  # the last is self-play
+    pm = SimpleNamespace(n_agents=2, agent_i=agent_i, agent_j=agent_j,
+                         log=SimpleNamespace(semantics={"scores": scores}, outcome=outcome))
+    out = _score_gap(pm)
+    assert out["edges"] == list(SCORE_GAP_EDGES) and out["episodes"] == "cross-play pairs"
+    by = out["by_score_gap"]
+    assert list(by) == [10, 20, 250]  # gaps 2, 4, 10 | 12 | 240, 190; the self-play episode is left out
+    assert by[10]["episodes"] == 3 and by[10]["correct"] == pytest.approx(1 / 3) and by[10]["wrong"] == pytest.approx(2 / 3)
+    assert by[20] == {**by[20], "episodes": 1, "correct": 1.0, "wrong": 0.0}
+    assert by[250]["episodes"] == 2 and by[250]["correct"] == 0.5 and by[250]["no_pickup"] == 0.5
+    pm.n_agents = 1
+    assert sum(r["episodes"] for r in _score_gap(pm)["by_score_gap"].values()) == 7
+
+
+def test_a_score_report_has_the_outcomes_by_score_gap(score_run, tmp_path):
+    data = evaluate_run(score_run, n_episodes=10, language=False, decoding=False, plots=False, progress=False,
+                        output=str(tmp_path))
+    by_gap = data["score_gap"]["by_score_gap"]
+    assert sum(r["episodes"] for r in by_gap.values()) == 6 * 10  # the 6 ordered cross pairs of N=3
+    correct = sum(r["correct"] * r["episodes"] for r in by_gap.values()) / 60
+    assert correct == pytest.approx(data["pair_matrix"]["cross_sr"])
+    assert any(line.startswith("SR (wrong item) by score gap up to: ") for line in summary_lines(data))
