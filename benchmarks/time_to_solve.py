@@ -5,7 +5,10 @@ the suite's recorded run (:func:`sb3_foraging.suite.runner.run_setting`, the one
 trained and its curve recorded), evaluating the population every ``--eval-every`` steps per agent
 on the test score split (deterministic policies, every ordered pair on the same seeded episodes),
 until the target Cross-SR, the budget (``--budget``: env steps summed over the population) or
-``--max-wall-s`` training seconds. The population is checkpointed at every evaluation in
+``--max-wall-s`` training seconds. A reading at the target counts only when ``--confirm-episodes``
+more episodes per ordered pair (other seeded episodes; default 1000) read it too: at 200 episodes
+per pair the first reading at 0.95 is often a lucky one (``PopulationEvalCallback``). The confirmation is the
+curve's ``confirm_cross_sr`` column, empty where the reading was below the target. The population is checkpointed at every evaluation in
 ``--log-path`` (default ``logs/time_to_solve/<env>_N<n>_<regime>_seed<s>/``); Ctrl-C or SIGTERM
 saves it too, and the same command run again goes on from there. The curve (env steps, wall
 seconds, Cross-SR, Self-SR, outcome shares, the machine and the rounds mode) is written as CSV to
@@ -50,6 +53,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--network", default="fc", choices=sorted(NETWORKS))
     parser.add_argument("--budget", type=float, default=3e7, help="env steps over the whole population")
     parser.add_argument("--target", type=float, default=0.95, help="Cross-SR to reach")
+    parser.add_argument("--confirm-episodes", type=int, default=1000,
+                        help="episodes per ordered pair, on other seeded episodes, that must confirm a reading "
+                             "at the target before the run counts as solved (0: the reading alone)")
     parser.add_argument("--eval-every", type=int, default=100_000, help="steps per agent between evaluations")
     parser.add_argument("--eval-episodes", type=int, default=200, help="episodes per ordered pair")
     parser.add_argument("--seed", type=int, default=0)
@@ -78,10 +84,13 @@ def _spec(args):
     per_agent = int(args.budget) // n
     if n < 1 or per_agent < 1:
         raise ValueError(f"--budget {args.budget:g} with --population-size {n} leaves no env steps per agent")
+    if args.confirm_episodes < 0:
+        raise ValueError(f"--confirm-episodes {args.confirm_episodes} must be >= 0 (0: no confirmation)")
     name = f"{game}-P{n}-{NETWORKS[args.network]}-{REGIMES[args.regime]}"
     setting = Setting(name=name, game=game, env_id=args.env, n_agents=n, network=args.network, regime=args.regime,
                       variant=None, seeds=(args.seed,), budget=per_agent, eval_every=args.eval_every,
                       eval_episodes=args.eval_episodes, checkpoint_every=args.eval_every, stop_cross_sr=args.target,
+                      confirm_episodes=args.confirm_episodes,
                       hyperparams=parse_key_values(args.hyperparams, "--hyperparams"),
                       env_kwargs=parse_key_values(args.env_kwargs, "--env-kwargs"), conf_entry=args.conf_entry,
                       rounds=args.rounds)
@@ -105,6 +114,7 @@ def _adopt(population: str, folder: str) -> None:
 def main(argv=None) -> list:
     parser = build_parser()
     args = parser.parse_args(argv)
+    from sb3_foraging.population.turn_callbacks import reaches_target
     from sb3_foraging.suite.runner import read_curve, run_setting, trained_steps
     from sb3_foraging.utils.cli import set_num_threads
     from sb3_foraging.utils.machine import machine_description
@@ -140,10 +150,12 @@ def main(argv=None) -> list:
     except ValueError as exc:
         parser.error(str(exc))
     rows = read_curve(out)
-    solved = [r for r in rows if float(r["cross_sr"]) >= args.target]
+    solved = [r for r in rows if reaches_target(r, args.target)]
     if solved:
-        print(f"Solved: Cross-SR {solved[0]['cross_sr']:.3f} at {solved[0]['total_env_steps']} env steps, "
-              f"{solved[0]['wall_s']:.0f} s")
+        confirm = solved[0].get("confirm_cross_sr")
+        print(f"Solved: Cross-SR {solved[0]['cross_sr']:.3f}"
+              + ("" if confirm is None else f" (confirmed: {confirm:.3f} on {args.confirm_episodes} episodes per pair)")
+              + f" at {solved[0]['total_env_steps']} env steps, {solved[0]['wall_s']:.0f} s")
     elif rows:
         best = max(rows, key=lambda r: float(r["cross_sr"]))
         print(f"Not solved within {row['env_steps']} env steps ({row['wall_s']:.0f} s of training); "

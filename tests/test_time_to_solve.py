@@ -127,3 +127,10 @@ def test_parallel_rounds_train_the_run_on_ray_actors_and_record_it(tmp_path, mon
     from sb3_foraging.utils.run_folder import PopulationManifest
 
     assert PopulationManifest.load(os.path.join(run, "population")).steps_per_agent == [2048, 2048]
+
+
+def test_a_negative_confirmation_is_an_error_naming_it(tmp_path, capsys):
+    with pytest.raises(SystemExit):
+        time_to_solve_main()(["--budget", "4096", "--confirm-episodes", "-1", "--log-path", str(tmp_path / "run"),
+                              "--out", str(tmp_path / "curve.csv"), *TINY])
+    assert "--confirm-episodes -1 must be >= 0" in capsys.readouterr().err

@@ -30,6 +30,7 @@ from typing import Any, Callable, Optional, Protocol, Sequence, runtime_checkabl
 import numpy as np
 
 from sb3_foraging.analysis.evaluation import evaluate_population
+from sb3_foraging.utils.seeding import derived_seed
 
 __all__ = [
     "PopulationView",
@@ -41,8 +42,21 @@ __all__ = [
     "emit",
     "format_duration",
     "format_number",
+    "reaches_target",
     "save_folder_atomically",
 ]
+
+
+def reaches_target(row: dict, target: float) -> bool:
+    """Whether an evaluation row (of ``PopulationEvalCallback.history`` or a curve CSV) reaches
+    Cross-SR ``target``: its ``cross_sr`` does and, where the row holds a confirmation
+    (``confirm_cross_sr``, see ``PopulationEvalCallback``), so does that. Rows written without
+    confirmation (none asked, or an older curve) are judged on ``cross_sr`` alone."""
+    cross = row.get("cross_sr")
+    if cross is None or not float(cross) >= target:
+        return False
+    confirm = row.get("confirm_cross_sr")
+    return confirm is None or not np.isfinite(float(confirm)) or float(confirm) >= target
 
 
 @runtime_checkable
@@ -168,6 +182,16 @@ class PopulationEvalCallback(EveryNSteps):
     ``mean_return``, outcome shares), recorded as ``eval/*`` on the driver's population logger
     and kept in ``history``. Training stops early once Cross-SR reaches ``stop_cross_sr``.
 
+    With ``confirm_episodes``, a reading at or above ``stop_cross_sr`` is confirmed first: the
+    population plays ``confirm_episodes`` more per ordered pair on other seeded episodes
+    (``derived_seed(seed, "confirm")``), recorded as the row's ``confirm_cross_sr`` (empty on
+    rows that did not reach it), and training stops only when that reaches it too. Why: every
+    reading plays the same seeded episodes, and at 100-200 per ordered pair readings of one ScoreG
+    population on different episode sets spread with a standard deviation of 0.011-0.014. Two
+    populations at Cross-SR 0.94 (5,000 episodes per pair) read 0.95 or more on 12-33 % of the
+    sets, and their runs had stopped on such a reading (0.961 and 0.956); at 1,000 per pair the
+    spread was 0.004-0.007 and no set read them at 0.95.
+
     With ``verbose`` it prints one line per evaluation: steps per agent (of the budget),
     Cross-SR, Self-SR, IC, what ``summary()`` adds (``train.py``: the turn's language summary),
     the population's env steps per second since this ``learn`` started (evaluations included)
@@ -190,6 +214,7 @@ class PopulationEvalCallback(EveryNSteps):
         eval_at_start: bool = False,
         summary: Optional[Callable[[], Optional[str]]] = None,
         best_model_save_path: Optional[str] = None,
+        confirm_episodes: Optional[int] = None,
     ) -> None:
         super().__init__(eval_freq)
         self.env_id = env_id
@@ -205,6 +230,12 @@ class PopulationEvalCallback(EveryNSteps):
         self.summary = summary
         #: where the best population by Cross-SR so far is kept, as SB3's ``best_model_save_path``
         self.best_model_save_path = best_model_save_path
+        if confirm_episodes is not None and (isinstance(confirm_episodes, bool) or int(confirm_episodes) < 0
+                                             or int(confirm_episodes) != confirm_episodes):
+            raise ValueError(f"confirm_episodes={confirm_episodes!r} must be an integer >= 0 (0: no confirmation)")
+        #: episodes per ordered pair that confirm a reading at the target (0: none; see the class docstring)
+        self.confirm_episodes = int(confirm_episodes or 0)
+        self.confirm_seed = derived_seed(self.seed, "confirm")
         self.best_cross_sr = -np.inf
         self.history: list[dict] = []
         self.last_result: Optional[dict] = None
@@ -251,14 +282,21 @@ class PopulationEvalCallback(EveryNSteps):
             "mean_return": result["mean_return"],
             **{f"share_{k}": v for k, v in result["outcome_shares"].items()},
         }
+        if self.confirm_episodes and self.stop_cross_sr is not None:
+            row["confirm_cross_sr"] = None
+            if result["cross_sr"] >= self.stop_cross_sr:
+                row["confirm_cross_sr"] = evaluate_population(
+                    driver.models, self.env_id, self.env_kwargs, self.confirm_episodes, self.confirm_seed,
+                    bank=self._bank, deterministic=self.deterministic)["cross_sr"]
         self.history.append(row)
         self.last_result = result
         if self.log_path:
             self._append_csv(row)
         logger = driver.logger
         if logger is not None:
-            for key in ("cross_sr", "self_sr", "ic", "mean_return"):
-                logger.record(f"eval/{key}", row[key])
+            for key in ("cross_sr", "self_sr", "ic", "mean_return", "confirm_cross_sr"):
+                if row.get(key) is not None:
+                    logger.record(f"eval/{key}", row[key])
             for key, value in result["outcome_shares"].items():
                 logger.record(f"eval/share_{key}", value)
             logger.record("eval/steps_per_agent", row["steps_per_agent"])
@@ -295,10 +333,16 @@ class PopulationEvalCallback(EveryNSteps):
         if not self._due(driver):
             return True
         result = self.evaluate(driver)
-        if self.stop_cross_sr is not None and result["cross_sr"] >= self.stop_cross_sr:
+        if self.stop_cross_sr is None or result["cross_sr"] < self.stop_cross_sr:
+            return True
+        confirm = self.history[-1].get("confirm_cross_sr")
+        said = "" if confirm is None else f", {confirm:.3f} on {self.confirm_episodes} more episodes per pair"
+        if reaches_target(self.history[-1], self.stop_cross_sr):
             if self.verbose:
-                emit(f"Cross-SR {result['cross_sr']:.3f} >= {self.stop_cross_sr}: stopping")
+                emit(f"Cross-SR {result['cross_sr']:.3f}{said} >= {self.stop_cross_sr}: stopping")
             return False
+        if self.verbose:
+            emit(f"Cross-SR {result['cross_sr']:.3f} >= {self.stop_cross_sr}, not confirmed{said}: going on")
         return True
 
 

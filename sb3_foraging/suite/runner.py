@@ -37,7 +37,7 @@ import time
 import traceback
 from typing import Any, Callable, Optional
 
-from sb3_foraging.population.turn_callbacks import EveryNSteps, PopulationEvalCallback, TurnCallback
+from sb3_foraging.population.turn_callbacks import EveryNSteps, PopulationEvalCallback, TurnCallback, reaches_target
 from sb3_foraging.suite.code_version import load_package, source_changed
 from sb3_foraging.suite.settings import RunSpec
 from sb3_foraging.utils.io import atomic_write_text, atomic_write_yaml, load_yaml
@@ -349,7 +349,7 @@ def _where_it_stands(spec: RunSpec, folder: str, curve_path: str, max_wall_s: Op
     if state["why_not"] is None and setting.budget - state["done_steps"] <= 0:
         state["why_not"] = "budget spent"
     if state["why_not"] is None and setting.stop_cross_sr is not None and any(
-            float(r["cross_sr"]) >= setting.stop_cross_sr for r in state["earlier"]):
+            reaches_target(r, setting.stop_cross_sr) for r in state["earlier"]):
         state["why_not"] = "target reached"
     return state
 
@@ -403,7 +403,7 @@ def _train(spec: RunSpec, folder: str, curve_path: str, started: tuple[dict, str
     curve = PopulationEvalCallback(setting.eval_every, setting.env_id,
                                    {**driver.manifest.env_kwargs, **setting.eval_env_kwargs}, setting.eval_episodes,
                                    seed=10_000 + spec.seed, stop_cross_sr=setting.stop_cross_sr, verbose=0,
-                                   eval_at_start=not state["earlier"])
+                                   eval_at_start=not state["earlier"], confirm_episodes=setting.confirm_episodes)
     diagnostics = next((cb for cb in driver.turn_callbacks if isinstance(cb, PopulationDiagnosticsCallback)), None)
     recorder = _CurveRecorder(curve, diagnostics, state["earlier"], curve_path, log, label, setting.rounds)
 

@@ -54,7 +54,7 @@ _NAME = re.compile(
 
 #: keys a setting (or ``defaults``) may hold
 SETTING_KEYS = {
-    "seeds", "budget", "eval_every", "eval_episodes", "checkpoint_every", "stop_cross_sr",
+    "seeds", "budget", "eval_every", "eval_episodes", "checkpoint_every", "stop_cross_sr", "confirm_episodes",
     "hyperparams", "env_kwargs", "eval_env_kwargs", "conf_entry", "rounds", "evaluation", "conditions", "paper",
     "description",
 }
@@ -100,6 +100,9 @@ class Setting:
     eval_episodes: int
     checkpoint_every: int
     stop_cross_sr: Optional[float] = None
+    #: episodes per ordered pair that confirm a reading at ``stop_cross_sr`` before the run stops
+    #: (0: the reading alone decides; ``PopulationEvalCallback``)
+    confirm_episodes: int = 1000
     hyperparams: dict = field(default_factory=dict)
     env_kwargs: dict = field(default_factory=dict)
     #: game kwargs of the curve's evaluations over the training ones (e.g. another spawn rule)
@@ -263,6 +266,7 @@ def _make_setting(name: str, entry: dict, defaults: dict, games: dict, where: st
         eval_episodes=_count(label, "eval_episodes", merged.get("eval_episodes", 100)),
         checkpoint_every=_count(label, "checkpoint_every", merged.get("checkpoint_every", 500_000)),
         stop_cross_sr=None if stop is None else float(stop),
+        confirm_episodes=_count(label, "confirm_episodes", merged.get("confirm_episodes", 1000), minimum=0),
         hyperparams=dict(merged.get("hyperparams", {})), env_kwargs=dict(merged.get("env_kwargs", {})),
         eval_env_kwargs=dict(merged.get("eval_env_kwargs", {})),
         conf_entry=merged.get("conf_entry"), rounds=rounds, evaluation=dict(merged.get("evaluation", {})),

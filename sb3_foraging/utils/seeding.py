@@ -20,6 +20,7 @@ SEED_STREAMS = {
     "eval": 4,  # the evaluation episodes (unless given)
     "resume": 5,  # ids (agent, turns at start): torch / env re-keyed when a saved agent is loaded
     "diagnostics": 6,  # ids (agent): the steps the listener sensitivity re-evaluates
+    "confirm": 7,  # the episodes that confirm an evaluation at the target (seeded by the evaluation's seed)
 }
 
 

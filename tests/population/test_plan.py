@@ -58,7 +58,8 @@ def test_a_run_is_planned_once(tmp_path, monkeypatch):
 
 
 def test_seed_streams_are_one_named_table():
-    assert SEED_STREAMS == {"env": 1, "sampler": 2, "bank": 3, "eval": 4, "resume": 5, "diagnostics": 6}
+    assert SEED_STREAMS == {"env": 1, "sampler": 2, "bank": 3, "eval": 4, "resume": 5, "diagnostics": 6,
+                            "confirm": 7}
     assert derived_seed(3, "env", 1) == int(np.random.SeedSequence([3, 1, 1]).generate_state(1)[0])
     assert seed_sequence(2**33 + 3, "sampler", 0, 4).entropy == [3, 2, 0, 4]
     with pytest.raises(ValueError, match="unknown seed stream"):

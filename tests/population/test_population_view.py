@@ -103,3 +103,59 @@ def test_a_view_missing_a_counter_is_refused():
     assert not isinstance(NoCounters(), PopulationView)
     with pytest.raises(AttributeError, match="min_steps"):
         EveryNSteps(5).init_callback(NoCounters())
+
+
+def test_a_reading_at_the_target_stops_training_only_when_more_episodes_confirm_it(tmp_path, monkeypatch):
+    """Scripted evaluations: 0.96 confirmed at 0.94 goes on, 0.97 confirmed at 0.955 stops; the
+    confirmation plays its own episodes (another seed, ``confirm_episodes`` per pair)."""
+    import csv
+
+    import sb3_foraging.population.turn_callbacks as tc
+    from sb3_foraging.utils.seeding import derived_seed
+
+    readings, calls = iter([0.80, 0.96, 0.94, 0.97, 0.955]), []
+
+    def scripted(models, env_id, env_kwargs, n_episodes, seed, **kwargs):
+        calls.append((n_episodes, seed))
+        cross = next(readings)
+        return {"cross_sr": cross, "self_sr": cross, "ic": 1.0, "mean_return": 0.0, "outcome_shares": {"success": cross}}
+
+    monkeypatch.setattr(tc, "evaluate_population", scripted)
+    view = CountingView()
+    callback = tc.PopulationEvalCallback(10, "ScoreG-v0", n_episodes=100, seed=7, stop_cross_sr=0.95,
+                                         confirm_episodes=1000, verbose=0, log_path=str(tmp_path))
+    callback._bank = object()  # no real bank: the evaluations are scripted
+    callback.init_callback(view)
+    going_on = []
+    for _ in range(3):
+        view.advance(10)
+        going_on.append(callback.on_turn_end(view))
+    assert going_on == [True, True, False]
+    assert [row["confirm_cross_sr"] for row in callback.history] == [None, 0.94, 0.955]
+    assert calls == [(100, 7), (100, 7), (1000, derived_seed(7, "confirm")), (100, 7), (1000, derived_seed(7, "confirm"))]
+    with open(tmp_path / "evaluations.csv", newline="") as handle:
+        assert [r["confirm_cross_sr"] for r in csv.DictReader(handle)] == ["", "0.94", "0.955"]
+    # without confirmation the first reading at the target stops, and rows have no such column
+    readings, calls = iter([0.96]), []
+    plain = tc.PopulationEvalCallback(10, "ScoreG-v0", seed=7, stop_cross_sr=0.95, verbose=0)
+    plain._bank = object()
+    plain.init_callback(view)
+    view.advance(10)
+    assert plain.on_turn_end(view) is False and "confirm_cross_sr" not in plain.history[0] and len(calls) == 1
+    with pytest.raises(ValueError, match="confirm_episodes=-5"):
+        tc.PopulationEvalCallback(10, "ScoreG-v0", confirm_episodes=-5)
+
+
+@pytest.mark.parametrize("row, reached", [
+    ({"cross_sr": 0.96}, True),  # an older curve: the reading alone
+    ({"cross_sr": 0.96, "confirm_cross_sr": None}, True),
+    ({"cross_sr": 0.96, "confirm_cross_sr": float("nan")}, True),
+    ({"cross_sr": 0.96, "confirm_cross_sr": 0.949}, False),
+    ({"cross_sr": 0.95, "confirm_cross_sr": 0.95}, True),
+    ({"cross_sr": 0.949, "confirm_cross_sr": 0.99}, False),
+    ({"cross_sr": None}, False),
+])
+def test_reaches_target_needs_the_reading_and_its_confirmation(row, reached):
+    from sb3_foraging.population.turn_callbacks import reaches_target
+
+    assert reaches_target(row, 0.95) is reached
