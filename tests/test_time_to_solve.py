@@ -134,3 +134,19 @@ def test_a_negative_confirmation_is_an_error_naming_it(tmp_path, capsys):
         time_to_solve_main()(["--budget", "4096", "--confirm-episodes", "-1", "--log-path", str(tmp_path / "run"),
                               "--out", str(tmp_path / "curve.csv"), *TINY])
     assert "--confirm-episodes -1 must be >= 0" in capsys.readouterr().err
+
+
+def test_the_run_stops_at_a_confirmed_reading_and_the_curve_and_lines_say_so(tmp_path, capsys):
+    main, out = time_to_solve_main(), str(tmp_path / "curve.csv")
+    # target 0: every reading reaches it, so each is confirmed and the first periodic one stops the run
+    rows = main(["--budget", "8192", "--target", "0", "--confirm-episodes", "3", "--log-path", str(tmp_path / "run"),
+                 "--out", out, *TINY])
+    assert [r["total_env_steps"] for r in rows] == [0, 2048]
+    assert all(0.0 <= r["confirm_cross_sr"] <= 1.0 for r in rows)
+    printed = capsys.readouterr().out
+    assert "confirmation" in printed and "on 3 more episodes per pair" in printed
+    assert "(confirmed: " in printed and "on 3 episodes per pair) at 0 env steps" in printed  # the first row reaching it
+    # without confirmation the curve has no such column
+    plain = main(["--budget", "4096", "--target", "0", "--confirm-episodes", "0", "--log-path", str(tmp_path / "plain"),
+                  "--out", str(tmp_path / "plain.csv"), *TINY])
+    assert [r["total_env_steps"] for r in plain] == [0, 2048] and "confirm_cross_sr" not in plain[0]

@@ -322,8 +322,11 @@ class _CurveRecorder(TurnCallback):
         for row in self.curve.history[len(self.rows):]:
             self.rows.append({**_with_diagnostics(row, history, max_steps), **self._costs(driver),
                               "machine": self.machine, "rounds": self.rounds})
+            confirm = row.get("confirm_cross_sr")
             self.log(f"{self.label}: {row['total_env_steps']} env steps, {row['wall_s']:.0f} s, "
-                     f"Cross-SR {row['cross_sr']:.3f}, Self-SR {row['self_sr']:.3f}")
+                     f"Cross-SR {row['cross_sr']:.3f}, Self-SR {row['self_sr']:.3f}"
+                     + ("" if confirm is None else f", confirmation {confirm:.3f} on {self.curve.confirm_episodes} "
+                        "more episodes per pair"))
         return True
 
     def write(self) -> list[dict]:
