@@ -5,10 +5,11 @@ the suite's recorded run (:func:`sb3_foraging.suite.runner.run_setting`, the one
 trained and its curve recorded), evaluating the population every ``--eval-every`` steps per agent
 on the test score split (deterministic policies, every ordered pair on the same seeded episodes),
 until the target Cross-SR, the budget (``--budget``: env steps summed over the population) or
-``--max-wall-s`` training seconds. A reading at the target counts only when ``--confirm-episodes``
-more episodes per ordered pair (other seeded episodes; default 1000) read it too: at 200 episodes
-per pair the first reading at 0.95 is often a lucky one (``PopulationEvalCallback``). The confirmation is the
-curve's ``confirm_cross_sr`` column, empty where the reading was below the target. The population is checkpointed at every evaluation in
+``--max-wall-s`` training seconds. A reading at the target counts only when
+``--confirm-episodes`` more episodes per ordered pair (other seeded episodes; default 1000) read
+it too: at 200 episodes per pair the first reading at 0.95 is often a lucky one
+(``PopulationEvalCallback``). The confirmation is the curve's ``confirm_cross_sr`` column, empty
+where the reading was below the target. The population is checkpointed at every evaluation in
 ``--log-path`` (default ``logs/time_to_solve/<env>_N<n>_<regime>_seed<s>/``); Ctrl-C or SIGTERM
 saves it too, and the same command run again goes on from there. The curve (env steps, wall
 seconds, Cross-SR, Self-SR, outcome shares, the machine and the rounds mode) is written as CSV to
