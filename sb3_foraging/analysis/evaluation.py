@@ -111,7 +111,8 @@ def condition_kwargs(game: str, game_kwargs: dict | None = None, score_split: st
     """Game kwargs of a test-time condition: ``game_kwargs`` updated with the given knobs.
 
     ``score_split`` (``"train"``, ``"test"``, ``"hard"``) applies to games with scores and is
-    ignored by the others; ``message_ablation`` (``None``, ``"zero"``, ``"noise"``, ``"silence"``) and
+    ignored by the others; with it, the split's score pairs are drawn uniformly (a training
+    share of close scores, ``close_scores``, is set to 0); ``message_ablation`` (``None``, ``"zero"``, ``"noise"``, ``"silence"``) and
     ``partner_visible`` (``None`` = keep) apply to every game. Values are checked by
     :func:`check_condition` (a bad ``score_split`` fails on every game).
     """
@@ -123,6 +124,8 @@ def condition_kwargs(game: str, game_kwargs: dict | None = None, score_split: st
     kw = dict(game_kwargs or {})
     if score_split is not None and "score_split" in GAMES[game].DEFAULTS:
         kw["score_split"] = score_split
+        if "close_scores" in GAMES[game].DEFAULTS:
+            kw["close_scores"] = 0.0
     if message_ablation is not None:
         kw["message_ablation"] = None if message_ablation == "none" else message_ablation
     if partner_visible is not None:

@@ -126,6 +126,14 @@ def distinct_pair(u_i: np.ndarray, u_j: np.ndarray, m: int) -> tuple:
     return i, j + (j >= i)
 
 
+def near_index(i: np.ndarray, u: np.ndarray, m: int, steps: int) -> np.ndarray:
+    """An index in ``[0, m)`` other than ``i``, uniformly among those at most ``steps`` from it."""
+    lo, hi = np.maximum(i - steps, 0), np.minimum(i + steps, m - 1)
+    count = hi - lo  # candidates in [lo, hi] without i
+    j = lo + np.minimum((u * count).astype(np.intp), count - 1)
+    return j + (j >= i)
+
+
 def random_cells(keys: np.ndarray, cells: np.ndarray, blocked: np.ndarray | None, k: int):
     """``k`` distinct uniformly random cells per row, none in ``blocked``.
 

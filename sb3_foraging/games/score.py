@@ -10,6 +10,12 @@ uniform draws). With ``unseen_positions="train"/"test"`` (5x5 only) the two item
 drawn ordered pair of the 17 training / 8 held-out cells at Chebyshev distance > 1, agents start
 on random free cells, and ``view_size`` defaults to 5. ``agent_spawn="random"`` (not in the paper; the
 authors' later code did it) starts the agents on random free cells instead of next to their item.
+``close_scores=p`` (not in the paper) draws the second score of a share ``p`` of the episodes
+among the :data:`CLOSE_SCORE_STEPS` nearest values of the split on either side of the first
+(20 points on the training scores): populations near Cross-SR 0.95 fail where the two scores
+are close (``evaluate.py``'s outcomes by score gap), and such pairs are 1 in 6 of a uniform draw.
+A test-time condition (``analysis.evaluation.condition_kwargs`` with a ``score_split``) plays
+the split's uniform pairs whatever the training share was.
 
 Rules: an item is collected when both seats pick_up on the same step within Chebyshev 1 of it
 (a random one when both qualify); the goal item is success (``1 + (T_max - t)/T_max`` with
@@ -23,13 +29,17 @@ import numpy as np
 
 from sb3_foraging.games.core import OUTCOME_WRONG_ITEM, ForagingGame
 from sb3_foraging.games.validation import check_bool
-from sb3_foraging.games.layouts import distinct_pair, random_cells, scoreg_table
+from sb3_foraging.games.layouts import distinct_pair, near_index, random_cells, scoreg_table
 from sb3_foraging.games.scores import (
     UNSEEN_GRID_SIZE,
     item_pairs,
     score_set,
     unseen_cells,
 )
+
+
+#: ``close_scores``: the second score is at most this many steps of the score set from the first
+CLOSE_SCORE_STEPS = 4
 
 
 class ScoreGame(ForagingGame):
@@ -47,6 +57,7 @@ class ScoreGame(ForagingGame):
         "score_split": "train",
         "unseen_positions": None,
         "agent_spawn": "near",
+        "close_scores": 0.0,
     }
 
     def _validate(self, kw: dict) -> dict:
@@ -55,6 +66,10 @@ class ScoreGame(ForagingGame):
         kw = super()._validate(kw)
         kw["time_bonus"] = check_bool("time_bonus", kw["time_bonus"])
         score_set(kw["score_split"])
+        close = kw["close_scores"]
+        if isinstance(close, bool) or not isinstance(close, (int, float)) or not 0.0 <= close <= 1.0:
+            raise ValueError(f"close_scores must be a share in [0, 1], got {close!r}")
+        kw["close_scores"] = float(close)
         if kw["agent_spawn"] not in ("near", "random"):
             raise ValueError(f"agent_spawn must be 'near' or 'random', got {kw['agent_spawn']!r}")
         if kw["unseen_positions"] is not None:
@@ -78,27 +93,33 @@ class ScoreGame(ForagingGame):
     @property
     def _n_draws(self) -> int:
         # layout (or item pair), two scores; unseen: + permutation + one key per cell;
-        # random spawn: + one key per cell
+        # random spawn: + one key per cell; close scores: + one (last), so that without them
+        # every other draw is what it was
         if self.unseen_positions is not None:
-            return 4 + self.grid_size**2
-        return 3 if self.agent_spawn == "near" else 3 + self.grid_size**2
+            n = 4 + self.grid_size**2
+        else:
+            n = 3 if self.agent_spawn == "near" else 3 + self.grid_size**2
+        return n + (self.close_scores > 0)
 
     def _place(self, idx: np.ndarray, u: np.ndarray) -> None:
         g = self.geom
         values = score_set(self.score_split)
         i, j = distinct_pair(u[:, 1], u[:, 2], len(values))
+        if self.close_scores > 0:
+            close = u[:, -1] < self.close_scores
+            j = np.where(close, near_index(i, u[:, 2], len(values), CLOSE_SCORE_STEPS), j)
         scores = np.stack([values[i], values[j]], 1)
         if self.unseen_positions is None:
             rows = scoreg_table(self.grid_size, g.h).sample(u[:, 0])
             ipos, seen0, apos = rows[:, 0:2], rows[:, 2], rows[:, 3:5]
             if self.agent_spawn == "random":
-                apos = self._random_agent_cells(u[:, 3:], ipos)
+                apos = self._random_agent_cells(u[:, 3:3 + self.grid_size**2], ipos)
         else:
             cells, pairs = self._unseen_layout()
             k = np.minimum((u[:, 0] * len(pairs)).astype(np.intp), len(pairs) - 1)
             ipos = cells[pairs[k]]
             seen0 = (u[:, 3] < 0.5).astype(np.intp)
-            apos = self._random_agent_cells(u[:, 4:], ipos)
+            apos = self._random_agent_cells(u[:, 4:4 + self.grid_size**2], ipos)
         self.ipos[idx] = ipos
         self.apos[idx] = apos
         self.seen[idx] = np.stack([seen0, 1 - seen0], 1)

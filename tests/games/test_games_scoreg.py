@@ -193,3 +193,42 @@ def test_agent_spawn_random_places_agents_anywhere_free_and_near_is_unchanged():
     assert far.mean() > 0.5  # most agents start away from their item
     with pytest.raises(ValueError, match="agent_spawn"):
         make_game("ScoreG", agent_spawn="far")
+
+
+def test_close_scores_draws_that_share_of_second_scores_near_the_first_and_nothing_else_moves():
+    from sb3_foraging.analysis.evaluation import condition_kwargs
+    from sb3_foraging.games import make_game
+    from sb3_foraging.games.score import CLOSE_SCORE_STEPS
+
+    def drawn(**kw):
+        game = make_game("ScoreG", num_envs=4000, seed=5, **kw)
+        game.reset()
+        return game.semantics()
+
+    plain, close, half = drawn(), drawn(close_scores=1.0), drawn(close_scores=0.3)
+    # same seed: the placement, who sees what and the first score are the default game's
+    for sem in (close, half):
+        for key in ("item_cells", "start_cells", "seen_item"):
+            np.testing.assert_array_equal(sem[key], plain[key])
+        np.testing.assert_array_equal(sem["scores"][:, 0], plain["scores"][:, 0])
+    step = 5  # the training scores are 5, 10, ..., 250
+    gap = np.abs(close["scores"][:, 0] - close["scores"][:, 1])
+    assert (gap > 0).all() and (gap <= CLOSE_SCORE_STEPS * step).all()
+    assert set(np.unique(gap)) == {5, 10, 15, 20}  # every near value is drawn, at both ends of the set too
+    assert ((close["scores"] == 5).any() and (close["scores"] == 250).any())
+    # a share of 0.3 on top of the uniform draws' own near pairs (380 of the 50 x 49 ordered pairs)
+    near = np.abs(half["scores"][:, 0] - half["scores"][:, 1]) <= 20
+    uniform_near = sum(i != j and abs(i - j) <= CLOSE_SCORE_STEPS for i in range(50) for j in range(50)) / (50 * 49)
+    assert uniform_near == pytest.approx(380 / 2450)
+    assert abs(near.mean() - (0.3 + 0.7 * uniform_near)) < 0.03
+    np.testing.assert_array_equal(half["goal_item"], np.argmax(half["scores"], 1))
+    # the other spawns draw their keys as before
+    spread = drawn(close_scores=1.0, agent_spawn="random")
+    np.testing.assert_array_equal(spread["start_cells"], drawn(agent_spawn="random")["start_cells"])
+    # bad values are named; a test-time condition plays the split's uniform pairs
+    for bad in (-0.1, 1.5, True, "0.3"):
+        with pytest.raises(ValueError, match="close_scores must be a share in"):
+            make_game("ScoreG", close_scores=bad)
+    assert condition_kwargs("ScoreG", {"close_scores": 0.5}, score_split="test")["close_scores"] == 0.0
+    assert condition_kwargs("ScoreG", {"close_scores": 0.5}, score_split=None)["close_scores"] == 0.5
+    assert "close_scores" not in condition_kwargs("TemporalG", {}, score_split="test")
