@@ -19,11 +19,11 @@ n_steps: 32
 turn_timesteps: 4096
 total_timesteps_per_agent: 5001216
 steps_per_agent:
-- 3448832
-- 3448832
-- 3444736
-turns: 841
-wall_time_s: 4294.936
+- 3604480
+- 3604480
+- 3600384
+turns: 879
+wall_time_s: 4603.942
 agent_files:
 - agent_0.zip
 - agent_1.zip
@@ -37,5 +37,5 @@ versions:
   numpy: 2.4.6
   python: 3.11.7
   machine: AMD EPYC, 2 cores, bf16 native
-updated: '2026-12-24T22:24:11'
+updated: '2026-12-24T22:46:30'
 format_version: 1

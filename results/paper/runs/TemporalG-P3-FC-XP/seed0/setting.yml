@@ -15,6 +15,7 @@ eval_every: 200000
 eval_episodes: 100
 checkpoint_every: 200000
 stop_cross_sr: null
+confirm_episodes: 1000
 hyperparams: {}
 env_kwargs: {}
 eval_env_kwargs: {}

@@ -20,11 +20,11 @@ n_steps: 32
 turn_timesteps: 4096
 total_timesteps_per_agent: 17002496
 steps_per_agent:
-- 5615616
-- 5611520
-- 5607424
-turns: 1367
-wall_time_s: 4173.333
+- 5824512
+- 5820416
+- 5816320
+turns: 1417
+wall_time_s: 4404.023
 agent_files:
 - agent_0.zip
 - agent_1.zip
@@ -38,5 +38,5 @@ versions:
   numpy: 2.4.6
   python: 3.11.7
   machine: AMD EPYC, 2 cores, bf16 native
-updated: '2026-12-24T22:24:13'
+updated: '2026-12-24T22:45:19'
 format_version: 1
