@@ -112,8 +112,9 @@ def condition_kwargs(game: str, game_kwargs: dict | None = None, score_split: st
 
     ``score_split`` (``"train"``, ``"test"``, ``"hard"``) applies to games with scores and is
     ignored by the others; with it, the split's score pairs are drawn uniformly (a training
-    share of close scores, ``close_scores``, is set to 0); ``message_ablation`` (``None``, ``"zero"``, ``"noise"``, ``"silence"``) and
-    ``partner_visible`` (``None`` = keep) apply to every game. Values are checked by
+    share of close scores, ``close_scores``, is set to 0); ``message_ablation`` (``None``,
+    ``"zero"``, ``"noise"``, ``"silence"``) and ``partner_visible`` (``None`` = keep) apply to
+    every game. Values are checked by
     :func:`check_condition` (a bad ``score_split`` fails on every game).
     """
     from sb3_foraging.games import GAMES
