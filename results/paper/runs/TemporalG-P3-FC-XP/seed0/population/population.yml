@@ -20,11 +20,11 @@ n_steps: 32
 turn_timesteps: 4096
 total_timesteps_per_agent: 17002496
 steps_per_agent:
-- 5824512
-- 5820416
-- 5816320
-turns: 1417
-wall_time_s: 4404.023
+- 5971968
+- 5967872
+- 5963776
+turns: 1452
+wall_time_s: 4539.483
 agent_files:
 - agent_0.zip
 - agent_1.zip
@@ -38,5 +38,5 @@ versions:
   numpy: 2.4.6
   python: 3.11.7
   machine: AMD EPYC, 2 cores, bf16 native
-updated: '2026-12-24T22:45:19'
+updated: '2026-12-24T23:04:52'
 format_version: 1
