@@ -20,11 +20,11 @@ n_steps: 32
 turn_timesteps: 4096
 total_timesteps_per_agent: 17002496
 steps_per_agent:
-- 5971968
-- 5967872
-- 5963776
-turns: 1452
-wall_time_s: 4539.483
+- 7241728
+- 7237632
+- 7233536
+turns: 1761
+wall_time_s: 5650.808
 agent_files:
 - agent_0.zip
 - agent_1.zip
@@ -38,5 +38,5 @@ versions:
   numpy: 2.4.6
   python: 3.11.7
   machine: AMD EPYC, 2 cores, bf16 native
-updated: '2026-12-24T23:04:52'
+updated: '2026-12-24T23:40:27'
 format_version: 1
