@@ -20,11 +20,11 @@ n_steps: 32
 turn_timesteps: 4096
 total_timesteps_per_agent: 17002496
 steps_per_agent:
-- 7241728
-- 7237632
-- 7233536
-turns: 1761
-wall_time_s: 5650.808
+- 8691712
+- 8687616
+- 8683520
+turns: 2114
+wall_time_s: 6842.104
 agent_files:
 - agent_0.zip
 - agent_1.zip
@@ -38,5 +38,5 @@ versions:
   numpy: 2.4.6
   python: 3.11.7
   machine: AMD EPYC, 2 cores, bf16 native
-updated: '2026-12-24T23:40:27'
+updated: '2026-12-25T00:01:40'
 format_version: 1

@@ -20,11 +20,11 @@ n_steps: 32
 turn_timesteps: 4096
 total_timesteps_per_agent: 17002496
 steps_per_agent:
-- 143360
-- 139264
-- 139264
-turns: 34
-wall_time_s: 133.95
+- 1552384
+- 1548288
+- 1548288
+turns: 377
+wall_time_s: 1323.905
 agent_files:
 - agent_0.zip
 - agent_1.zip
@@ -38,5 +38,5 @@ versions:
   numpy: 2.4.6
   python: 3.11.7
   machine: AMD EPYC, 2 cores, bf16 native
-updated: '2026-12-24T23:04:52'
+updated: '2026-12-25T00:01:39'
 format_version: 1
