@@ -111,8 +111,9 @@ def condition_kwargs(game: str, game_kwargs: dict | None = None, score_split: st
     """Game kwargs of a test-time condition: ``game_kwargs`` updated with the given knobs.
 
     ``score_split`` (``"train"``, ``"test"``, ``"hard"``) applies to games with scores and is
-    ignored by the others; with it, the split's score pairs are drawn uniformly (a training
-    share of close scores, ``close_scores``, is set to 0); ``message_ablation`` (``None``,
+    ignored by the others; with it (a test condition), the shares of a training mixture
+    (the game's ``TRAINING_SHARES``: ScoreG's ``close_scores``, TemporalG's ``far_talk``) are
+    set to 0, so that the test plays the game itself; ``message_ablation`` (``None``,
     ``"zero"``, ``"noise"``, ``"silence"``) and ``partner_visible`` (``None`` = keep) apply to
     every game. Values are checked by
     :func:`check_condition` (a bad ``score_split`` fails on every game).
@@ -123,10 +124,10 @@ def condition_kwargs(game: str, game_kwargs: dict | None = None, score_split: st
         raise ValueError(f"game: unknown game {game!r}; valid: {sorted(GAMES)}")
     check_condition(score_split, message_ablation, partner_visible)
     kw = dict(game_kwargs or {})
-    if score_split is not None and "score_split" in GAMES[game].DEFAULTS:
-        kw["score_split"] = score_split
-        if "close_scores" in GAMES[game].DEFAULTS:
-            kw["close_scores"] = 0.0
+    if score_split is not None:
+        kw.update({key: 0.0 for key in GAMES[game].TRAINING_SHARES if key in kw})
+        if "score_split" in GAMES[game].DEFAULTS:
+            kw["score_split"] = score_split
     if message_ablation is not None:
         kw["message_ablation"] = None if message_ablation == "none" else message_ablation
     if partner_visible is not None:

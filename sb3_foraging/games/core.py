@@ -87,6 +87,8 @@ class ForagingGame(StateMixin):
     timeout_reward = -1.0
     #: keyword arguments changeable between episodes with :meth:`configure`
     CONFIGURABLE = ("message_ablation", "partner_visible", "talk")
+    #: shares of a training mixture (not the game itself): a test-time condition sets them to 0
+    TRAINING_SHARES: tuple = ()
     DEFAULTS: dict = {
         "grid_size": 5,
         "view_size": 3,
@@ -456,12 +458,19 @@ class ForagingGame(StateMixin):
         np.copyto(self.apos, target, where=mv & ~blocked & ~bump)
         return bump
 
+    def _in_range(self) -> np.ndarray | None:
+        """(B,) bool: copies whose agents can hear each other after this step's move (None: all)."""
+        comm_range = getattr(self, "comm_range", None)
+        if comm_range is None:
+            return None
+        return self.geom.cheb(self.apos[:, 0], self.apos[:, 1]) <= comm_range
+
     def _deliver(self, tok: np.ndarray, act: np.ndarray) -> None:
         """Deliver the tokens sent this step (read at the next step)."""
         ok = self.listen & act[:, None]
-        comm_range = getattr(self, "comm_range", None)
-        if comm_range is not None:
-            ok &= (self.geom.cheb(self.apos[:, 0], self.apos[:, 1]) <= comm_range)[:, None]
+        in_range = self._in_range()
+        if in_range is not None:
+            ok &= in_range[:, None]
         if self.message_ablation == "silence":
             ok = np.zeros_like(ok)
         if self.message_ablation == "zero":

@@ -28,7 +28,7 @@ from __future__ import annotations
 import numpy as np
 
 from sb3_foraging.games.core import OUTCOME_WRONG_ITEM, ForagingGame
-from sb3_foraging.games.validation import check_bool
+from sb3_foraging.games.validation import check_bool, check_share
 from sb3_foraging.games.layouts import distinct_pair, near_index, random_cells, scoreg_table
 from sb3_foraging.games.scores import (
     UNSEEN_GRID_SIZE,
@@ -49,6 +49,7 @@ class ScoreGame(ForagingGame):
     n_items = 2
     _score_obs = True
     CONFIGURABLE = ("message_ablation", "partner_visible", "talk", "score_split")
+    TRAINING_SHARES = ("close_scores",)
     DEFAULTS = {
         **ForagingGame.DEFAULTS,
         "view_size": None,  # 3, or 5 with unseen_positions
@@ -66,10 +67,7 @@ class ScoreGame(ForagingGame):
         kw = super()._validate(kw)
         kw["time_bonus"] = check_bool("time_bonus", kw["time_bonus"])
         score_set(kw["score_split"])
-        close = kw["close_scores"]
-        if isinstance(close, bool) or not isinstance(close, (int, float)) or not 0.0 <= close <= 1.0:
-            raise ValueError(f"close_scores must be a share in [0, 1], got {close!r}")
-        kw["close_scores"] = float(close)
+        kw["close_scores"] = check_share("close_scores", kw["close_scores"])
         if kw["agent_spawn"] not in ("near", "random"):
             raise ValueError(f"agent_spawn must be 'near' or 'random', got {kw['agent_spawn']!r}")
         if kw["unseen_positions"] is not None:

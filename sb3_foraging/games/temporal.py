@@ -28,6 +28,12 @@ is success (``1 + (T_max - t)/T_max``, plus that lift's ``lift_reward``). A lift
 the step that reaches ``max_steps`` keeps its ``lift_reward`` and the timeout adds -1, as it
 would one step later. Messages pass only when the agents are within Chebyshev ``comm_range``
 after the move (None: always).
+
+``far_talk=p`` (not in the paper) lets the tokens of a share ``p`` of the episodes pass at any
+distance, drawn per episode at reset: a training mixture of the range-4 game, whose populations
+say the spawn order, and the range-1 game, whose populations drop what the tokens say once
+arrival alone tells them that the partner is near (docs/plateau.md, TemporalG). A test-time
+condition (``analysis.evaluation.condition_kwargs``) sets it to 0.
 """
 
 from __future__ import annotations
@@ -35,7 +41,7 @@ from __future__ import annotations
 import numpy as np
 
 from sb3_foraging.games.core import OUTCOME_WRONG_ORDER, ForagingGame
-from sb3_foraging.games.validation import check_bool, check_float, check_int
+from sb3_foraging.games.validation import check_bool, check_float, check_int, check_share
 from sb3_foraging.games.layouts import distinct_pair, temporalg_table
 
 
@@ -48,6 +54,7 @@ class TemporalGame(ForagingGame):
     _has_spawn = True
     #: ``comm_range`` too: the range curriculum of :mod:`sb3_foraging.population.curriculum`
     TRAINING_CONFIGURABLE = ("max_steps", "comm_range")
+    TRAINING_SHARES = ("far_talk",)
     DEFAULTS = {
         **ForagingGame.DEFAULTS,
         "max_steps": 20,
@@ -56,6 +63,7 @@ class TemporalGame(ForagingGame):
         "spawn_steps": None,  # spawn times drawn from {1 .. spawn_steps}; None: freeze_steps
         "comm_range": 1,
         "lift_reward": 0.05,
+        "far_talk": 0.0,
     }
 
     def _validate(self, kw: dict) -> dict:
@@ -87,12 +95,29 @@ class TemporalGame(ForagingGame):
         if kw["comm_range"] is not None:
             kw["comm_range"] = check_int("comm_range", kw["comm_range"], 0)
         kw["lift_reward"] = check_float("lift_reward", kw["lift_reward"])
+        kw["far_talk"] = check_share("far_talk", kw["far_talk"])
+        if kw["far_talk"] > 0 and kw["comm_range"] is None:
+            raise ValueError("far_talk needs a comm_range (with comm_range None every token "
+                             f"passes already), got far_talk {kw['far_talk']}")
         return kw
+
+    def _allocate(self) -> None:
+        super()._allocate()
+        #: copies whose episode lets tokens pass at any distance (``far_talk``)
+        self.far = np.zeros(self.num_envs, dtype=bool)
 
     def _can_act(self, act: np.ndarray) -> np.ndarray:
         return act & (self.t > self.freeze_steps)
 
-    _n_draws = 3  # layout, two spawn times
+    @property
+    def _n_draws(self) -> int:
+        # layout, two spawn times; far talk: + one (last), so that without it every other draw
+        # is what it was
+        return 3 + (self.far_talk > 0)
+
+    def _in_range(self) -> np.ndarray | None:
+        near = super()._in_range()
+        return near if near is None or self.far_talk == 0 else near | self.far
 
     def _place(self, idx: np.ndarray, u: np.ndarray) -> None:
         rows = temporalg_table(self.grid_size, self.geom.h).sample(u[:, 0])
@@ -104,6 +129,7 @@ class TemporalGame(ForagingGame):
         self.scores[idx] = 0
         self.seen[idx] = np.arange(2)
         self.goal[idx] = np.argmin(spawn, 1)
+        self.far[idx] = u[:, 3] < self.far_talk if self.far_talk > 0 else False
 
     def _rules(self, a, act, rewards, outcome, picked) -> None:
         idx, item = self._joint_pick(a, act)

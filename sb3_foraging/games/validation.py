@@ -41,6 +41,14 @@ def check_float(name: str, value) -> float:
     return value
 
 
+def check_share(name: str, value) -> float:
+    """Return ``value`` as a float in [0, 1] (a share of episodes), or raise ValueError naming ``name``."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.number)) \
+            or not 0.0 <= float(value) <= 1.0:
+        raise ValueError(f"{name} must be a share in [0, 1], got {value!r}")
+    return float(value)
+
+
 def check_view_size(value) -> int:
     value = check_int("view_size", value, 3)
     if value % 2 == 0:

@@ -306,10 +306,11 @@ def test_embedding_chains_are_the_receivers_table_at_the_speakers_tokens(env_id)
 
 
 def test_condition_kwargs():
-    kw = ev.condition_kwargs("ScoreG", {"max_steps": 20}, "hard", "zero", True)
+    kw = ev.condition_kwargs("ScoreG", {"max_steps": 20, "close_scores": 0.4}, "hard", "zero", True)
     # a score split also draws its pairs uniformly (no training share of close scores)
     assert kw == {"max_steps": 20, "score_split": "hard", "close_scores": 0.0, "message_ablation": "zero",
                   "partner_visible": True}
+    assert ev.condition_kwargs("ScoreG", {"max_steps": 20}, "test") == {"max_steps": 20, "score_split": "test"}
     assert "score_split" not in ev.condition_kwargs("TemporalG", None, "test")
     with pytest.raises(ValueError, match="score_split.*'easy'"):  # a typo fails on a game without scores too
         ev.condition_kwargs("TemporalG", None, "easy")

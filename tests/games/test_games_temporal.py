@@ -170,3 +170,42 @@ def test_placement(grid, freeze):
     assert (sem["seen_item"] == [0, 1]).all()
     # visibility at reset: exactly the items with spawn time 1
     np.testing.assert_array_equal(g.visible, spawn <= 1)
+
+
+def test_far_talk_passes_the_tokens_of_that_share_of_episodes_at_any_distance():
+    from sb3_foraging.analysis.evaluation import condition_kwargs
+
+    n = 4000
+    plain = make_game("TemporalG", num_envs=n, seed=3)
+    mixed = make_game("TemporalG", num_envs=n, seed=3, far_talk=0.3)
+    for g in (plain, mixed):
+        g.reset()
+    # same seed: placement and spawn times are the default game's
+    for key in ("agent_cells", "item_cells", "spawn_times", "goal_item"):
+        np.testing.assert_array_equal(mixed.semantics()[key], plain.semantics()[key])
+    assert abs(mixed.far.mean() - 0.3) < 0.03 and not plain.far.any()
+    # the agents start on opposite edge rows (distance 4): only far episodes hear the first token
+    tokens = np.tile([[1, 2]], (n, 1))
+    obs, *_ = mixed.step(acts(np.zeros((n, 2), np.int64), tokens))
+    heard = obs["message"] != mixed.vocab_size
+    np.testing.assert_array_equal(heard, np.repeat(mixed.far[:, None], 2, 1))
+    np.testing.assert_array_equal(obs["message"][mixed.far], np.tile([[2, 1]], (mixed.far.sum(), 1)))
+    obs, *_ = plain.step(acts(np.zeros((n, 2), np.int64), tokens))
+    assert (obs["message"] == plain.vocab_size).all()
+    # a reset draws the share again, per episode
+    before = mixed.far.copy()
+    mixed.reset()
+    assert (mixed.far != before).any() and abs(mixed.far.mean() - 0.3) < 0.03
+    # ablations apply to far tokens as to near ones
+    g = game([[2, 0], [2, 4]], t=6, far_talk=1.0, message_ablation="zero")
+    obs, *_ = g.step(acts([[UP, UP]], [[1, 2]]))
+    assert obs["message"].tolist() == [[0, 0]]
+    # bad values are named; a test-time condition plays range 1 in every episode
+    for bad in (-0.1, 1.5, True, "0.3"):
+        with pytest.raises(ValueError, match="far_talk must be a share in"):
+            make_game("TemporalG", far_talk=bad)
+    with pytest.raises(ValueError, match="far_talk needs a comm_range"):
+        make_game("TemporalG", far_talk=0.5, comm_range=None)
+    assert condition_kwargs("TemporalG", {"far_talk": 0.5}, score_split="test")["far_talk"] == 0.0
+    assert condition_kwargs("TemporalG", {"far_talk": 0.5}, score_split=None)["far_talk"] == 0.5
+    assert "far_talk" not in condition_kwargs("ScoreG", {}, score_split="test")
