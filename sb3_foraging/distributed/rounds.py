@@ -52,6 +52,7 @@ from ray.util.scheduling_strategies import PlacementGroupSchedulingStrategy
 
 from sb3_foraging.distributed.cluster import init_ray
 from sb3_foraging.population.callbacks import PopulationSamplingCallback, RolloutTimingCallback
+from sb3_foraging.population.curriculum import SCHEDULE_KEYS
 from sb3_foraging.population.driver import PopulationCounters
 from sb3_foraging.population.experience import discard_partner_experience, gather_partner_experience
 from sb3_foraging.population.experiment import (
@@ -77,7 +78,7 @@ __all__ = ["ActorsLostError", "AgentWorker", "ParallelRoundsDriver", "merge_part
 #: ``PopulationDiagnosticsCallback`` averages ``last_turn``); copied back to the driver's copies
 MIRRORED_CALLBACK_FIELDS = ("last_rollout", "last_turn", "time_s", "turn_time_s", "attribute_name", "game_name")
 #: game settings a curriculum changes and the curves record, readable on ``driver.vec_envs[i].game``
-GAME_SETTINGS = ("max_steps", "comm_range")
+GAME_SETTINGS = tuple(SCHEDULE_KEYS.values())
 
 
 def start_ray(n_agents: int, cpus_per_agent: float = 1.0) -> bool:

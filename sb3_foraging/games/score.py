@@ -50,6 +50,8 @@ class ScoreGame(ForagingGame):
     _score_obs = True
     CONFIGURABLE = ("message_ablation", "partner_visible", "talk", "score_split")
     TRAINING_SHARES = ("close_scores",)
+    #: ``close_scores`` too: ``close_scores_schedule`` (:mod:`sb3_foraging.population.curriculum`)
+    TRAINING_CONFIGURABLE = ("max_steps", "close_scores")
     DEFAULTS = {
         **ForagingGame.DEFAULTS,
         "view_size": None,  # 3, or 5 with unseen_positions

@@ -52,8 +52,8 @@ class TemporalGame(ForagingGame):
     n_items = 2
     score_channel = False
     _has_spawn = True
-    #: ``comm_range`` too: the range curriculum of :mod:`sb3_foraging.population.curriculum`
-    TRAINING_CONFIGURABLE = ("max_steps", "comm_range")
+    #: ``comm_range`` and ``far_talk`` too: the curricula of :mod:`sb3_foraging.population.curriculum`
+    TRAINING_CONFIGURABLE = ("max_steps", "comm_range", "far_talk")
     TRAINING_SHARES = ("far_talk",)
     DEFAULTS = {
         **ForagingGame.DEFAULTS,

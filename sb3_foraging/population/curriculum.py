@@ -25,6 +25,10 @@ next step as a timeout (nothing in the observation shows T_max, only the reward'
 ``comm_range_schedule`` (TemporalG; a YAML / ``-params`` key) takes the same syntax for the
 communication range: ``"4->1@0.5"`` lets tokens pass across the whole 5x5 grid for the first half of
 the budget, then only between adjacent agents (the paper's range), where the evaluations run.
+The shares of a training mixture take it too, with values in [0, 1] (:data:`SHARE_KNOBS`):
+``close_scores_schedule: "0->0.6@0.65"`` (ScoreG) draws close score pairs only from 65 % of the
+budget on, ``far_talk_schedule: "0.5->0@0.8"`` (TemporalG) mixes far talk in until 80 %;
+evaluations play the game without them whatever the schedule says.
 :data:`SCHEDULE_KEYS` names the keys and the game knob each sets.
 """
 
@@ -45,29 +49,34 @@ __all__ = ["MaxStepsSchedule", "parse_schedule", "parse_max_steps_schedule", "Ga
 #: the hyperparameter / config key that holds the T_max schedule
 SCHEDULE_KEY = "max_steps_schedule"
 #: every schedule key (YAML entry, ``-params``) -> the game keyword it sets at turn boundaries
-SCHEDULE_KEYS = {SCHEDULE_KEY: "max_steps", "comm_range_schedule": "comm_range"}
+SCHEDULE_KEYS = {SCHEDULE_KEY: "max_steps", "comm_range_schedule": "comm_range",
+                 "close_scores_schedule": "close_scores", "far_talk_schedule": "far_talk"}
+#: knobs whose values are shares in [0, 1] (the others are integers >= 1)
+SHARE_KNOBS = ("close_scores", "far_talk")
 
 _NUMBER = r"(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][-+]?\d+)?"
-_CHANGE = re.compile(rf"^\s*(\d+)\s*@\s*({_NUMBER})\s*(?::\s*({_NUMBER}))?\s*$")
+_CHANGE = re.compile(rf"^\s*({_NUMBER})\s*@\s*({_NUMBER})\s*(?::\s*({_NUMBER}))?\s*$")
 
 
 @dataclass(frozen=True)
 class MaxStepsSchedule:
-    """An integer game knob (T_max, the communication range) over training progress: ``initial``,
+    """A game knob (T_max, the communication range, a share) over training progress: ``initial``,
     then ``changes`` ``(start, end, value)``.
 
     A change with ``start == end`` is a step to ``value`` at ``start``; with ``start < end`` the
-    value moves linearly from the previous value to ``value`` between the two fractions.
+    value moves linearly from the previous value to ``value`` between the two fractions. Values
+    are integers >= 1 (rounded along a ramp), or with ``share`` floats in [0, 1].
     """
 
-    initial: int
-    changes: tuple[tuple[float, float, int], ...] = ()
+    initial: float
+    changes: tuple[tuple[float, float, float], ...] = ()
+    share: bool = False
 
     def __post_init__(self) -> None:
-        _check_value(self.initial, str(self))
+        _check_value(self.initial, str(self), share=self.share)
         last = 0.0
         for start, end, value in self.changes:
-            _check_value(value, str(self))
+            _check_value(value, str(self), share=self.share)
             if not (0.0 <= start <= end <= 1.0) or start < last:
                 raise ValueError(
                     f"max_steps_schedule={str(self)!r}: fractions must lie in [0, 1] and increase, "
@@ -85,7 +94,7 @@ class MaxStepsSchedule:
         """Every value the schedule names (the knots)."""
         return (self.initial, *(value for _, _, value in self.changes))
 
-    def value(self, progress: float) -> int:
+    def value(self, progress: float) -> float:
         """The value at training progress ``progress`` (clipped to [0, 1])."""
         p = min(max(float(progress), 0.0), 1.0)
         current = float(self.initial)
@@ -97,28 +106,41 @@ class MaxStepsSchedule:
                 break
             else:
                 break
-        return int(round(current))
+        return current if self.share else int(round(current))
 
     def __str__(self) -> str:
-        text = str(self.initial)
+        def fmt(value: float) -> str:
+            return f"{value:g}" if self.share else str(value)
+
+        text = fmt(self.initial)
         for start, end, value in self.changes:
-            text += f"->{value}@{start:g}" + (f":{end:g}" if end != start else "")
+            text += f"->{fmt(value)}@{start:g}" + (f":{end:g}" if end != start else "")
         return text
 
 
-def _check_value(value: Any, spec: str, key: str = SCHEDULE_KEY) -> int:
+def _check_value(value: Any, spec: str, key: str = SCHEDULE_KEY, share: bool = False) -> float:
+    if share:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= value <= 1.0:
+            raise ValueError(f"{key}={spec!r}: values must be shares in [0, 1], got {value!r}")
+        return float(value)
     if isinstance(value, bool) or not isinstance(value, int) or value < 1:
         raise ValueError(f"{key}={spec!r}: values must be integers >= 1, got {value!r}")
     return value
 
 
-def _parse_string(spec: str, key: str) -> MaxStepsSchedule:
+def _number(text: str, share: bool) -> float:
+    """A value of the string syntax: an integer, or for shares any number (checked later)."""
+    return float(text) if share else int(text) if text.isdigit() else float(text)
+
+
+def _parse_string(spec: str, key: str, share: bool) -> MaxStepsSchedule:
     parts = spec.split("->")
     head = parts[0].strip()
-    if not head.isdigit():
+    if not (re.fullmatch(_NUMBER, head) if share else head.isdigit()):
         raise ValueError(
-            f"{key}={spec!r}: must start with an integer, e.g. '30->10@0.5' "
-            "(value->value@fraction[:end_fraction]...)"
+            f"{key}={spec!r}: must start with " + ("a share, e.g. '0->0.6@0.5' " if share else
+                                                   "an integer, e.g. '30->10@0.5' ")
+            + "(value->value@fraction[:end_fraction]...)"
         )
     changes = []
     for part in parts[1:]:
@@ -128,24 +150,24 @@ def _parse_string(spec: str, key: str) -> MaxStepsSchedule:
                 f"{key}={spec!r}: cannot read {part!r}; each change is "
                 "'->value@fraction' (a step) or '->value@start:end' (a linear ramp), e.g. '30->10@0.5'"
             )
-        value, start, end = int(match.group(1)), float(match.group(2)), match.group(3)
+        value, start, end = _number(match.group(1), share), float(match.group(2)), match.group(3)
         end = start if end is None else float(end)
         if end < start:
             raise ValueError(f"{key}={spec!r}: ramp {part.strip()!r} ends before it starts")
         changes.append((start, end, value))
-    return _build(spec, int(head), changes, key)
+    return _build(spec, _number(head, share), changes, key, share)
 
 
-def _build(spec: Any, initial: int, changes: list, key: str) -> MaxStepsSchedule:
+def _build(spec: Any, initial: float, changes: list, key: str, share: bool) -> MaxStepsSchedule:
     """The schedule, with validation errors quoting the user's own ``spec``."""
     try:
-        return MaxStepsSchedule(initial, tuple(changes))
+        return MaxStepsSchedule(initial, tuple(changes), share)
     except ValueError as exc:
         reason = str(exc).split(": ", 1)[-1]
         raise ValueError(f"{key}={spec!r}: {reason}") from None
 
 
-def _parse_pairs(spec: Sequence[Any], key: str) -> MaxStepsSchedule:
+def _parse_pairs(spec: Sequence[Any], key: str, share: bool) -> MaxStepsSchedule:
     pairs = []
     for item in spec:
         if not isinstance(item, (list, tuple)) or len(item) != 2:
@@ -156,23 +178,24 @@ def _parse_pairs(spec: Sequence[Any], key: str) -> MaxStepsSchedule:
         pairs.append((float(fraction), value))
     if not pairs or pairs[0][0] != 0.0:
         raise ValueError(f"{key}={spec!r}: the first (fraction, value) pair must start at fraction 0")
-    return _build(spec, pairs[0][1], [(f, f, v) for f, v in pairs[1:]], key)
+    return _build(spec, pairs[0][1], [(f, f, v) for f, v in pairs[1:]], key, share)
 
 
 def parse_schedule(spec: Any, key: str = SCHEDULE_KEY) -> Optional[MaxStepsSchedule]:
     """A schedule from the syntax of the module docstring (``None`` -> ``None``); errors name ``key``."""
     if key not in SCHEDULE_KEYS:
         raise ValueError(f"unknown schedule key {key!r}; schedule keys: {sorted(SCHEDULE_KEYS)}")
+    share = SCHEDULE_KEYS[key] in SHARE_KNOBS
     if spec is None or isinstance(spec, MaxStepsSchedule):
         return spec
     if isinstance(spec, bool):
         raise ValueError(f"{key}={spec!r} must be a string such as '30->10@0.5' or (fraction, value) pairs")
-    if isinstance(spec, int):
-        return MaxStepsSchedule(_check_value(spec, str(spec), key))
+    if isinstance(spec, int) or (share and isinstance(spec, float)):
+        return MaxStepsSchedule(_check_value(spec, str(spec), key, share), share=share)
     if isinstance(spec, str):
-        return _parse_string(spec, key)
+        return _parse_string(spec, key, share)
     if isinstance(spec, (list, tuple)):
-        return _parse_pairs(spec, key)
+        return _parse_pairs(spec, key, share)
     raise ValueError(f"{key}={spec!r} must be a string such as '30->10@0.5' or (fraction, value) pairs")
 
 
@@ -199,7 +222,7 @@ class GameCurriculumCallback(TurnCallback):
         if self.schedule is None:
             raise ValueError(f"{type(self).__name__} needs a schedule, got None")
         self.verbose = verbose
-        self.current: Optional[int] = None
+        self.current: Optional[float] = None
 
     def _apply(self, driver: "TurnDriver") -> None:
         total = driver.total_timesteps_per_agent or 1

@@ -144,3 +144,37 @@ def test_comm_range_curriculum_lets_tokens_pass_far_then_only_near(tmp_path):
         make_plan(dataclasses.replace(cfg, log_path=None, env_kwargs={"comm_range": 2}))
     with pytest.raises(ValueError, match="comm_range"):  # ScoreG has no range to schedule
         make_plan(tiny_config(hyperparams={"comm_range_schedule": "4->1@0.5"}))
+
+
+def test_share_schedules_of_training_mixtures():
+    """``close_scores_schedule`` / ``far_talk_schedule``: float values in [0, 1], the same syntax;
+    the training games take the share at turn boundaries; evaluations play without it."""
+    from sb3_foraging.analysis.evaluation import condition_kwargs
+    from sb3_foraging.population.curriculum import parse_schedule
+
+    close = parse_schedule("0->0.6@0.5", "close_scores_schedule")
+    assert [close.value(p) for p in (0.0, 0.4, 0.5, 1.0)] == [0.0, 0.0, 0.6, 0.6] and close.final == 0.6
+    ramp = parse_schedule("0.5->0@0.2:0.6", "far_talk_schedule")
+    assert ramp.value(0.4) == pytest.approx(0.25) and str(ramp) == "0.5->0@0.2:0.6"
+    assert parse_schedule(str(ramp), "far_talk_schedule") == ramp
+    assert parse_schedule(0.3, "close_scores_schedule").final == 0.3
+    for spec, match in (("0->1.5@0.5", "shares in"), ("x->0.5@0.5", "must start with a share"), (-0.1, "shares in")):
+        with pytest.raises(ValueError, match="close_scores_schedule") as info:
+            parse_schedule(spec, "close_scores_schedule")
+        assert match in str(info.value)
+    with pytest.raises(ValueError, match="integers >= 1"):  # the integer knobs stay integers
+        parse_max_steps_schedule("30->10.5@0.5")
+
+    cfg = tiny_config(tmp_path=None, eval_freq=ROLLOUT, hyperparams={"close_scores_schedule": "0->0.6@0.5"})
+    driver, _ = build_driver(cfg)
+    evaluation = [cb for cb in driver.turn_callbacks if isinstance(cb, PopulationEvalCallback)]
+    assert evaluation[0].env_kwargs["close_scores"] == 0.6  # the final value, which a test condition zeroes
+    assert condition_kwargs("ScoreG", evaluation[0].env_kwargs, score_split="test")["close_scores"] == 0.0
+    seen = []
+    driver.turn_callbacks.append(_KnobProbe("close_scores", seen))
+    driver.learn(max_turns=4)
+    assert seen == [[0.0, 0.0], [0.6, 0.6], [0.6, 0.6], [0.6, 0.6]]
+    driver.close()
+    assert make_plan(cfg).hyperparams.saved["close_scores_schedule"] == "0->0.6@0.5"
+    with pytest.raises(ValueError, match="far_talk"):  # ScoreG has no far talk to schedule
+        make_plan(tiny_config(hyperparams={"far_talk_schedule": "0.5->0@0.5"}))
