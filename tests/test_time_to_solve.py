@@ -144,9 +144,21 @@ def test_the_run_stops_at_a_confirmed_reading_and_the_curve_and_lines_say_so(tmp
     assert [r["total_env_steps"] for r in rows] == [0, 2048]
     assert all(0.0 <= r["confirm_cross_sr"] <= 1.0 for r in rows)
     printed = capsys.readouterr().out
-    assert "confirmation" in printed and "on 3 more episodes per pair" in printed
+    assert "confirmation" in printed and "on 3 more episodes per pair (confirmed)" in printed
     assert "(confirmed: " in printed and "on 3 episodes per pair) at 0 env steps" in printed  # the first row reaching it
     # without confirmation the curve has no such column
     plain = main(["--budget", "4096", "--target", "0", "--confirm-episodes", "0", "--log-path", str(tmp_path / "plain"),
                   "--out", str(tmp_path / "plain.csv"), *TINY])
     assert [r["total_env_steps"] for r in plain] == [0, 2048] and "confirm_cross_sr" not in plain[0]
+
+
+def test_a_confirmation_just_under_the_target_is_said_to_be_under_it():
+    """0.9498 would print as 0.950 at three digits; the log gives four and the verdict."""
+    from types import SimpleNamespace
+
+    from sb3_foraging.suite.runner import _CurveRecorder
+
+    stub = SimpleNamespace(curve=SimpleNamespace(stop_cross_sr=0.95, confirm_episodes=1000))
+    assert _CurveRecorder._confirmation(stub, 0.94983) == \
+        ", confirmation 0.9498 on 1000 more episodes per pair (below 0.95: going on)"
+    assert _CurveRecorder._confirmation(stub, 0.95) == ", confirmation 0.9500 on 1000 more episodes per pair (confirmed)"
