@@ -159,6 +159,7 @@ def test_a_confirmation_just_under_the_target_is_said_to_be_under_it():
     from sb3_foraging.suite.runner import _CurveRecorder
 
     stub = SimpleNamespace(curve=SimpleNamespace(stop_cross_sr=0.95, confirm_episodes=1000))
-    assert _CurveRecorder._confirmation(stub, 0.94983) == \
+    assert _CurveRecorder._confirmation(stub, {"cross_sr": 0.956, "confirm_cross_sr": 0.94983}) == \
         ", confirmation 0.9498 on 1000 more episodes per pair (below 0.95: going on)"
-    assert _CurveRecorder._confirmation(stub, 0.95) == ", confirmation 0.9500 on 1000 more episodes per pair (confirmed)"
+    assert _CurveRecorder._confirmation(stub, {"cross_sr": 0.96, "confirm_cross_sr": 0.95}) == \
+        ", confirmation 0.9500 on 1000 more episodes per pair (confirmed)"

@@ -51,7 +51,7 @@ class ScoreGame(ForagingGame):
     CONFIGURABLE = ("message_ablation", "partner_visible", "talk", "score_split")
     TRAINING_SHARES = ("close_scores",)
     #: ``close_scores`` too: ``close_scores_schedule`` (:mod:`sb3_foraging.population.curriculum`)
-    TRAINING_CONFIGURABLE = ("max_steps", "close_scores")
+    TRAINING_CONFIGURABLE = (*ForagingGame.TRAINING_CONFIGURABLE, "close_scores")
     DEFAULTS = {
         **ForagingGame.DEFAULTS,
         "view_size": None,  # 3, or 5 with unseen_positions

@@ -53,7 +53,7 @@ class TemporalGame(ForagingGame):
     score_channel = False
     _has_spawn = True
     #: ``comm_range`` and ``far_talk`` too: the curricula of :mod:`sb3_foraging.population.curriculum`
-    TRAINING_CONFIGURABLE = ("max_steps", "comm_range", "far_talk")
+    TRAINING_CONFIGURABLE = (*ForagingGame.TRAINING_CONFIGURABLE, "comm_range", "far_talk")
     TRAINING_SHARES = ("far_talk",)
     DEFAULTS = {
         **ForagingGame.DEFAULTS,
@@ -117,7 +117,7 @@ class TemporalGame(ForagingGame):
 
     def _in_range(self) -> np.ndarray | None:
         near = super()._in_range()
-        return near if near is None or self.far_talk == 0 else near | self.far
+        return near if near is None else near | self.far
 
     def _place(self, idx: np.ndarray, u: np.ndarray) -> None:
         rows = temporalg_table(self.grid_size, self.geom.h).sample(u[:, 0])

@@ -130,7 +130,7 @@ def _check_value(value: Any, spec: str, key: str = SCHEDULE_KEY, share: bool = F
 
 def _number(text: str, share: bool) -> float:
     """A value of the string syntax: an integer, or for shares any number (checked later)."""
-    return float(text) if share else int(text) if text.isdigit() else float(text)
+    return int(text) if text.isdigit() and not share else float(text)
 
 
 def _parse_string(spec: str, key: str, share: bool) -> MaxStepsSchedule:

@@ -325,15 +325,16 @@ class _CurveRecorder(TurnCallback):
             confirm = row.get("confirm_cross_sr")
             self.log(f"{self.label}: {row['total_env_steps']} env steps, {row['wall_s']:.0f} s, "
                      f"Cross-SR {row['cross_sr']:.3f}, Self-SR {row['self_sr']:.3f}"
-                     + ("" if confirm is None else self._confirmation(confirm)))
+                     + ("" if confirm is None else self._confirmation(row)))
         return True
 
-    def _confirmation(self, confirm: float) -> str:
-        """The log's words for a confirmation: four digits and the verdict, since 0.9498 shown
-        as 0.950 reads as reached."""
+    def _confirmation(self, row: dict) -> str:
+        """The log's words for a row's confirmation: four digits and the stop rule's verdict
+        (:func:`reaches_target`), since 0.9498 shown as 0.950 reads as reached."""
         target = self.curve.stop_cross_sr
-        verdict = "confirmed" if confirm >= target else f"below {target:g}: going on"
-        return f", confirmation {confirm:.4f} on {self.curve.confirm_episodes} more episodes per pair ({verdict})"
+        verdict = "confirmed" if reaches_target(row, target) else f"below {target:g}: going on"
+        return (f", confirmation {row['confirm_cross_sr']:.4f} on {self.curve.confirm_episodes} "
+                f"more episodes per pair ({verdict})")
 
     def write(self) -> list[dict]:
         _write_curve(self.path, self.earlier + self.rows)
