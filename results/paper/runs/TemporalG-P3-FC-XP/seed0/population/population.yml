@@ -20,11 +20,11 @@ n_steps: 32
 turn_timesteps: 4096
 total_timesteps_per_agent: 17002496
 steps_per_agent:
-- 10162176
-- 10153984
-- 10149888
-turns: 2472
-wall_time_s: 8211.02
+- 10907648
+- 10895360
+- 10891264
+turns: 2653
+wall_time_s: 9199.007
 agent_files:
 - agent_0.zip
 - agent_1.zip
@@ -38,5 +38,5 @@ versions:
   numpy: 2.4.6
   python: 3.11.7
   machine: AMD EPYC, 2 cores, bf16 native
-updated: '2026-12-25T02:08:32'
+updated: '2026-12-25T04:24:16'
 format_version: 1
