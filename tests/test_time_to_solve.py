@@ -44,6 +44,7 @@ def test_the_same_command_goes_on_and_the_curve_counts_from_the_start(tmp_path):
     assert [int(r["turn"]) for r in rows] == sorted(int(r["turn"]) for r in rows)
     assert "cores" in rows[-1]["machine"] and "bf16" in rows[-1]["machine"]  # what the wall times ran on
     assert {r["rounds"] for r in rows} == {"sequential"}  # and how
+    assert {r["close_scores"] for r in rows} == {"0.0"}  # the training game's share of close score pairs
     status = json.load(open(os.path.join(run, "status.json")))
     assert status["legs"] == 2 and status["resumed_from_steps_per_agent"] == 2048
 
@@ -163,3 +164,13 @@ def test_a_confirmation_just_under_the_target_is_said_to_be_under_it():
         ", confirmation 0.9498 on 1000 more episodes per pair (below 0.95: going on)"
     assert _CurveRecorder._confirmation(stub, {"cross_sr": 0.96, "confirm_cross_sr": 0.95}) == \
         ", confirmation 0.9500 on 1000 more episodes per pair (confirmed)"
+
+
+def test_the_curve_records_the_training_share_and_the_log_names_its_change(tmp_path, capsys):
+    main, out = time_to_solve_main(), str(tmp_path / "curve.csv")
+    rows = main(["--budget", "2048", "--log-path", str(tmp_path / "run"), "--out", out, "--population-size", "2",
+                 "--threads", "1", "--eval-every", "512", "--eval-episodes", "4", "-params", "n_envs:8", "n_steps:16",
+                 "batch_size:64", "close_scores_schedule:0->0.6@0.5", "--env-kwargs", "max_steps:6"])
+    assert [(r["steps_per_agent"], r["close_scores"]) for r in rows] == [(0, 0.0), (512, 0.0), (1024, 0.6)]
+    lines = [line for line in capsys.readouterr().out.splitlines() if ", Cross-SR " in line]
+    assert [line.endswith("; training close_scores 0.6") for line in lines] == [False, False, True]

@@ -41,6 +41,7 @@ import io
 import math
 import os
 import time
+from collections import deque
 from typing import Any, Iterable, Optional, Sequence
 
 import numpy as np
@@ -249,6 +250,7 @@ class AgentWorker:
             "n_updates": int(model._n_updates),
             "partner_experience": bool(getattr(model, "partner_experience", False)),
             "partner_experience_rows": int(getattr(model, "partner_experience_rows", 0)),
+            "ep_success": list(model.ep_success_buffer or ()),  # the success trigger of a schedule
             "callbacks": [{k: getattr(cb, k) for k in MIRRORED_CALLBACK_FIELDS if k in vars(cb)} for cb in self.callbacks],
             "learn_time": self.learn_time,
             "rollout_time": self.timing.rollout_time,
@@ -495,6 +497,7 @@ class ParallelRoundsDriver(PopulationCounters):
                 model._n_updates = report["n_updates"]
                 if hasattr(model, "partner_experience_rows"):
                     model.partner_experience_rows = report["partner_experience_rows"]
+                model.ep_success_buffer = deque(report["ep_success"], maxlen=model._stats_window_size)
                 for cb, fields in zip(self.agent_callbacks[j], report["callbacks"]):
                     cb.__dict__.update(fields)
                 self._reports[j] = report

@@ -30,6 +30,14 @@ The shares of a training mixture take it too, with values in [0, 1] (:data:`SHAR
 budget on, ``far_talk_schedule: "0.5->0@0.8"`` (TemporalG) mixes far talk in until 80 %;
 evaluations play the game without them whatever the schedule says.
 :data:`SCHEDULE_KEYS` names the keys and the game knob each sets.
+
+The last change may instead wait for the population's **training success**:
+``"0->0.6@success=0.6"`` switches to 0.6 at the first turn boundary where the agents' last
+training episodes (SB3's ``ep_success_buffer`` of every agent, pooled) succeed in 60 % or more.
+On ScoreG the plateau plays at ~0.5 and the escape passes 0.6 within a turn or two, wherever the
+seed puts it, so a mixture that blocks the escape (close scores) starts only after it. The
+steps per agent where it fired are kept in ``population.yml`` (``triggers``), so a resumed run
+keeps the switch.
 """
 
 from __future__ import annotations
@@ -44,7 +52,7 @@ if TYPE_CHECKING:  # pragma: no cover
     from sb3_foraging.population.driver import TurnDriver
 
 __all__ = ["MaxStepsSchedule", "parse_schedule", "parse_max_steps_schedule", "GameCurriculumCallback",
-           "MaxStepsCurriculumCallback", "SCHEDULE_KEY", "SCHEDULE_KEYS"]
+           "MaxStepsCurriculumCallback", "SCHEDULE_KEY", "SCHEDULE_KEYS", "training_success"]
 
 #: the hyperparameter / config key that holds the T_max schedule
 SCHEDULE_KEY = "max_steps_schedule"
@@ -54,8 +62,12 @@ SCHEDULE_KEYS = {SCHEDULE_KEY: "max_steps", "comm_range_schedule": "comm_range",
 #: knobs whose values are shares in [0, 1] (the others are integers >= 1)
 SHARE_KNOBS = ("close_scores", "far_talk")
 
+#: training episodes (pooled over the agents) a success trigger needs before it may fire
+TRIGGER_MIN_EPISODES = 100
+
 _NUMBER = r"(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][-+]?\d+)?"
 _CHANGE = re.compile(rf"^\s*({_NUMBER})\s*@\s*({_NUMBER})\s*(?::\s*({_NUMBER}))?\s*$")
+_TRIGGER = re.compile(rf"^\s*({_NUMBER})\s*@\s*success\s*=\s*({_NUMBER})\s*$")
 
 
 @dataclass(frozen=True)
@@ -65,12 +77,15 @@ class MaxStepsSchedule:
 
     A change with ``start == end`` is a step to ``value`` at ``start``; with ``start < end`` the
     value moves linearly from the previous value to ``value`` between the two fractions. Values
-    are integers >= 1 (rounded along a ramp), or with ``share`` floats in [0, 1].
+    are integers >= 1 (rounded along a ramp), or with ``share`` floats in [0, 1]. ``trigger``
+    ``(threshold, value)`` is a last step that waits for the training success share
+    ``threshold`` instead of a fraction; :meth:`value` leaves it out until :meth:`fired_at` places it.
     """
 
     initial: float
     changes: tuple[tuple[float, float, float], ...] = ()
     share: bool = False
+    trigger: Optional[tuple[float, float]] = None
 
     def __post_init__(self) -> None:
         _check_value(self.initial, str(self), share=self.share)
@@ -83,16 +98,34 @@ class MaxStepsSchedule:
                     f"got a change at {start}" + (f":{end}" if end != start else "")
                 )
             last = end
+        if self.trigger is not None:
+            threshold, value = self.trigger
+            _check_value(value, str(self), share=self.share)
+            if isinstance(threshold, bool) or not isinstance(threshold, (int, float)) or not 0.0 < threshold <= 1.0:
+                raise ValueError(f"max_steps_schedule={str(self)!r}: a success trigger needs a share in (0, 1], "
+                                 f"got {threshold!r}")
 
     @property
     def final(self) -> int:
         """The value at the end of training (the one evaluations use)."""
+        if self.trigger is not None:
+            return self.trigger[1]
         return self.changes[-1][2] if self.changes else self.initial
 
     @property
     def values(self) -> tuple[int, ...]:
         """Every value the schedule names (the knots)."""
-        return (self.initial, *(value for _, _, value in self.changes))
+        tail = (self.trigger[1],) if self.trigger is not None else ()
+        return (self.initial, *(value for _, _, value in self.changes), *tail)
+
+    def fired_at(self, progress: float) -> "MaxStepsSchedule":
+        """The schedule with its success trigger as a step at ``progress`` (not before the last
+        change ends); a schedule without a trigger is returned as it is."""
+        if self.trigger is None:
+            return self
+        last = self.changes[-1][1] if self.changes else 0.0
+        at = min(max(float(progress), last), 1.0)
+        return MaxStepsSchedule(self.initial, (*self.changes, (at, at, self.trigger[1])), self.share)
 
     def value(self, progress: float) -> float:
         """The value at training progress ``progress`` (clipped to [0, 1])."""
@@ -115,6 +148,8 @@ class MaxStepsSchedule:
         text = fmt(self.initial)
         for start, end, value in self.changes:
             text += f"->{fmt(value)}@{start:g}" + (f":{end:g}" if end != start else "")
+        if self.trigger is not None:
+            text += f"->{fmt(self.trigger[1])}@success={self.trigger[0]:g}"
         return text
 
 
@@ -142,26 +177,34 @@ def _parse_string(spec: str, key: str, share: bool) -> MaxStepsSchedule:
                                                    "an integer, e.g. '30->10@0.5' ")
             + "(value->value@fraction[:end_fraction]...)"
         )
-    changes = []
-    for part in parts[1:]:
+    changes, trigger = [], None
+    for k, part in enumerate(parts[1:], start=1):
+        triggered = _TRIGGER.match(part)
+        if triggered is not None:
+            if k != len(parts) - 1:
+                raise ValueError(f"{key}={spec!r}: a success trigger ({part.strip()!r}) must be the last change")
+            trigger = (float(triggered.group(2)), _number(triggered.group(1), share))
+            continue
         match = _CHANGE.match(part)
         if match is None:
             raise ValueError(
-                f"{key}={spec!r}: cannot read {part!r}; each change is "
-                "'->value@fraction' (a step) or '->value@start:end' (a linear ramp), e.g. '30->10@0.5'"
+                f"{key}={spec!r}: cannot read {part!r}; each change is '->value@fraction' (a step), "
+                "'->value@start:end' (a linear ramp) or, last, '->value@success=share' (a step once "
+                "the training success reaches that share), e.g. '30->10@0.5'"
             )
         value, start, end = _number(match.group(1), share), float(match.group(2)), match.group(3)
         end = start if end is None else float(end)
         if end < start:
             raise ValueError(f"{key}={spec!r}: ramp {part.strip()!r} ends before it starts")
         changes.append((start, end, value))
-    return _build(spec, _number(head, share), changes, key, share)
+    return _build(spec, _number(head, share), changes, key, share, trigger)
 
 
-def _build(spec: Any, initial: float, changes: list, key: str, share: bool) -> MaxStepsSchedule:
+def _build(spec: Any, initial: float, changes: list, key: str, share: bool,
+           trigger: Optional[tuple[float, float]] = None) -> MaxStepsSchedule:
     """The schedule, with validation errors quoting the user's own ``spec``."""
     try:
-        return MaxStepsSchedule(initial, tuple(changes), share)
+        return MaxStepsSchedule(initial, tuple(changes), share, trigger)
     except ValueError as exc:
         reason = str(exc).split(": ", 1)[-1]
         raise ValueError(f"{key}={spec!r}: {reason}") from None
@@ -204,13 +247,23 @@ def parse_max_steps_schedule(spec: Any) -> Optional[MaxStepsSchedule]:
     return parse_schedule(spec, SCHEDULE_KEY)
 
 
+def training_success(models: Sequence[Any]) -> tuple[float, int]:
+    """``(share, episodes)``: the success share of the agents' last training episodes (SB3's
+    ``ep_success_buffer`` of each model, pooled); ``(nan, 0)`` before any episode ended."""
+    outcomes = [bool(x) for m in models for x in (getattr(m, "ep_success_buffer", None) or ())]
+    return (sum(outcomes) / len(outcomes), len(outcomes)) if outcomes else (float("nan"), 0)
+
+
 class GameCurriculumCallback(TurnCallback):
     """Sets the game keyword ``knob`` of every training game from the schedule at each turn boundary.
 
     Progress is ``driver.min_steps / driver.total_timesteps_per_agent`` (the same budget the
     learning-rate schedules follow). The value is applied when ``driver.learn`` starts (so a
     resumed run continues where its schedule was) and after every turn, and recorded as
-    ``curriculum/<knob>`` on the driver's population logger; ``current`` holds it.
+    ``curriculum/<knob>`` on the driver's population logger; ``current`` holds it. A success
+    trigger fires at the first turn end where :func:`training_success` reaches its share over at
+    least :data:`TRIGGER_MIN_EPISODES` episodes; ``fired_steps`` (steps per agent) is written to
+    the driver's manifest (``triggers``) and read back from it on resume.
     """
 
     def __init__(self, schedule: Any, knob: str = "max_steps", verbose: int = 0) -> None:
@@ -223,10 +276,29 @@ class GameCurriculumCallback(TurnCallback):
             raise ValueError(f"{type(self).__name__} needs a schedule, got None")
         self.verbose = verbose
         self.current: Optional[float] = None
+        self.fired_steps: Optional[int] = None
+
+    def _check_trigger(self, driver: "TurnDriver") -> None:
+        if self.schedule.trigger is None or self.fired_steps is not None:
+            return
+        share, episodes = training_success(driver.models)
+        if driver.logger is not None and episodes:
+            driver.logger.record(f"curriculum/{self.knob}_train_success", share)
+        if episodes < TRIGGER_MIN_EPISODES or share < self.schedule.trigger[0]:
+            return
+        self.fired_steps = int(driver.min_steps)
+        manifest = getattr(driver, "manifest", None)
+        if manifest is not None:
+            manifest.triggers[self.knob] = self.fired_steps
+        if self.verbose:
+            emit(f"Curriculum: training success {share:.3f} over {episodes} episodes reached "
+                 f"{self.schedule.trigger[0]:g}: {self.knob} -> {self.schedule.trigger[1]:g} from "
+                 f"{self.fired_steps} steps per agent")
 
     def _apply(self, driver: "TurnDriver") -> None:
         total = driver.total_timesteps_per_agent or 1
-        value = self.schedule.value(driver.min_steps / total)
+        schedule = self.schedule if self.fired_steps is None else self.schedule.fired_at(self.fired_steps / total)
+        value = schedule.value(driver.min_steps / total)
         if value != self.current:
             for vec in driver.vec_envs:
                 vec.game.configure(**{self.knob: value})
@@ -238,9 +310,13 @@ class GameCurriculumCallback(TurnCallback):
 
     def init_callback(self, driver: "TurnDriver") -> None:
         super().init_callback(driver)
+        manifest = getattr(driver, "manifest", None)
+        if self.schedule.trigger is not None and manifest is not None and self.knob in manifest.triggers:
+            self.fired_steps = int(manifest.triggers[self.knob])
         self._apply(driver)
 
     def on_turn_end(self, driver: "TurnDriver") -> bool:
+        self._check_trigger(driver)
         self._apply(driver)
         return True
 

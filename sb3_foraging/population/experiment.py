@@ -654,6 +654,7 @@ def make_manifest(plan: ExperimentPlan, models: list) -> PopulationManifest:
         env_id=cfg.env_id, seed=seed, network_seed=network_seed, env_kwargs=_json_safe(plan.env_kwargs),
         algo=cfg.algo, n_envs=plan.hyperparams.n_envs, n_steps=int(models[0].n_steps),
         steps_per_agent=[int(m.num_timesteps) for m in models], turns=plan.turns_done, wall_time_s=wall_time,
+        triggers=dict(resume.triggers) if resume is not None else {},
     )
 
 

@@ -37,6 +37,7 @@ import time
 import traceback
 from typing import Any, Callable, Optional
 
+from sb3_foraging.population.curriculum import SHARE_KNOBS
 from sb3_foraging.population.turn_callbacks import EveryNSteps, PopulationEvalCallback, TurnCallback, reaches_target
 from sb3_foraging.suite.code_version import load_package, source_changed
 from sb3_foraging.suite.settings import RunSpec
@@ -182,11 +183,12 @@ def _write_curve(path: str, rows: list[dict]) -> None:
     atomic_write_text(path, buffer.getvalue())
 
 
-def _with_diagnostics(row: dict, diagnostics: list[dict], max_steps) -> dict:
-    """``row`` with the diagnostics of the last turn at or before it (none before the first turn)."""
+def _with_diagnostics(row: dict, diagnostics: list[dict], max_steps, shares: Optional[dict] = None) -> dict:
+    """``row`` with the diagnostics of the last turn at or before it (none before the first turn)
+    and the training game's T_max and mixture shares (``close_scores``, ``far_talk``) at the row."""
     last = next((d for d in reversed(diagnostics) if d["steps_per_agent"] <= row["steps_per_agent"]), {})
     extra = {(f"train_{k}" if k.startswith("share") else k): last.get(k) for k in CURVE_DIAGNOSTICS}
-    return {**row, "max_steps": max_steps, **extra}
+    return {**row, "max_steps": max_steps, **(shares or {}), **extra}
 
 
 # --------------------------------------------------------------------------- turn callbacks
@@ -317,15 +319,19 @@ class _CurveRecorder(TurnCallback):
 
     def on_turn_end(self, driver) -> bool:
         envs = getattr(driver, "vec_envs", None)
-        max_steps = getattr(envs[0].game, "max_steps", None) if envs else None
+        game = envs[0].game if envs else None
+        max_steps = getattr(game, "max_steps", None)
+        shares = {knob: getattr(game, knob) for knob in SHARE_KNOBS if hasattr(game, knob)}
         history = self.diagnostics.history if self.diagnostics is not None else []
         for row in self.curve.history[len(self.rows):]:
-            self.rows.append({**_with_diagnostics(row, history, max_steps), **self._costs(driver),
+            self.rows.append({**_with_diagnostics(row, history, max_steps, shares), **self._costs(driver),
                               "machine": self.machine, "rounds": self.rounds})
             confirm = row.get("confirm_cross_sr")
+            moved = [f"{k} {v:g}" for k, v in shares.items() if len(self.rows) > 1 and self.rows[-2].get(k) != v]
             self.log(f"{self.label}: {row['total_env_steps']} env steps, {row['wall_s']:.0f} s, "
                      f"Cross-SR {row['cross_sr']:.3f}, Self-SR {row['self_sr']:.3f}"
-                     + ("" if confirm is None else self._confirmation(row)))
+                     + ("" if confirm is None else self._confirmation(row))
+                     + "".join(f"; training {m}" for m in moved))
         return True
 
     def _confirmation(self, row: dict) -> str:

@@ -127,6 +127,8 @@ class PopulationManifest:
     wall_time_s: float = 0.0
     agent_files: list = field(default_factory=list)
     versions: dict = field(default_factory=dict)
+    #: game knob -> steps per agent where its schedule's success trigger fired
+    triggers: dict = field(default_factory=dict)
     updated: str = ""
     format_version: int = FORMAT_VERSION
 

@@ -16,6 +16,7 @@ from ray.util.placement_group import remove_placement_group  # noqa: E402
 from sb3_contrib import RecurrentPPO  # noqa: E402
 
 from sb3_foraging.distributed.rounds import ActorsLostError, merge_partner_rows, reserve_cpus  # noqa: E402
+from sb3_foraging.population.curriculum import training_success  # noqa: E402
 from sb3_foraging.population.driver import TurnDriver  # noqa: E402
 from sb3_foraging.population.experience import PartnerExperienceRecorder, gather_partner_experience  # noqa: E402
 from sb3_foraging.population.experiment import ExperimentConfig, build_driver, load_entry, make_plan, run_experiment  # noqa: E402
@@ -122,6 +123,10 @@ def test_every_agent_collects_against_the_round_start_snapshots_then_all_update(
         curriculum = next(cb for cb in driver.turn_callbacks if type(cb).__name__ == "MaxStepsCurriculumCallback")
         assert curriculum.current == 10
         assert [env.game.max_steps for env in driver.vec_envs] == [10, 10]  # what the curves record
+        # the actors' last training outcomes reach the driver's copies (a schedule's success trigger)
+        for actor, model in zip(driver.actors, driver.models):
+            assert list(model.ep_success_buffer) == ray.get(actor.report.remote())["ep_success"]
+        assert training_success(driver.models)[1] > 0  # episodes ended (timeouts at T_max 10)
         driver.save(str(tmp_path / "two_rounds"))
         # Ctrl-C (here from a turn callback) saves the population, counters and zips in step
         driver.turn_callbacks.append(_Interrupt())

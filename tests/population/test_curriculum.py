@@ -1,6 +1,7 @@
 """T_max curriculum: syntax, validation, application at turn boundaries, evaluation at the final T_max."""
 
 import dataclasses
+import re
 
 import numpy as np
 import pytest
@@ -178,3 +179,87 @@ def test_share_schedules_of_training_mixtures():
     assert make_plan(cfg).hyperparams.saved["close_scores_schedule"] == "0->0.6@0.5"
     with pytest.raises(ValueError, match="far_talk"):  # ScoreG has no far talk to schedule
         make_plan(tiny_config(hyperparams={"far_talk_schedule": "0.5->0@0.5"}))
+
+
+def test_success_trigger_syntax_and_placement():
+    """``->value@success=share``: the last change waits for the training success share; until it
+    fires the schedule reads as without it, and evaluations use its value."""
+    from sb3_foraging.population.curriculum import parse_schedule
+
+    close = parse_schedule("0->0.6@success=0.6", "close_scores_schedule")
+    assert close.trigger == (0.6, 0.6) and close.final == 0.6 and close.values == (0.0, 0.6)
+    assert [close.value(p) for p in (0.0, 0.5, 1.0)] == [0.0, 0.0, 0.0]  # not fired
+    fired = close.fired_at(0.3)
+    assert [fired.value(p) for p in (0.2, 0.3, 1.0)] == [0.0, 0.6, 0.6] and fired.trigger is None
+    assert str(close) == "0->0.6@success=0.6" and parse_schedule(str(close), "close_scores_schedule") == close
+    late = parse_schedule("30->20@0.4->10@success=0.55")
+    assert [late.fired_at(0.7).value(p) for p in (0.3, 0.5, 0.7)] == [30, 20, 10]
+    assert [late.fired_at(0.1).value(p) for p in (0.3, 0.4)] == [30, 10]  # never before the last change
+    assert parse_schedule("30->10@0.5").fired_at(0.1) == parse_schedule("30->10@0.5")
+    for spec, match in (("0->0.6@success=0.6->0@0.9", "must be the last change"),
+                        ("0->0.6@success=0", r"share in \(0, 1\]"), ("0->0.6@success=1.5", r"share in \(0, 1\]"),
+                        ("0->1.6@success=0.5", "shares in"), ("0->0.6@sucess=0.5", "success=share")):
+        with pytest.raises(ValueError, match="close_scores_schedule") as info:
+            parse_schedule(spec, "close_scores_schedule")
+        assert re.search(match, str(info.value)), str(info.value)
+
+
+def test_training_success_pools_the_agents_last_episodes():
+    from collections import deque
+    from types import SimpleNamespace
+
+    from sb3_foraging.population.curriculum import training_success
+
+    models = [SimpleNamespace(ep_success_buffer=deque([True, False, True], maxlen=100)),
+              SimpleNamespace(ep_success_buffer=deque([False], maxlen=100)), SimpleNamespace(ep_success_buffer=None)]
+    assert training_success(models) == (0.5, 4)
+    share, episodes = training_success(models[2:])
+    assert episodes == 0 and np.isnan(share)
+
+
+class _Outcomes:
+    """A turn callback, placed before the curriculum, that makes the agents' last training
+    episodes read ``successes[turn]`` (one list per turn; 100 episodes each)."""
+
+    def __init__(self, successes):
+        self.successes = successes
+
+    def init_callback(self, drv):
+        pass
+
+    def on_turn_end(self, drv):
+        from collections import deque
+
+        share = self.successes[drv.turn - 1]
+        for model in drv.models:
+            model.ep_success_buffer = deque([k < 100 * share for k in range(100)], maxlen=100)
+
+    def on_training_end(self, drv):
+        pass
+
+
+def test_success_trigger_fires_once_the_training_success_reaches_it_and_survives_a_resume(tmp_path):
+    from sb3_foraging.population.curriculum import GameCurriculumCallback
+    from sb3_foraging.utils.run_folder import PopulationManifest
+
+    schedule = {"close_scores_schedule": "0->0.6@success=0.6"}
+    driver, _ = build_driver(tiny_config(tmp_path / "a", n_timesteps=8 * ROLLOUT, hyperparams=schedule))
+    curriculum = next(cb for cb in driver.turn_callbacks if isinstance(cb, GameCurriculumCallback))
+    driver.turn_callbacks.insert(0, _Outcomes([0.5, 0.59, 0.62, 0.3, 0.3, 0.3]))
+    seen = []
+    driver.turn_callbacks.append(_KnobProbe("close_scores", seen))
+    driver.learn(max_turns=4)
+    # turns 1 and 2 read 0.5 and 0.59; turn 3 reads 0.62 and fires; it stays on when success falls
+    assert seen == [[0.0, 0.0], [0.0, 0.0], [0.6, 0.6], [0.6, 0.6]]
+    assert curriculum.fired_steps == 3 * ROLLOUT and driver.manifest.triggers == {"close_scores": 3 * ROLLOUT}
+    driver.save()
+    driver.close()
+    assert PopulationManifest.load(str(tmp_path / "a")).triggers == {"close_scores": 3 * ROLLOUT}
+
+    resumed, _ = build_driver(tiny_config(tmp_path / "b", n_timesteps=8 * ROLLOUT, hyperparams=schedule,
+                                          trained_agent=str(tmp_path / "a")))
+    resumed.turn_callbacks.insert(0, _Outcomes([0.0] * 8))
+    resumed.learn(max_turns=1)  # the manifest's trigger holds: close scores from the first turn on
+    assert [vec.game.close_scores for vec in resumed.vec_envs] == [0.6, 0.6]
+    assert next(cb for cb in resumed.turn_callbacks if isinstance(cb, GameCurriculumCallback)).fired_steps == 3 * ROLLOUT
+    resumed.close()
