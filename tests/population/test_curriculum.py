@@ -215,6 +215,12 @@ def test_training_success_pools_the_agents_last_episodes():
     assert training_success(models) == (0.5, 4)
     share, episodes = training_success(models[2:])
     assert episodes == 0 and np.isnan(share)
+    # the drivers' models fill the buffer themselves (SB3's is_success at each episode's end)
+    driver, _ = build_driver(tiny_config(n_timesteps=2 * ROLLOUT, env_kwargs={"max_steps": 4}))
+    driver.learn(max_turns=2)
+    assert [len(m.ep_success_buffer) for m in driver.models] == [32, 32]  # 8 envs x 4 timeouts of 4 steps
+    assert training_success(driver.models)[1] == 64
+    driver.close()
 
 
 class _Outcomes:
