@@ -46,7 +46,7 @@ import dataclasses
 import os
 import warnings
 from dataclasses import dataclass, field
-from typing import Any, Iterable, Optional, Union
+from typing import Any, Iterable, Optional, Sequence, Union
 
 import numpy as np
 
@@ -454,12 +454,16 @@ def _parallel_rounds_config(cfg: ExperimentConfig, turn_timesteps: Optional[int]
     return dataclasses.replace(cfg, device="cpu", **absolute)
 
 
-def _whole_rollouts(total: int, done: int, rollout: int) -> int:
-    """``total`` rounded up so that ``total - done`` is whole rollouts: the budget that will run
-    (``learn`` always finishes the rollout it started), so that what is recorded is what ran."""
-    if total <= done:
+def _whole_rollouts(total: int, steps: Sequence[int], rollout: int) -> int:
+    """``total`` rounded up so that every agent's ``total - steps`` is whole rollouts: the budget
+    that will run (``learn`` always finishes the rollout it started), so that what is recorded is
+    what ran. A population stopped inside a rollout can hold agents whose steps differ by less than
+    a rollout; then no budget is whole for all, and ``total`` stays as asked (each agent ends within
+    one rollout past it), since rounding to the agent ahead would take the others a rollout over."""
+    behind = [int(s) for s in steps if int(s) < total]
+    if not behind or len({s % rollout for s in behind}) > 1:
         return int(total)
-    return int(done + -(-(int(total) - done) // rollout) * rollout)
+    return int(behind[0] + -(-(int(total) - behind[0]) // rollout) * rollout)
 
 
 def make_plan(cfg: ExperimentConfig) -> ExperimentPlan:
@@ -496,7 +500,7 @@ def make_plan(cfg: ExperimentConfig) -> ExperimentPlan:
     if total is None:
         raise ValueError(f"no training budget: pass n_timesteps or set n_timesteps in {cfg.hyperparams_source}")
     rollout = _rollout_size(algo_class, resolved)
-    total = _whole_rollouts(int(total), max(resume.steps_per_agent) if resume is not None else 0, rollout)
+    total = _whole_rollouts(int(total), resume.steps_per_agent if resume is not None else [0], rollout)
     turn_timesteps = cfg.turn_timesteps or resolved.turn_timesteps
     if cfg.rounds == "parallel":
         cfg = _parallel_rounds_config(cfg, turn_timesteps, rollout)

@@ -16,6 +16,7 @@ from stable_baselines3.common.vec_env import VecMonitor
 from sb3_foraging.population.callbacks import PopulationSamplingCallback
 from sb3_foraging.population.turn_callbacks import TurnCallback
 from sb3_foraging.population.driver import TurnDriver, make_logger
+from sb3_foraging.population.experiment import _whole_rollouts
 from sb3_foraging.population.networks import make_network
 from sb3_foraging.population.sampling import PartnerSampler
 from sb3_foraging.population.vec_env import PartnerVecEnv
@@ -127,6 +128,22 @@ def test_turn_length_rounds_up_to_whole_rollouts():
     driver, _, _ = make_driver(total_timesteps_per_agent=6 * N_ENVS * N_STEPS, turn_timesteps=2 * N_ENVS * N_STEPS + 1)
     driver.learn()
     assert driver.turn == 2 and driver.steps_per_agent == [6 * N_ENVS * N_STEPS] * 2
+
+
+def test_a_population_stopped_inside_a_rollout_ends_within_one_rollout_of_its_budget():
+    """Agents a stop left a few steps apart (one inside a rollout) each train on to the budget and
+    less than one rollout past it: the budget is not rounded to the agent ahead."""
+    rollout = N_ENVS * N_STEPS
+    budget = 4 * rollout
+    driver, _, _ = make_driver(total_timesteps_per_agent=budget)
+    steps = [2 * rollout, 2 * rollout + N_ENVS]
+    for model, s in zip(driver.models, steps):
+        model.num_timesteps = s
+    driver.learn(_whole_rollouts(budget, steps, rollout))
+    assert all(budget <= s < budget + rollout for s in driver.steps_per_agent), driver.steps_per_agent
+    # agents in step with each other: rounded up to whole rollouts, all at the same end
+    assert _whole_rollouts(budget + 1, steps[:1] * 2, rollout) == budget + rollout
+    assert _whole_rollouts(budget, [0, 0], rollout) == budget
 
 
 def test_turn_callback_can_stop_and_max_turns():
