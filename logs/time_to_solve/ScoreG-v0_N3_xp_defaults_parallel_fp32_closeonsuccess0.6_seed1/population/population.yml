@@ -20,11 +20,11 @@ n_steps: 32
 turn_timesteps: 4096
 total_timesteps_per_agent: 4001792
 steps_per_agent:
-- 1490944
-- 1490944
-- 1490944
-turns: 364
-wall_time_s: 1310.397
+- 4001792
+- 4001792
+- 4001792
+turns: 977
+wall_time_s: 5818.957
 agent_files:
 - agent_0.zip
 - agent_1.zip
@@ -38,6 +38,7 @@ versions:
   numpy: 2.4.6
   python: 3.11.7
   machine: AMD EPYC, 2 cores, bf16 native
-triggers: {}
-updated: '2026-12-25T06:01:29'
+triggers:
+  close_scores: 2605056
+updated: '2026-12-25T07:49:51'
 format_version: 1
