@@ -20,11 +20,11 @@ n_steps: 32
 turn_timesteps: 4096
 total_timesteps_per_agent: 4001792
 steps_per_agent:
-- 2281472
-- 2281472
-- 2281472
-turns: 557
-wall_time_s: 2922.932
+- 3670016
+- 3670016
+- 3670016
+turns: 896
+wall_time_s: 3986.067
 agent_files:
 - agent_0.zip
 - agent_1.zip
@@ -38,6 +38,7 @@ versions:
   numpy: 2.4.6
   python: 3.11.7
   machine: AMD EPYC, 2 cores, bf16 native
-triggers: {}
-updated: '2026-12-25T08:42:31'
+triggers:
+  close_scores: 2965504
+updated: '2026-12-25T09:15:31'
 format_version: 1
