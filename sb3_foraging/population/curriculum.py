@@ -34,8 +34,9 @@ evaluations play the game without them whatever the schedule says.
 The last change may instead wait for the population's **training success**:
 ``"0->0.6@success=0.6"`` switches to 0.6 at the first turn boundary where the agents' last
 training episodes (SB3's ``ep_success_buffer`` of every agent, pooled) succeed in 60 % or more.
-On ScoreG the plateau plays at ~0.5 and the escape passes 0.6 within a turn or two, wherever the
-seed puts it, so a mixture that blocks the escape (close scores) starts only after it. The
+On ScoreG the plateau plays at ~0.5, so a mixture that blocks the escape (close scores) starts
+only once the population has begun to leave it, wherever the seed puts that; over 300 pooled
+episodes 0.6 is met one or two turns into any rise, a slow one too (docs/plateau.md). The
 steps per agent where it fired are kept in ``population.yml`` (``triggers``), so a resumed run
 keeps the switch.
 """

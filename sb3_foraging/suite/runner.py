@@ -183,12 +183,12 @@ def _write_curve(path: str, rows: list[dict]) -> None:
     atomic_write_text(path, buffer.getvalue())
 
 
-def _with_diagnostics(row: dict, diagnostics: list[dict], max_steps, shares: Optional[dict] = None) -> dict:
+def _with_diagnostics(row: dict, diagnostics: list[dict], max_steps, shares: dict) -> dict:
     """``row`` with the diagnostics of the last turn at or before it (none before the first turn)
     and the training game's T_max and mixture shares (``close_scores``, ``far_talk``) at the row."""
     last = next((d for d in reversed(diagnostics) if d["steps_per_agent"] <= row["steps_per_agent"]), {})
     extra = {(f"train_{k}" if k.startswith("share") else k): last.get(k) for k in CURVE_DIAGNOSTICS}
-    return {**row, "max_steps": max_steps, **(shares or {}), **extra}
+    return {**row, "max_steps": max_steps, **shares, **extra}
 
 
 # --------------------------------------------------------------------------- turn callbacks
