@@ -5,11 +5,12 @@ the suite's recorded run (:func:`sb3_foraging.suite.runner.run_setting`, the one
 trained and its curve recorded), evaluating the population every ``--eval-every`` steps per agent
 on the test score split (deterministic policies, every ordered pair on the same seeded episodes),
 until the target Cross-SR, the budget (``--budget``: env steps summed over the population) or
-``--max-wall-s`` training seconds. A reading at the target counts only when
-``--confirm-episodes`` more episodes per ordered pair (other seeded episodes; default 1000) read
-it too: at 200 episodes per pair the first reading at 0.95 is often a lucky one
-(``PopulationEvalCallback``). The confirmation is the curve's ``confirm_cross_sr`` column, empty
-where the reading was below the target. The population is checkpointed at every evaluation in
+``--max-wall-s`` training seconds. The run counts as solved when ``--confirm-episodes`` more
+episodes per ordered pair (other seeded episodes; default 1000) read the target: a reading of
+200 episodes per pair plays the same episodes every time and can read a population high, or low
+for the whole run, by 0.01-0.02 (``PopulationEvalCallback``). A reading within
+``--confirm-margin`` (default 0.03) under the target is confirmed; the confirmation is the
+curve's ``confirm_cross_sr`` column, empty where the reading was below the margin. The population is checkpointed at every evaluation in
 ``--log-path`` (default ``logs/time_to_solve/<env>_N<n>_<regime>_seed<s>/``); Ctrl-C or SIGTERM
 saves it too, and the same command run again goes on from there. The curve (env steps, wall
 seconds, Cross-SR, Self-SR, outcome shares, the machine and the rounds mode) is written as CSV to
@@ -57,6 +58,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--confirm-episodes", type=int, default=1000,
                         help="episodes per ordered pair, on other seeded episodes, that must confirm a reading "
                              "at the target before the run counts as solved (0: the reading alone)")
+    parser.add_argument("--confirm-margin", type=float, default=0.03,
+                        help="confirm readings from this far under the target on (the curve's fixed episodes "
+                             "can read a population low for a whole run)")
     parser.add_argument("--eval-every", type=int, default=100_000, help="steps per agent between evaluations")
     parser.add_argument("--eval-episodes", type=int, default=200, help="episodes per ordered pair")
     parser.add_argument("--seed", type=int, default=0)
@@ -87,11 +91,13 @@ def _spec(args):
         raise ValueError(f"--budget {args.budget:g} with --population-size {n} leaves no env steps per agent")
     if args.confirm_episodes < 0:
         raise ValueError(f"--confirm-episodes {args.confirm_episodes} must be >= 0 (0: no confirmation)")
+    if not 0 <= args.confirm_margin < 1:
+        raise ValueError(f"--confirm-margin {args.confirm_margin:g} must be in [0, 1)")
     name = f"{game}-P{n}-{NETWORKS[args.network]}-{REGIMES[args.regime]}"
     setting = Setting(name=name, game=game, env_id=args.env, n_agents=n, network=args.network, regime=args.regime,
                       variant=None, seeds=(args.seed,), budget=per_agent, eval_every=args.eval_every,
                       eval_episodes=args.eval_episodes, checkpoint_every=args.eval_every, stop_cross_sr=args.target,
-                      confirm_episodes=args.confirm_episodes,
+                      confirm_episodes=args.confirm_episodes, confirm_margin=args.confirm_margin,
                       hyperparams=parse_key_values(args.hyperparams, "--hyperparams"),
                       env_kwargs=parse_key_values(args.env_kwargs, "--env-kwargs"), conf_entry=args.conf_entry,
                       rounds=args.rounds)

@@ -130,11 +130,15 @@ def test_parallel_rounds_train_the_run_on_ray_actors_and_record_it(tmp_path, mon
     assert PopulationManifest.load(os.path.join(run, "population")).steps_per_agent == [2048, 2048]
 
 
-def test_a_negative_confirmation_is_an_error_naming_it(tmp_path, capsys):
+def test_a_negative_confirmation_or_margin_is_an_error_naming_it(tmp_path, capsys):
     with pytest.raises(SystemExit):
         time_to_solve_main()(["--budget", "4096", "--confirm-episodes", "-1", "--log-path", str(tmp_path / "run"),
                               "--out", str(tmp_path / "curve.csv"), *TINY])
     assert "--confirm-episodes -1 must be >= 0" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        time_to_solve_main()(["--budget", "4096", "--confirm-margin", "-0.1", "--log-path", str(tmp_path / "run"),
+                              "--out", str(tmp_path / "curve.csv"), *TINY])
+    assert "--confirm-margin -0.1 must be in [0, 1)" in capsys.readouterr().err
 
 
 def test_the_run_stops_at_a_confirmed_reading_and_the_curve_and_lines_say_so(tmp_path, capsys):

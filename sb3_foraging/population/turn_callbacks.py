@@ -49,14 +49,17 @@ __all__ = [
 
 def reaches_target(row: dict, target: float) -> bool:
     """Whether an evaluation row (of ``PopulationEvalCallback.history`` or a curve CSV) reaches
-    Cross-SR ``target``: its ``cross_sr`` does and, where the row holds a confirmation
-    (``confirm_cross_sr``, see ``PopulationEvalCallback``), so does that. Rows written without
-    confirmation (none asked, or an older curve) are judged on ``cross_sr`` alone."""
-    cross = row.get("cross_sr")
-    if cross is None or not float(cross) >= target:
-        return False
+    Cross-SR ``target``. A row that holds a confirmation (``confirm_cross_sr``, see
+    ``PopulationEvalCallback``) is judged on it alone: it plays five times the episodes on a set
+    of its own, so it is the better measure, also where the curve's fixed set reads a population
+    low. Rows without one (none asked, a reading below the confirmation's margin, or an older
+    curve) are judged on ``cross_sr``; on those the reading is below the target whenever
+    confirmations were asked, since a reading at the target is always confirmed."""
     confirm = row.get("confirm_cross_sr")
-    return confirm is None or not np.isfinite(float(confirm)) or float(confirm) >= target
+    if confirm is not None and np.isfinite(float(confirm)):
+        return float(confirm) >= target
+    cross = row.get("cross_sr")
+    return cross is not None and float(cross) >= target
 
 
 @runtime_checkable
@@ -182,15 +185,20 @@ class PopulationEvalCallback(EveryNSteps):
     ``mean_return``, outcome shares), recorded as ``eval/*`` on the driver's population logger
     and kept in ``history``. Training stops early once Cross-SR reaches ``stop_cross_sr``.
 
-    With ``confirm_episodes``, a reading at or above ``stop_cross_sr`` is confirmed first: the
-    population plays ``confirm_episodes`` more per ordered pair on other seeded episodes
-    (``derived_seed(seed, "confirm")``), recorded as the row's ``confirm_cross_sr`` (empty on
-    rows that did not reach it), and training stops only when that reaches it too. Why: every
-    reading plays the same seeded episodes, and at 100-200 per ordered pair readings of one ScoreG
-    population on different episode sets spread with a standard deviation of 0.011-0.014. Two
-    populations at Cross-SR 0.94 (5,000 episodes per pair) read 0.95 or more on 12-33 % of the
-    sets, and their runs had stopped on such a reading (0.961 and 0.956); at 1,000 per pair the
-    spread was 0.004-0.007 and no set read them at 0.95.
+    With ``confirm_episodes``, a reading at or above ``stop_cross_sr - confirm_margin`` is
+    confirmed: the population plays ``confirm_episodes`` more per ordered pair on other seeded
+    episodes (``derived_seed(seed, "confirm")``), recorded as the row's ``confirm_cross_sr``
+    (empty on rows below the margin), and training stops when the confirmation reaches
+    ``stop_cross_sr`` (:func:`reaches_target`). Why: every reading plays the same seeded
+    episodes, and at 100-200 per ordered pair readings of one ScoreG population on different
+    episode sets spread with a standard deviation of 0.007-0.014. Two populations at Cross-SR
+    0.94 (5,000 episodes per pair) read 0.95 or more on 12-33 % of the sets, and their runs had
+    stopped on such a reading (0.961 and 0.956); at 1,000 per pair the spread was 0.004-0.007
+    and no set read them at 0.95. The fixed set errs the other way as well, and for the whole
+    run, since the set is the seed's: the set of seed 2 read two of its populations 0.018-0.019
+    under the mean of ten other sets, and one run of it ended on its budget unconfirmed,
+    reading 0.941 where 1,000 other episodes per pair read 0.961. The margin (0.03 by default,
+    two to four of those deviations) lets the confirmation judge such readings.
 
     With ``verbose`` it prints one line per evaluation: steps per agent (of the budget),
     Cross-SR, Self-SR, IC, what ``summary()`` adds (``train.py``: the turn's language summary),
@@ -215,6 +223,7 @@ class PopulationEvalCallback(EveryNSteps):
         summary: Optional[Callable[[], Optional[str]]] = None,
         best_model_save_path: Optional[str] = None,
         confirm_episodes: Optional[int] = None,
+        confirm_margin: float = 0.03,
     ) -> None:
         super().__init__(eval_freq)
         self.env_id = env_id
@@ -235,6 +244,11 @@ class PopulationEvalCallback(EveryNSteps):
             raise ValueError(f"confirm_episodes={confirm_episodes!r} must be an integer >= 0 (0: no confirmation)")
         #: episodes per ordered pair that confirm a reading at the target (0: none; see the class docstring)
         self.confirm_episodes = int(confirm_episodes or 0)
+        if isinstance(confirm_margin, bool) or not isinstance(confirm_margin, (int, float)) \
+                or not 0 <= confirm_margin < 1:
+            raise ValueError(f"confirm_margin={confirm_margin!r} must be a number in [0, 1)")
+        #: how far under ``stop_cross_sr`` a reading is still confirmed (see the class docstring)
+        self.confirm_margin = float(confirm_margin)
         self.confirm_seed = derived_seed(self.seed, "confirm")
         self.best_cross_sr = -np.inf
         self.history: list[dict] = []
@@ -284,7 +298,7 @@ class PopulationEvalCallback(EveryNSteps):
         }
         if self.confirm_episodes and self.stop_cross_sr is not None:
             row["confirm_cross_sr"] = None
-            if result["cross_sr"] >= self.stop_cross_sr:
+            if result["cross_sr"] >= self.stop_cross_sr - self.confirm_margin:
                 row["confirm_cross_sr"] = evaluate_population(
                     driver.models, self.env_id, self.env_kwargs, self.confirm_episodes, self.confirm_seed,
                     bank=self._bank, deterministic=self.deterministic)["cross_sr"]
@@ -332,17 +346,18 @@ class PopulationEvalCallback(EveryNSteps):
     def on_turn_end(self, driver: PopulationView) -> bool:
         if not self._due(driver):
             return True
-        result = self.evaluate(driver)
-        if self.stop_cross_sr is None or result["cross_sr"] < self.stop_cross_sr:
+        self.evaluate(driver)
+        row = self.history[-1]
+        if self.stop_cross_sr is None or (row.get("confirm_cross_sr") is None and row["cross_sr"] < self.stop_cross_sr):
             return True
-        confirm = self.history[-1].get("confirm_cross_sr")
+        confirm = row.get("confirm_cross_sr")
         said = "" if confirm is None else f", {confirm:.3f} on {self.confirm_episodes} more episodes per pair"
-        if reaches_target(self.history[-1], self.stop_cross_sr):
+        if reaches_target(row, self.stop_cross_sr):
             if self.verbose:
-                emit(f"Cross-SR {result['cross_sr']:.3f}{said} >= {self.stop_cross_sr}: stopping")
+                emit(f"Cross-SR {row['cross_sr']:.3f}{said} >= {self.stop_cross_sr}: stopping")
             return False
         if self.verbose:
-            emit(f"Cross-SR {result['cross_sr']:.3f} >= {self.stop_cross_sr}, not confirmed{said}: going on")
+            emit(f"Cross-SR {row['cross_sr']:.3f}{said}: not confirmed at {self.stop_cross_sr}, going on")
         return True
 
 

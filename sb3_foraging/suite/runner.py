@@ -419,7 +419,8 @@ def _train(spec: RunSpec, folder: str, curve_path: str, started: tuple[dict, str
     curve = PopulationEvalCallback(setting.eval_every, setting.env_id,
                                    {**driver.manifest.env_kwargs, **setting.eval_env_kwargs}, setting.eval_episodes,
                                    seed=10_000 + spec.seed, stop_cross_sr=setting.stop_cross_sr, verbose=0,
-                                   eval_at_start=not state["earlier"], confirm_episodes=setting.confirm_episodes)
+                                   eval_at_start=not state["earlier"], confirm_episodes=setting.confirm_episodes,
+                                   confirm_margin=setting.confirm_margin)
     diagnostics = next((cb for cb in driver.turn_callbacks if isinstance(cb, PopulationDiagnosticsCallback)), None)
     recorder = _CurveRecorder(curve, diagnostics, state["earlier"], curve_path, log, label, setting.rounds)
 

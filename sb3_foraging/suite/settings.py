@@ -55,7 +55,7 @@ _NAME = re.compile(
 #: keys a setting (or ``defaults``) may hold
 SETTING_KEYS = {
     "seeds", "budget", "eval_every", "eval_episodes", "checkpoint_every", "stop_cross_sr", "confirm_episodes",
-    "hyperparams", "env_kwargs", "eval_env_kwargs", "conf_entry", "rounds", "evaluation", "conditions", "paper",
+    "confirm_margin", "hyperparams", "env_kwargs", "eval_env_kwargs", "conf_entry", "rounds", "evaluation", "conditions", "paper",
     "description",
 }
 #: ``evaluation`` keys: arguments of :func:`sb3_foraging.analysis.report.evaluate_run`
@@ -103,6 +103,9 @@ class Setting:
     #: episodes per ordered pair that confirm a reading at ``stop_cross_sr`` before the run stops
     #: (0: the reading alone decides; ``PopulationEvalCallback``)
     confirm_episodes: int = 1000
+    #: how far under ``stop_cross_sr`` a reading is still confirmed (the curve's fixed episodes can
+    #: read a population low for a whole run; ``PopulationEvalCallback``)
+    confirm_margin: float = 0.03
     hyperparams: dict = field(default_factory=dict)
     env_kwargs: dict = field(default_factory=dict)
     #: game kwargs of the curve's evaluations over the training ones (e.g. another spawn rule)
@@ -255,6 +258,9 @@ def _make_setting(name: str, entry: dict, defaults: dict, games: dict, where: st
     stop = merged.get("stop_cross_sr")
     if stop is not None and (isinstance(stop, bool) or not isinstance(stop, (int, float)) or not 0 < stop <= 1):
         raise ValueError(f"{label}: stop_cross_sr={stop!r} must be a number in (0, 1] or null")
+    margin = merged.get("confirm_margin", 0.03)
+    if isinstance(margin, bool) or not isinstance(margin, (int, float)) or not 0 <= margin < 1:
+        raise ValueError(f"{label}: confirm_margin={margin!r} must be a number in [0, 1)")
     rounds = merged.get("rounds", "sequential")
     if rounds not in ("sequential", "parallel"):
         raise ValueError(f"{label}: rounds={rounds!r} must be 'sequential' or 'parallel'")
@@ -267,7 +273,7 @@ def _make_setting(name: str, entry: dict, defaults: dict, games: dict, where: st
         checkpoint_every=_count(label, "checkpoint_every", merged.get("checkpoint_every", 500_000)),
         stop_cross_sr=None if stop is None else float(stop),
         confirm_episodes=_count(label, "confirm_episodes", merged.get("confirm_episodes", 1000), minimum=0),
-        hyperparams=dict(merged.get("hyperparams", {})), env_kwargs=dict(merged.get("env_kwargs", {})),
+        confirm_margin=float(margin), hyperparams=dict(merged.get("hyperparams", {})), env_kwargs=dict(merged.get("env_kwargs", {})),
         eval_env_kwargs=dict(merged.get("eval_env_kwargs", {})),
         conf_entry=merged.get("conf_entry"), rounds=rounds, evaluation=dict(merged.get("evaluation", {})),
         conditions=tuple(dict(c) for c in conditions), paper=dict(merged.get("paper", {})),

@@ -146,16 +146,55 @@ def test_a_reading_at_the_target_stops_training_only_when_more_episodes_confirm_
         tc.PopulationEvalCallback(10, "ScoreG-v0", confirm_episodes=-5)
 
 
+def test_a_reading_within_the_margin_under_the_target_is_confirmed_and_the_confirmation_decides(monkeypatch):
+    """Readings 0.91 (under 0.95 - 0.03: no confirmation), 0.93 confirmed at 0.94 (goes on),
+    0.925 confirmed at 0.955 (stops): a population the curve's own episodes read low is judged on
+    the confirmation's. With no margin the same readings are never confirmed."""
+    import sb3_foraging.population.turn_callbacks as tc
+
+    def scripted_with(readings, calls):
+        def scripted(models, env_id, env_kwargs, n_episodes, seed, **kwargs):
+            calls.append(n_episodes)
+            cross = next(readings)
+            return {"cross_sr": cross, "self_sr": cross, "ic": 1.0, "mean_return": 0.0,
+                    "outcome_shares": {"success": cross}}
+        return scripted
+
+    def run(margin, readings, turns):
+        calls = []
+        monkeypatch.setattr(tc, "evaluate_population", scripted_with(iter(readings), calls))
+        view = CountingView()
+        callback = tc.PopulationEvalCallback(10, "ScoreG-v0", n_episodes=100, seed=7, stop_cross_sr=0.95,
+                                             confirm_episodes=1000, confirm_margin=margin, verbose=0)
+        callback._bank = object()
+        callback.init_callback(view)
+        going_on = []
+        for _ in range(turns):
+            view.advance(10)
+            going_on.append(callback.on_turn_end(view))
+        return going_on, [row["confirm_cross_sr"] for row in callback.history], calls
+
+    going_on, confirms, calls = run(0.03, [0.91, 0.93, 0.94, 0.925, 0.955], 3)
+    assert going_on == [True, True, False]
+    assert confirms == [None, 0.94, 0.955] and calls == [100, 100, 1000, 100, 1000]
+    going_on, confirms, calls = run(0.0, [0.91, 0.93, 0.925], 3)
+    assert going_on == [True, True, True] and confirms == [None, None, None] and calls == [100, 100, 100]
+    for bad in (-0.01, 1.0, True, "0.03"):
+        with pytest.raises(ValueError, match="confirm_margin="):
+            tc.PopulationEvalCallback(10, "ScoreG-v0", confirm_episodes=1000, confirm_margin=bad)
+
+
 @pytest.mark.parametrize("row, reached", [
     ({"cross_sr": 0.96}, True),  # an older curve: the reading alone
     ({"cross_sr": 0.96, "confirm_cross_sr": None}, True),
     ({"cross_sr": 0.96, "confirm_cross_sr": float("nan")}, True),
     ({"cross_sr": 0.96, "confirm_cross_sr": 0.949}, False),
     ({"cross_sr": 0.95, "confirm_cross_sr": 0.95}, True),
-    ({"cross_sr": 0.949, "confirm_cross_sr": 0.99}, False),
+    ({"cross_sr": 0.93, "confirm_cross_sr": 0.951}, True),  # a reading within the margin, confirmed
+    ({"cross_sr": 0.949}, False),
     ({"cross_sr": None}, False),
 ])
-def test_reaches_target_needs_the_reading_and_its_confirmation(row, reached):
+def test_reaches_target_is_the_confirmation_where_there_is_one_else_the_reading(row, reached):
     from sb3_foraging.population.turn_callbacks import reaches_target
 
     assert reaches_target(row, 0.95) is reached

@@ -85,7 +85,7 @@ def test_a_settings_dicts_merge_over_the_defaults_one_level_deep(tmp_path):
     assert mine.env_kwargs == {"own_message": True, "talk": False}
     assert plain.evaluation == {"n_episodes": 1000, "decoding": True} and plain.budget == 10
     # a reading at stop_cross_sr is confirmed on 1000 more episodes per pair unless a setting says otherwise
-    assert plain.confirm_episodes == 1000
+    assert plain.confirm_episodes == 1000 and plain.confirm_margin == 0.03
     assert load_suite(_write(tmp_path, {"defaults": {"budget": 10, "confirm_episodes": 0},
                                         "settings": {"ScoreG-P3-FC-XP": {}}})).settings["ScoreG-P3-FC-XP"].confirm_episodes == 0
 
@@ -108,6 +108,7 @@ def test_a_settings_dicts_merge_over_the_defaults_one_level_deep(tmp_path):
      "this is the default evaluation"),
     ({"defaults": {"budget": 10}, "settings": {"ScoreG-P2-FC-XP": {"rounds": "async"}}}, "rounds='async'"),
     ({"defaults": {"budget": 10}, "settings": {"ScoreG-P2-FC-XP": {"confirm_episodes": -1}}}, "confirm_episodes=-1"),
+    ({"defaults": {"budget": 10}, "settings": {"ScoreG-P2-FC-XP": {"confirm_margin": 1.5}}}, "confirm_margin=1.5"),
     ({"defaults": {"budget": 10}, "settings": {"FooG-P2-FC-XP": {}}}, "unknown game 'FooG'"),
     ({"defaults": {"budget": 10}, "settings": {"ScoreG-P2-FC-XP": {}}, "groups": {"g": ["ScoreG-P9-FC-XP"]}},
      "group 'g' names unknown setting(s) ['ScoreG-P9-FC-XP']"),
