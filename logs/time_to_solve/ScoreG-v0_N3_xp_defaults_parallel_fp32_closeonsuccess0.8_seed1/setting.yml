@@ -8,12 +8,13 @@ regime: xp
 variant: null
 seeds:
 - 1
-budget: 4000000
+budget: 5000000
 eval_every: 200000
 eval_episodes: 200
 checkpoint_every: 200000
 stop_cross_sr: 0.95
 confirm_episodes: 1000
+confirm_margin: 0.03
 hyperparams:
   precision: fp32
   close_scores_schedule: 0->0.6@success=0.8

@@ -18,13 +18,13 @@ algo: rppo
 n_envs: 128
 n_steps: 32
 turn_timesteps: 4096
-total_timesteps_per_agent: 4001792
+total_timesteps_per_agent: 5001216
 steps_per_agent:
-- 3670016
-- 3670016
-- 3670016
-turns: 896
-wall_time_s: 3986.067
+- 4300800
+- 4300800
+- 4300800
+turns: 1050
+wall_time_s: 5360.578
 agent_files:
 - agent_0.zip
 - agent_1.zip
@@ -40,5 +40,5 @@ versions:
   machine: AMD EPYC, 2 cores, bf16 native
 triggers:
   close_scores: 2965504
-updated: '2026-12-25T09:15:31'
+updated: '2026-12-25T10:09:41'
 format_version: 1
