@@ -178,3 +178,17 @@ def test_the_curve_records_the_training_share_and_the_log_names_its_change(tmp_p
     assert [(r["steps_per_agent"], r["close_scores"]) for r in rows] == [(0, 0.0), (512, 0.0), (1024, 0.6)]
     lines = [line for line in capsys.readouterr().out.splitlines() if ", Cross-SR " in line]
     assert [line.endswith("; training close_scores 0.6") for line in lines] == [False, False, True]
+
+
+def test_the_suite_counts_a_run_solved_where_the_stop_rule_does():
+    """A reading at 0.95 whose confirmation is under it is not solved; a reading within the
+    margin whose confirmation reaches it is; rows of a curve without confirmations go by the reading."""
+    from sb3_foraging.suite.runner import steps_to_solve
+
+    curve = [{"total_env_steps": 10, "cross_sr": 0.96, "confirm_cross_sr": 0.944},
+             {"total_env_steps": 20, "cross_sr": 0.90, "confirm_cross_sr": None},
+             {"total_env_steps": 30, "cross_sr": 0.93, "confirm_cross_sr": 0.953},
+             {"total_env_steps": 40, "cross_sr": 0.97, "confirm_cross_sr": 0.96}]
+    assert steps_to_solve(curve) == 30
+    assert steps_to_solve(curve[:2]) is None
+    assert steps_to_solve([{"total_env_steps": 5, "cross_sr": 0.94}, {"total_env_steps": 7, "cross_sr": 0.951}]) == 7

@@ -45,7 +45,8 @@ from sb3_foraging.utils.io import atomic_write_text, atomic_write_yaml, load_yam
 from sb3_foraging.utils.signals import raise_if_stop_requested
 
 __all__ = ["CURVE_FILE", "RESULT_FILE", "STATUS_FILE", "SOLVED_CROSS_SR", "load_result", "print_line", "read_csv",
-           "read_curve", "read_status", "run_is_held", "run_lock", "run_setting", "with_infinite_ic", "write_status",
+           "read_curve", "read_status", "run_is_held", "run_lock", "run_setting", "steps_to_solve", "with_infinite_ic",
+           "write_status",
            "RunBusyError"]
 
 POPULATION = "population"
@@ -662,20 +663,26 @@ def _go_on(spec: RunSpec, folder: str, hyperparams_file: Optional[str], device: 
         raise
 
 
+def steps_to_solve(curve: list) -> Optional[int]:
+    """Env steps of the first curve row at ``SOLVED_CROSS_SR`` by the stop rule's measure
+    (:func:`reaches_target`: its confirmation where it has one), ``None`` if no row is."""
+    solved = [r for r in curve if reaches_target(r, SOLVED_CROSS_SR)]
+    return int(solved[0]["total_env_steps"]) if solved else None
+
+
 def _row(spec: RunSpec, folder: str, population: str, curve: list, node: str) -> dict:
     from sb3_foraging.utils.machine import machine_description
     from sb3_foraging.utils.run_folder import PopulationManifest
 
     setting = spec.setting
     manifest = PopulationManifest.load(population)
-    solved = [r for r in curve if float(r["cross_sr"]) >= SOLVED_CROSS_SR]
     status = read_status(folder) or {}
     return {
         "setting": setting.name, "seed": spec.seed, "status": "trained",
         "env_steps": int(sum(manifest.steps_per_agent)), "wall_s": round(float(manifest.wall_time_s), 1),
         "game": setting.game, "n_agents": setting.n_agents, "network": setting.network, "regime": setting.regime,
         "variant": setting.variant or "", "budget_per_agent": setting.budget,
-        "steps_to_solve": int(solved[0]["total_env_steps"]) if solved else None,
+        "steps_to_solve": steps_to_solve(curve),
         "best_curve_cross_sr": max((float(r["cross_sr"]) for r in curve), default=None),
         "overhead_share": _overhead_share(curve),
         "legs": int(status.get("legs", 0)), "node": node, "machine": machine_description(),
