@@ -10,9 +10,10 @@ episodes per ordered pair (other seeded episodes; default 1000) read the target:
 200 episodes per pair plays the same episodes every time and can read a population high, or low
 for the whole run, by 0.01-0.02 (``PopulationEvalCallback``). A reading within
 ``--confirm-margin`` (default 0.03) under the target is confirmed; the confirmation is the
-curve's ``confirm_cross_sr`` column, empty where the reading was below the margin. The population is checkpointed at every evaluation in
-``--log-path`` (default ``logs/time_to_solve/<env>_N<n>_<regime>_seed<s>/``); Ctrl-C or SIGTERM
-saves it too, and the same command run again goes on from there. The curve (env steps, wall
+curve's ``confirm_cross_sr`` column, empty where the reading was below the margin. The
+population is checkpointed at every evaluation in ``--log-path`` (default
+``logs/time_to_solve/<env>_N<n>_<regime>_seed<s>/``); Ctrl-C or SIGTERM saves it too, and the
+same command run again goes on from there. The curve (env steps, wall
 seconds, Cross-SR, Self-SR, outcome shares, the machine and the rounds mode) is written as CSV to
 ``benchmarks/results/time_to_solve_<env>_N<n>_<regime>_seed<s>.csv`` (or ``--out``).
 

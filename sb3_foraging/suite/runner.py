@@ -46,8 +46,7 @@ from sb3_foraging.utils.signals import raise_if_stop_requested
 
 __all__ = ["CURVE_FILE", "RESULT_FILE", "STATUS_FILE", "SOLVED_CROSS_SR", "load_result", "print_line", "read_csv",
            "read_curve", "read_status", "run_is_held", "run_lock", "run_setting", "steps_to_solve", "with_infinite_ic",
-           "write_status",
-           "RunBusyError"]
+           "write_status", "RunBusyError"]
 
 POPULATION = "population"
 CURVE_FILE = "curve.csv"
