@@ -20,11 +20,11 @@ n_steps: 32
 turn_timesteps: 4096
 total_timesteps_per_agent: 4001792
 steps_per_agent:
-- 622592
-- 622592
-- 622592
-turns: 152
-wall_time_s: 1372.276
+- 3002368
+- 3002368
+- 3002368
+turns: 733
+wall_time_s: 4804.512
 agent_files:
 - agent_0.zip
 - agent_1.zip
@@ -38,6 +38,7 @@ versions:
   numpy: 2.4.6
   python: 3.11.7
   machine: AMD EPYC, 2 cores, bf16 native
-triggers: {}
-updated: '2026-12-25T10:09:43'
+triggers:
+  close_scores: 1814528
+updated: '2026-12-25T11:07:49'
 format_version: 1
