@@ -59,9 +59,9 @@ ScoreG-v0:
   # ScoreG N=3 XP, fp32, seeds 0 / 1 / 2: off the plateau at 2.2e6 / 2.2e6 / 2.4e6 env steps per
   # agent (the previous defaults: 4.1e6 / 3.4e6 / 3.8e6); a first reading of Cross-SR 0.95 at
   # 9.0e6 / 1.14e7 env steps on seeds 0 / 1 (previously 1.65e7 / 1.56e7), confirmed on 1,000
-  # episodes per pair at 1.08e7 on seed 0; seeds 1 and 2 stood at 0.956 (2,000 per pair) where they
-  # stopped (1.14e7, 1.5e7); N=2 XP 0.95 at 5.6e6 / 6.4e6 (previously 7.2e6 / 8.0e6;
-  # docs/plateau.md).
+  # episodes per pair at 1.08e7 on seed 0; the populations where seeds 1 and 2 stopped (1.14e7,
+  # 1.5e7) confirm 0.960 and 0.954; N=2 XP confirmed 0.95 at 6.0e6 / 6.4e6 (previously a reading
+  # at 7.2e6 / 8.0e6; docs/plateau.md).
   # Reward-only; the paper's network and schedule: ScoreG-v0-paper.
   message_explore: 1.0
   message_explore_steps: 1500000
