@@ -20,11 +20,11 @@ n_steps: 32
 turn_timesteps: 4096
 total_timesteps_per_agent: 5001216
 steps_per_agent:
-- 4300800
-- 4300800
-- 4300800
-turns: 1050
-wall_time_s: 5360.578
+- 5001216
+- 5001216
+- 5001216
+turns: 1221
+wall_time_s: 6521.974
 agent_files:
 - agent_0.zip
 - agent_1.zip
@@ -40,5 +40,5 @@ versions:
   machine: AMD EPYC, 2 cores, bf16 native
 triggers:
   close_scores: 2965504
-updated: '2026-12-25T10:09:41'
+updated: '2026-12-25T10:29:57'
 format_version: 1
