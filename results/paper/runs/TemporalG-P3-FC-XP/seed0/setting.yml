@@ -16,6 +16,7 @@ eval_episodes: 100
 checkpoint_every: 200000
 stop_cross_sr: null
 confirm_episodes: 1000
+confirm_margin: 0.03
 hyperparams: {}
 env_kwargs: {}
 eval_env_kwargs: {}

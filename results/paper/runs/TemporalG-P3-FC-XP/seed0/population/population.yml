@@ -20,11 +20,11 @@ n_steps: 32
 turn_timesteps: 4096
 total_timesteps_per_agent: 17002496
 steps_per_agent:
-- 10907648
-- 10895360
-- 10891264
-turns: 2653
-wall_time_s: 9199.007
+- 15491072
+- 15478784
+- 15470592
+turns: 3771
+wall_time_s: 13361.889
 agent_files:
 - agent_0.zip
 - agent_1.zip
@@ -38,5 +38,6 @@ versions:
   numpy: 2.4.6
   python: 3.11.7
   machine: AMD EPYC, 2 cores, bf16 native
-updated: '2026-12-25T04:24:16'
+triggers: {}
+updated: '2026-12-25T11:53:32'
 format_version: 1
