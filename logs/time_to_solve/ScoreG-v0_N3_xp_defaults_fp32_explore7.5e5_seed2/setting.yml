@@ -14,6 +14,7 @@ eval_episodes: 200
 checkpoint_every: 200000
 stop_cross_sr: 0.95
 confirm_episodes: 1000
+confirm_margin: 0.03
 hyperparams:
   precision: fp32
   message_explore_steps: 750000

@@ -19,11 +19,11 @@ n_steps: 32
 turn_timesteps: 4096
 total_timesteps_per_agent: 4001792
 steps_per_agent:
-- 548864
-- 548864
-- 548864
-turns: 133
-wall_time_s: 1061.791
+- 2613248
+- 2613248
+- 2609152
+turns: 636
+wall_time_s: 4122.472
 agent_files:
 - agent_0.zip
 - agent_1.zip
@@ -37,5 +37,6 @@ versions:
   numpy: 2.4.6
   python: 3.11.7
   machine: AMD EPYC, 2 cores, bf16 native
-updated: '2026-12-25T04:25:22'
+triggers: {}
+updated: '2026-12-25T12:02:12'
 format_version: 1
