@@ -42,6 +42,7 @@ REGIMES = {"xp": "XP", "xpsp": "XP+SP"}
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from sb3_foraging.population.turn_callbacks import CONFIRM_MARGIN
     from sb3_foraging.utils.cli import ArgumentParser
 
     parser = ArgumentParser(prog="time_to_solve.py", description=__doc__,
@@ -59,7 +60,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--confirm-episodes", type=int, default=1000,
                         help="episodes per ordered pair, on other seeded episodes, that must confirm a reading "
                              "at the target before the run counts as solved (0: the reading alone)")
-    parser.add_argument("--confirm-margin", type=float, default=0.03,
+    parser.add_argument("--confirm-margin", type=float, default=CONFIRM_MARGIN,
                         help="confirm readings from this far under the target on (the curve's fixed episodes "
                              "can read a population low for a whole run)")
     parser.add_argument("--eval-every", type=int, default=100_000, help="steps per agent between evaluations")

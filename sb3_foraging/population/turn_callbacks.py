@@ -42,9 +42,21 @@ __all__ = [
     "emit",
     "format_duration",
     "format_number",
+    "check_confirm_margin",
     "reaches_target",
     "save_folder_atomically",
 ]
+
+
+#: how far under the target a reading is still confirmed by default (``PopulationEvalCallback``)
+CONFIRM_MARGIN = 0.03
+
+
+def check_confirm_margin(margin, name: str = "confirm_margin") -> float:
+    """``margin`` as a float, or a ValueError naming ``name`` and the bad value (a number in [0, 1))."""
+    if isinstance(margin, bool) or not isinstance(margin, (int, float)) or not 0 <= margin < 1:
+        raise ValueError(f"{name}={margin!r} must be a number in [0, 1)")
+    return float(margin)
 
 
 def reaches_target(row: dict, target: float) -> bool:
@@ -223,7 +235,7 @@ class PopulationEvalCallback(EveryNSteps):
         summary: Optional[Callable[[], Optional[str]]] = None,
         best_model_save_path: Optional[str] = None,
         confirm_episodes: Optional[int] = None,
-        confirm_margin: float = 0.03,
+        confirm_margin: float = CONFIRM_MARGIN,
     ) -> None:
         super().__init__(eval_freq)
         self.env_id = env_id
@@ -244,11 +256,8 @@ class PopulationEvalCallback(EveryNSteps):
             raise ValueError(f"confirm_episodes={confirm_episodes!r} must be an integer >= 0 (0: no confirmation)")
         #: episodes per ordered pair that confirm a reading at the target (0: none; see the class docstring)
         self.confirm_episodes = int(confirm_episodes or 0)
-        if isinstance(confirm_margin, bool) or not isinstance(confirm_margin, (int, float)) \
-                or not 0 <= confirm_margin < 1:
-            raise ValueError(f"confirm_margin={confirm_margin!r} must be a number in [0, 1)")
         #: how far under ``stop_cross_sr`` a reading is still confirmed (see the class docstring)
-        self.confirm_margin = float(confirm_margin)
+        self.confirm_margin = check_confirm_margin(confirm_margin)
         self.confirm_seed = derived_seed(self.seed, "confirm")
         self.best_cross_sr = -np.inf
         self.history: list[dict] = []

@@ -30,6 +30,7 @@ from typing import Any, Iterable, Optional, Sequence
 
 import yaml
 
+from sb3_foraging.population.turn_callbacks import CONFIRM_MARGIN, check_confirm_margin
 from sb3_foraging.utils.io import load_yaml
 
 __all__ = [
@@ -55,8 +56,8 @@ _NAME = re.compile(
 #: keys a setting (or ``defaults``) may hold
 SETTING_KEYS = {
     "seeds", "budget", "eval_every", "eval_episodes", "checkpoint_every", "stop_cross_sr", "confirm_episodes",
-    "confirm_margin", "hyperparams", "env_kwargs", "eval_env_kwargs", "conf_entry", "rounds", "evaluation", "conditions", "paper",
-    "description",
+    "confirm_margin", "hyperparams", "env_kwargs", "eval_env_kwargs", "conf_entry", "rounds", "evaluation",
+    "conditions", "paper", "description",
 }
 #: ``evaluation`` keys: arguments of :func:`sb3_foraging.analysis.report.evaluate_run`
 EVALUATION_KEYS = {"n_episodes", "language", "decoding", "n_train", "n_test", "decoding_seeds", "tsne",
@@ -105,7 +106,7 @@ class Setting:
     confirm_episodes: int = 1000
     #: how far under ``stop_cross_sr`` a reading is still confirmed (the curve's fixed episodes can
     #: read a population low for a whole run; ``PopulationEvalCallback``)
-    confirm_margin: float = 0.03
+    confirm_margin: float = CONFIRM_MARGIN
     hyperparams: dict = field(default_factory=dict)
     env_kwargs: dict = field(default_factory=dict)
     #: game kwargs of the curve's evaluations over the training ones (e.g. another spawn rule)
@@ -258,9 +259,10 @@ def _make_setting(name: str, entry: dict, defaults: dict, games: dict, where: st
     stop = merged.get("stop_cross_sr")
     if stop is not None and (isinstance(stop, bool) or not isinstance(stop, (int, float)) or not 0 < stop <= 1):
         raise ValueError(f"{label}: stop_cross_sr={stop!r} must be a number in (0, 1] or null")
-    margin = merged.get("confirm_margin", 0.03)
-    if isinstance(margin, bool) or not isinstance(margin, (int, float)) or not 0 <= margin < 1:
-        raise ValueError(f"{label}: confirm_margin={margin!r} must be a number in [0, 1)")
+    try:
+        margin = check_confirm_margin(merged.get("confirm_margin", CONFIRM_MARGIN))
+    except ValueError as exc:
+        raise ValueError(f"{label}: {exc}") from None
     rounds = merged.get("rounds", "sequential")
     if rounds not in ("sequential", "parallel"):
         raise ValueError(f"{label}: rounds={rounds!r} must be 'sequential' or 'parallel'")
@@ -273,7 +275,7 @@ def _make_setting(name: str, entry: dict, defaults: dict, games: dict, where: st
         checkpoint_every=_count(label, "checkpoint_every", merged.get("checkpoint_every", 500_000)),
         stop_cross_sr=None if stop is None else float(stop),
         confirm_episodes=_count(label, "confirm_episodes", merged.get("confirm_episodes", 1000), minimum=0),
-        confirm_margin=float(margin), hyperparams=dict(merged.get("hyperparams", {})), env_kwargs=dict(merged.get("env_kwargs", {})),
+        confirm_margin=margin, hyperparams=dict(merged.get("hyperparams", {})), env_kwargs=dict(merged.get("env_kwargs", {})),
         eval_env_kwargs=dict(merged.get("eval_env_kwargs", {})),
         conf_entry=merged.get("conf_entry"), rounds=rounds, evaluation=dict(merged.get("evaluation", {})),
         conditions=tuple(dict(c) for c in conditions), paper=dict(merged.get("paper", {})),
